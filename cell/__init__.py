@@ -1,0 +1,1 @@
+"""tracecell cell: the daemon, its Zenoh interface, job queue, status and the CLI."""
