@@ -61,3 +61,71 @@ class OrderingError(PlanningError):
     """The ordering problem is malformed or the method/parameters are unknown."""
 
     code = "ordering_error"
+
+
+class InvalidOptionsError(PlanningError):
+    """An extraction or threshold option is out of range (negative size, unknown method, ...)."""
+
+    code = "invalid_options"
+
+
+class ContourLimitError(PlanningError):
+    """The contours (from a picture or given directly) exceed a configured budget."""
+
+    code = "contour_limit"
+
+
+class TooManyContoursError(ContourLimitError):
+    """More contours than ``ExtractionOptions.max_contours`` survived filtering."""
+
+    code = "too_many_contours"
+
+
+class TooManyPointsError(ContourLimitError):
+    """The kept contours hold more points than ``ExtractionOptions.max_points``."""
+
+    code = "too_many_points"
+
+
+class RobotModelError(PlanningError):
+    """A robot description (preset name, TOML, URDF, D-H table or limits) is invalid."""
+
+    code = "robot_model_error"
+
+
+class UnreachableError(PlanningError):
+    """A pose the job needs cannot be reached by the arm (no IK solution inside the limits).
+
+    Attributes:
+        index: index of the first unreachable pose in the sequence that was checked.
+        position_mm: (3,) base-frame position of that pose, mm.
+    """
+
+    code = "unreachable"
+
+    def __init__(self, index: int, position_mm, detail: str = "") -> None:
+        self.index = int(index)
+        self.position_mm = [float(v) for v in position_mm]
+        x, y, z = self.position_mm
+        text = f"pose {self.index} at ({x:.1f}, {y:.1f}, {z:.1f}) mm (base frame) is unreachable"
+        super().__init__(f"{text}: {detail}" if detail else text)
+
+
+class TrajectoryError(PlanningError):
+    """The trajectory stage cannot build a motion (bad parameters, no fitting speed, ...)."""
+
+    code = "trajectory_error"
+
+
+class ValidationFailedError(PlanningError):
+    """A plan failed validation and must never be streamed.
+
+    Attributes:
+        report: the :class:`planning.validation.ValidationReport` that failed (``to_dict()``).
+    """
+
+    code = "validation_failed"
+
+    def __init__(self, message: str, report: object | None = None) -> None:
+        self.report = report
+        super().__init__(message)

@@ -1,0 +1,410 @@
+"""Public entry points: a raster picture or polylines in mm -> contours on the work plane.
+
+Raster pictures: grey -> threshold (:mod:`planning.picture`) -> ``cv2.findContours`` with
+``RETR_CCOMP`` (outer boundaries and holes alike become contours) and ``CHAIN_APPROX_NONE`` (every
+boundary pixel) -> pixel centres mapped to mm by a :class:`~planning.placement.Placement` ->
+contours under a minimum area / length dropped (and counted per reason in the report) ->
+optional Douglas-Peucker simplification with a tolerance in mm.
+
+Polylines are taken as millimetres in the work-plane frame, exactly as given (no placement, no
+size filter: they were drawn on purpose); they are validated, de-duplicated and optionally
+simplified.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from planning.contour import Contour
+from planning.errors import (
+    InvalidContoursError,
+    InvalidOptionsError,
+    NoContoursError,
+    TooManyContoursError,
+    TooManyPointsError,
+)
+from planning.picture import ThresholdOptions, binarise, load_grey
+from planning.placement import Placement
+
+log = logging.getLogger(__name__)
+
+Polyline = Sequence[Sequence[float]] | Mapping[str, Any]
+"""A list of [x, y] mm (closed), or ``{"points": [[x, y], ...], "closed": bool}``."""
+
+MAX_COORD_MM = 1.0e6
+"""Largest accepted |x| or |y| of a given polyline point, mm (1 km: far beyond any cell)."""
+
+DROP_DEGENERATE = "degenerate"
+DROP_AREA = "area_below_min"
+DROP_LENGTH = "length_below_min"
+DROP_COLLAPSED = "collapsed_by_simplification"
+
+
+@dataclass(frozen=True)
+class ExtractionOptions:
+    """How contours are extracted, filtered, simplified and bounded.
+
+    Attributes:
+        threshold: grey -> foreground rule (pictures only).
+        min_area_mm2: picture contours enclosing less area are dropped, mm^2.
+        min_length_mm: picture contours shorter than this (closed length) are dropped, mm.
+        simplify_tol_mm: 0 keeps every boundary point; > 0 simplifies each contour with
+            Douglas-Peucker so that no original point is farther than this from it, mm.
+        max_pixels: largest accepted picture (width x height), px.
+        max_contours: most contours accepted after filtering.
+        max_points: most points accepted over all kept contours after simplification.
+    """
+
+    threshold: ThresholdOptions = field(default_factory=ThresholdOptions)
+    min_area_mm2: float = 1.0
+    min_length_mm: float = 2.0
+    simplify_tol_mm: float = 0.0
+    max_pixels: int = 40_000_000
+    max_contours: int = 5000
+    max_points: int = 2_000_000
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.threshold, ThresholdOptions):
+            raise InvalidOptionsError(f"threshold must be ThresholdOptions, got {self.threshold!r}")
+        for name in ("min_area_mm2", "min_length_mm", "simplify_tol_mm"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+                or value < 0
+            ):
+                raise InvalidOptionsError(f"{name} must be a finite number >= 0, got {value!r}")
+        for name in ("max_pixels", "max_contours", "max_points"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise InvalidOptionsError(f"{name} must be a positive integer, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ContourReport:
+    """What extraction found and what it did with it.
+
+    Attributes:
+        source: "picture" or "polylines".
+        image_size_px: (width, height) of the picture, px; None for polylines.
+        mm_per_px: the placement's scale, mm; None for polylines.
+        picture_size_mm: (width, height) of the whole picture on the plane, mm; for polylines,
+            of the bounding box of the kept contours.
+        found: contours found (picture) or given (polylines).
+        kept: contours returned; ``found == kept + sum(dropped.values())``.
+        dropped: reason -> number of contours dropped for it.
+        total_points: points over all kept contours.
+        total_length_mm: drawn length over all kept contours (closing segments included), mm.
+    """
+
+    source: str
+    image_size_px: tuple[int, int] | None
+    mm_per_px: float | None
+    picture_size_mm: tuple[float, float]
+    found: int
+    kept: int
+    dropped: dict[str, int]
+    total_points: int
+    total_length_mm: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (lists for pairs, plain ints and floats)."""
+        return {
+            "source": self.source,
+            "image_size_px": list(self.image_size_px) if self.image_size_px else None,
+            "mm_per_px": self.mm_per_px,
+            "picture_size_mm": list(self.picture_size_mm),
+            "found": self.found,
+            "kept": self.kept,
+            "dropped": dict(sorted(self.dropped.items())),
+            "total_points": self.total_points,
+            "total_length_mm": self.total_length_mm,
+        }
+
+
+def _kept_rows(source32: np.ndarray, kept32: np.ndarray, closed: bool) -> np.ndarray:
+    """Indices into ``source32`` of the rows ``approxPolyDP`` kept, in drawing order.
+
+    The result of ``approxPolyDP`` is a subsequence (cyclic when ``closed``) of its input rows;
+    repeated values are resolved by always taking the next occurrence along the polyline.
+    """
+    positions: dict[bytes, list[int]] = {}
+    for i, row in enumerate(source32):
+        positions.setdefault(row.tobytes(), []).append(i)
+    n = len(source32)
+    for start in positions[kept32[0].tobytes()] if closed else [0]:
+        offsets: list[int] = []
+        cursor = 0
+        for row in kept32:
+            later = [o for o in ((c - start) % n for c in positions[row.tobytes()]) if o >= cursor]
+            if not later:
+                break
+            cursor = min(later)
+            offsets.append(cursor)
+            cursor += 1
+        else:
+            return (np.asarray(offsets, dtype=np.intp) + start) % n
+    raise RuntimeError("approxPolyDP returned points that are not a subsequence of its input")
+
+
+def simplify(points: np.ndarray, closed: bool, tol_mm: float) -> np.ndarray:
+    """Douglas-Peucker simplification (``cv2.approxPolyDP``) keeping a subset of ``points``.
+
+    Args:
+        points: (n, 2) float64, mm.
+        closed: whether the polyline closes back on its first point.
+        tol_mm: largest allowed distance of a dropped point from the result, mm; 0 = no change.
+
+    Returns:
+        (m, 2) float64: original rows of ``points`` (exact values), in their order along the
+        polyline (a closed one may start at another of its points); the end points of an open
+        polyline are always kept.
+    """
+    if tol_mm <= 0 or len(points) < 3:
+        return points
+    # approxPolyDP works in float32: centre first so that float32 keeps ~1e-7 of the extent.
+    rel32 = (points - points.mean(axis=0)).astype(np.float32)
+    kept32 = cv2.approxPolyDP(rel32.reshape(-1, 1, 2), tol_mm, closed).reshape(-1, 2)
+    return points[_kept_rows(rel32, kept32, closed)]
+
+
+def _check_limits(contours: Sequence[Contour], options: ExtractionOptions) -> None:
+    if len(contours) > options.max_contours:
+        raise TooManyContoursError(
+            f"{len(contours):,} contours exceed the limit of {options.max_contours:,}; "
+            "raise min_area_mm2 / min_length_mm, simplify the picture or raise max_contours"
+        )
+    n_points = sum(c.n_points for c in contours)
+    if n_points > options.max_points:
+        raise TooManyPointsError(
+            f"{n_points:,} contour points exceed the limit of {options.max_points:,}; "
+            "set simplify_tol_mm (e.g. 0.05), use a smaller picture or raise max_points"
+        )
+
+
+def _report(
+    source: str,
+    image_size_px: tuple[int, int] | None,
+    mm_per_px: float | None,
+    picture_size_mm: tuple[float, float],
+    found: int,
+    contours: Sequence[Contour],
+    dropped: Counter[str],
+) -> ContourReport:
+    return ContourReport(
+        source=source,
+        image_size_px=image_size_px,
+        mm_per_px=mm_per_px,
+        picture_size_mm=picture_size_mm,
+        found=found,
+        kept=len(contours),
+        dropped=dict(dropped),
+        total_points=sum(c.n_points for c in contours),
+        total_length_mm=float(sum(c.length_mm for c in contours)),
+    )
+
+
+def _raster_order(chains: Sequence[np.ndarray]) -> list[int]:
+    """Indices of pixel chains sorted by their top-most, then left-most pixel (then size)."""
+
+    def key(i: int) -> tuple[int, int, int]:
+        chain = chains[i]
+        top = int(chain[:, 1].min())
+        left = int(chain[chain[:, 1] == top, 0].min())
+        return top, left, -len(chain)
+
+    return sorted(range(len(chains)), key=key)
+
+
+def contours_from_picture(
+    source: bytes | bytearray | memoryview | str | os.PathLike[str],
+    placement: Placement = Placement(),
+    options: ExtractionOptions = ExtractionOptions(),
+) -> tuple[list[Contour], ContourReport]:
+    """Closed contours (outer boundaries and holes) of a PNG/JPEG picture, in mm on the plane.
+
+    Each contour is the chain of boundary pixel centres of one foreground region or hole, mapped
+    by ``placement``. Contours come in raster order of their top-most, left-most pixel.
+
+    Args:
+        source: PNG/JPEG bytes or the path of a PNG/JPEG file.
+        placement: scale, centre and orientation of the picture on the work plane.
+        options: threshold, minimum sizes, simplification and limits.
+
+    Returns:
+        The closed contours (mm, work-plane frame) and the report.
+
+    Raises:
+        EmptyPictureError, UnreadablePictureError, PictureTooLargeError: bad picture data.
+        NoContoursError: no foreground at all, or every contour below the minimum sizes.
+        TooManyContoursError, TooManyPointsError: over ``max_contours`` / ``max_points``.
+    """
+    grey = load_grey(source, options.max_pixels)
+    mask = binarise(grey, options.threshold)
+    chains_raw, _ = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    chains = [c.reshape(-1, 2) for c in chains_raw]
+    shape = grey.shape
+    scale = placement.scale(shape)
+    size_mm = placement.size_mm(shape)
+    if not chains:
+        raise NoContoursError(
+            f"the {shape[1]} x {shape[0]} px picture has no foreground after thresholding "
+            f"({options.threshold.method}); it looks blank: check the picture, or set a fixed "
+            "threshold level or the inversion"
+        )
+    dropped: Counter[str] = Counter()
+    contours: list[Contour] = []
+    for i in _raster_order(chains):
+        chain = chains[i]
+        area_mm2 = cv2.contourArea(chain) * scale**2
+        length_mm = cv2.arcLength(chain, True) * scale
+        if len(chain) < 3 or area_mm2 == 0.0:
+            dropped[DROP_DEGENERATE] += 1
+        elif area_mm2 < options.min_area_mm2:
+            dropped[DROP_AREA] += 1
+        elif length_mm < options.min_length_mm:
+            dropped[DROP_LENGTH] += 1
+        else:
+            if options.simplify_tol_mm > 0:  # in pixels, where the points are exact integers
+                eps_px = options.simplify_tol_mm / scale
+                chain = cv2.approxPolyDP(chain.reshape(-1, 1, 2), eps_px, True).reshape(-1, 2)
+            if len(chain) < 3:
+                dropped[DROP_COLLAPSED] += 1
+            else:
+                contours.append(Contour(placement.to_plane(chain, shape), closed=True))
+    if not contours:
+        reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items()))
+        raise NoContoursError(
+            f"all {len(chains)} contours of the picture were dropped ({reasons}) with "
+            f"min_area_mm2={options.min_area_mm2}, min_length_mm={options.min_length_mm} at "
+            f"{scale:.4g} mm/px; place the picture larger (width_mm) or lower the minimums"
+        )
+    _check_limits(contours, options)
+    report = _report(
+        "picture", (shape[1], shape[0]), scale, size_mm, len(chains), contours, dropped
+    )
+    log.info(
+        "picture %d x %d px -> %d of %d contours kept (%s dropped), %d points",
+        shape[1], shape[0], report.kept, report.found, sum(dropped.values()), report.total_points,
+    )
+    return contours, report
+
+
+def _parse_polyline(index: int, polyline: Polyline) -> tuple[np.ndarray, bool]:
+    """Validate one polyline: (n, 2) finite float64 points without repeats, and ``closed``."""
+    closed: Any = True
+    raw: Any = polyline
+    if isinstance(polyline, Mapping):
+        unknown = set(polyline) - {"points", "closed"}
+        if unknown or "points" not in polyline:
+            raise InvalidContoursError(
+                f"polyline {index}: a mapping needs 'points' and optionally 'closed'"
+                + (f", not {sorted(map(str, unknown))}" if unknown else "")
+            )
+        raw, closed = polyline["points"], polyline.get("closed", True)
+        if not isinstance(closed, bool):
+            raise InvalidContoursError(f"polyline {index}: 'closed' must be true or false")
+    if isinstance(raw, (str, bytes)) or not isinstance(raw, (Sequence, np.ndarray)):
+        raise InvalidContoursError(f"polyline {index}: points must be a list of [x, y] in mm")
+    try:
+        arr = np.asarray(raw)
+    except (ValueError, TypeError):
+        raise InvalidContoursError(
+            f"polyline {index}: points must be a list of [x, y] pairs of numbers"
+        ) from None
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.dtype.kind not in "iuf":
+        raise InvalidContoursError(
+            f"polyline {index}: points must be a list of [x, y] pairs of numbers, got an array "
+            f"of shape {arr.shape} ({arr.dtype})"
+        )
+    pts = arr.astype(np.float64)
+    bad = ~(np.abs(pts) <= MAX_COORD_MM).all(axis=1)  # also catches NaN and inf
+    if bad.any():
+        first = int(np.argmax(bad))
+        raise InvalidContoursError(
+            f"polyline {index}: point {first} {pts[first].tolist()} is not a finite coordinate "
+            f"within +-{MAX_COORD_MM:g} mm; every coordinate must be a finite mm value"
+        )
+    if len(pts):
+        keep = np.ones(len(pts), dtype=bool)
+        keep[1:] = (pts[1:] != pts[:-1]).any(axis=1)
+        pts = pts[keep]
+    if closed:
+        while len(pts) > 1 and (pts[-1] == pts[0]).all():
+            pts = pts[:-1]
+    need = 3 if closed else 2
+    if len(pts) < need:
+        raise InvalidContoursError(
+            f"polyline {index}: a {'closed' if closed else 'open'} polyline needs at least "
+            f"{need} distinct points, got {len(pts)} after removing repeats"
+        )
+    return pts, closed
+
+
+def contours_from_polylines(
+    polylines: Sequence[Polyline],
+    options: ExtractionOptions = ExtractionOptions(),
+) -> tuple[list[Contour], ContourReport]:
+    """Contours given directly as polylines in mm, in the work-plane frame, taken as they are.
+
+    Args:
+        polylines: each a list of [x, y] mm (a closed polyline), or a mapping
+            ``{"points": [[x, y], ...], "closed": bool}`` (``closed`` defaults to True).
+            Consecutive repeated points, and a closing point equal to the first, are removed.
+        options: ``simplify_tol_mm`` and the limits apply; the minimum sizes and the threshold
+            do not (given polylines are never filtered by size).
+
+    Returns:
+        The contours in the given order and the report (``source="polylines"``).
+
+    Raises:
+        InvalidContoursError: naming the index of a malformed polyline (not a list of [x, y],
+            NaN/inf, fewer than 2 (open) / 3 (closed) distinct points), or no polylines.
+        NoContoursError: every polyline collapsed under simplification.
+        TooManyContoursError, TooManyPointsError: over ``max_contours`` / ``max_points``.
+    """
+    if isinstance(polylines, (str, bytes, Mapping)) or not isinstance(
+        polylines, (Sequence, np.ndarray)
+    ):
+        raise InvalidContoursError("polylines must be a list of polylines")
+    if len(polylines) == 0:
+        raise InvalidContoursError("no polylines given: pass at least one list of [x, y] in mm")
+    if len(polylines) > options.max_contours:
+        raise TooManyContoursError(
+            f"{len(polylines):,} polylines exceed the limit of {options.max_contours:,}; "
+            "merge them or raise max_contours"
+        )
+    dropped: Counter[str] = Counter()
+    contours: list[Contour] = []
+    for index, polyline in enumerate(polylines):
+        pts, closed = _parse_polyline(index, polyline)
+        pts = simplify(pts, closed, options.simplify_tol_mm)
+        if len(pts) < (3 if closed else 2):
+            dropped[DROP_COLLAPSED] += 1
+        else:
+            contours.append(Contour(pts, closed=closed))
+    if not contours:
+        raise NoContoursError(
+            f"all {len(polylines)} closed polylines collapsed to fewer than 3 points with "
+            f"simplify_tol_mm={options.simplify_tol_mm}; lower the tolerance"
+        )
+    _check_limits(contours, options)
+    every = np.vstack([c.points for c in contours])
+    extent = every.max(axis=0) - every.min(axis=0)
+    report = _report(
+        "polylines", None, None, (float(extent[0]), float(extent[1])), len(polylines),
+        contours, dropped,
+    )
+    log.info("%d polylines -> %d contours, %d points", report.found, report.kept,
+             report.total_points)
+    return contours, report
