@@ -1,0 +1,356 @@
+"""2-opt and Or-opt on the real free travel, with neighbour lists and don't-look bits.
+
+Entries are fixed during the search: every contour is a node with two ends, A and B (the same
+point for a closed contour entered at a fixed point; first and last point of an open one) and an
+orientation (0: enter at A, leave at B; 1: the reverse). The tool start is a node too: a closed
+one at the start point when the tour returns there, else an "open" one whose A end is a phantom
+at distance 0 from everything (the free last leg) and whose B end is the start point. The tour is
+a cycle of nodes; reversing a segment flips its nodes' orientation, so an open contour is drawn
+in whichever direction is shorter and the objective is symmetric: 2-opt and Or-opt moves (segments
+of 1-3 nodes, inserted either way round) are exact on it.
+
+Moves are scanned around nodes whose don't-look bit is off (a queue), towards their ``k`` nearest
+contours (cKDTree over the ends); the first improving move is applied. Pure Python on lists for
+the scalar inner loop (faster than numpy scalars), numpy for set-up.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from planning.ordering.problem import OrderingProblem
+
+EPS = 1e-9
+"""Smallest accepted improvement, mm."""
+
+
+@dataclass
+class LocalTour:
+    """Mutable cyclic tour over nodes 0..n-1 (contours) and n (the start), for the local search.
+
+    ``x``/``y``: coordinates of end 2c (A) and 2c+1 (B) of node c, mm. ``phantom``: end id at
+    distance 0 from everything (-1 if none). ``t``: node at each position; ``pos``: position of
+    each node; ``f``: orientation of each node. ``entry``: fixed entry index of each closed contour.
+    """
+
+    x: list[float]
+    y: list[float]
+    phantom: int
+    t: list[int]
+    pos: list[int]
+    f: list[int]
+    entry: list[int]
+
+    @property
+    def size(self) -> int:
+        """Number of nodes (contours + the start)."""
+        return len(self.t)
+
+    def copy(self) -> LocalTour:
+        """Independent copy (coordinates shared: they are not mutated by moves)."""
+        return LocalTour(self.x, self.y, self.phantom, self.t[:], self.pos[:], self.f[:], self.entry)
+
+    def d(self, u: int, v: int) -> float:
+        """Distance between ends u and v, mm."""
+        if u == self.phantom or v == self.phantom:
+            return 0.0
+        return math.hypot(self.x[u] - self.x[v], self.y[u] - self.y[v])
+
+    def end_in(self, p: int) -> int:
+        """Entry end of the node at position p (cyclic)."""
+        c = self.t[p % len(self.t)]
+        return 2 * c + self.f[c]
+
+    def end_out(self, p: int) -> int:
+        """Exit end of the node at position p (cyclic)."""
+        c = self.t[p % len(self.t)]
+        return 2 * c + 1 - self.f[c]
+
+    def length(self) -> float:
+        """Free travel of the cycle, mm."""
+        n = len(self.t)
+        return sum(self.d(self.end_out(p), self.end_in(p + 1)) for p in range(n))
+
+    def reverse(self, i: int, j: int) -> None:
+        """Reverse the cyclic positions i..j (inclusive, forward from i), flipping orientations."""
+        n = len(self.t)
+        t, pos, f = self.t, self.pos, self.f
+        count = (j - i) % n + 1
+        for k in range(count // 2):
+            a, b = (i + k) % n, (j - k) % n
+            t[a], t[b] = t[b], t[a]
+            pos[t[a]] = a
+            pos[t[b]] = b
+        for k in range(count):
+            c = t[(i + k) % n]
+            f[c] ^= 1
+
+    def two_opt(self, i: int, j: int) -> None:
+        """Apply the 2-opt move reversing positions i+1..j (or, equivalently, the shorter side)."""
+        n = len(self.t)
+        if (j - i) % n <= n // 2:
+            self.reverse(i + 1, j)
+        else:
+            self.reverse(j + 1, i)
+
+    def swap_segments(self, i: int, j: int, k: int) -> None:
+        """Or-3opt: swap the segments at cyclic positions i+1..j and j+1..k (i, j, k in tour order)."""
+        n = len(self.t)
+        t, pos = self.t, self.pos
+        if not i < j < k:  # rotate so that i comes first (positions change, the cycle does not)
+            t[:] = t[i:] + t[:i]
+            for p, c in enumerate(t):
+                pos[c] = p
+            i, j, k = 0, (j - i) % n, (k - i) % n
+        t[i + 1 : k + 1] = t[j + 1 : k + 1] + t[i + 1 : j + 1]
+        for p in range(i + 1, k + 1):
+            pos[t[p]] = p
+
+    def or_move(self, s: int, e: int, p: int, flipped: bool) -> None:
+        """Move the segment at positions s..e between positions p and p+1 (``flipped``: reversed)."""
+        n = len(self.t)
+        seg = (e - s) % n + 1
+        len_b = (p - e) % n
+        len_c = n - seg - len_b
+        if len_b <= len_c:
+            self.reverse(s, p)  # S B -> B^r S^r
+            if len_b:
+                self.reverse(s, s + len_b - 1)  # B^r -> B
+            if not flipped:
+                self.reverse(s + len_b, p)  # S^r -> S
+        else:
+            self.reverse(p + 1, e)  # C S -> S^r C^r
+            if len_c:
+                self.reverse(p + 1 + seg, e)  # C^r -> C
+            if not flipped:
+                self.reverse(p + 1, p + seg)  # S^r -> S
+
+
+def build_local_tour(
+    problem: OrderingProblem, order: np.ndarray, entries: np.ndarray, reversed_: np.ndarray
+) -> LocalTour:
+    """The local-search form of a tour (entries fixed as given)."""
+    n = problem.n
+    x = np.empty(2 * n + 2)
+    y = np.empty(2 * n + 2)
+    f = [0] * (n + 1)
+    entry = [0] * n
+    for k, c in enumerate(order):
+        contour = problem.contours[int(c)]
+        e = int(entries[k])
+        if contour.closed:
+            a = b = contour.points[e]
+            entry[int(c)] = e
+        else:
+            a, b = contour.points[0], contour.points[-1]
+            f[int(c)] = int(bool(reversed_[k]))
+        x[2 * c], y[2 * c] = a
+        x[2 * c + 1], y[2 * c + 1] = b
+    x[2 * n : 2 * n + 2] = problem.start[0]
+    y[2 * n : 2 * n + 2] = problem.start[1]
+    phantom = -1 if problem.return_to_start else 2 * n
+    t = [n] + [int(c) for c in order]
+    pos = [0] * (n + 1)
+    for p, c in enumerate(t):
+        pos[c] = p
+    return LocalTour(x.tolist(), y.tolist(), phantom, t, pos, f, entry)
+
+
+def read_tour(problem: OrderingProblem, lt: LocalTour) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(order, entries, reversed) of a local tour, read from the start node."""
+    n = problem.n
+    ps = lt.pos[n]
+    # Without return the start must be left through its real end (B): else read backwards.
+    backwards = lt.phantom >= 0 and lt.f[n] == 1
+    step = -1 if backwards else 1
+    order = np.array([lt.t[(ps + step * k) % (n + 1)] for k in range(1, n + 1)], dtype=np.int64)
+    entries = np.empty(n, dtype=np.int64)
+    rev = np.zeros(n, dtype=bool)
+    for k, c in enumerate(order):
+        contour = problem.contours[int(c)]
+        if contour.closed:
+            entries[k] = lt.entry[int(c)]
+        else:
+            rev[k] = bool(lt.f[int(c)] ^ backwards)
+            entries[k] = contour.n_points - 1 if rev[k] else 0
+    return order, entries, rev
+
+
+def neighbour_lists(lt: LocalTour, k: int) -> list[list[int]]:
+    """The ``k`` nearest other nodes of each node, nearest first (distance between nearest ends)."""
+    size = lt.size
+    ends = np.array([e for e in range(2 * size) if e != lt.phantom])
+    xy = np.column_stack([np.asarray(lt.x)[ends], np.asarray(lt.y)[ends]])
+    owner = ends // 2
+    q = min(len(ends), 2 * k + 3)
+    dist, idx = cKDTree(xy).query(xy, k=q)
+    rows = np.repeat(owner, q)
+    cols = owner[np.asarray(idx).reshape(-1)]
+    dist = np.asarray(dist).reshape(-1)
+    keep = rows != cols
+    rows, cols, dist = rows[keep], cols[keep], dist[keep]
+    sort = np.lexsort((dist, rows))
+    near: list[list[int]] = [[] for _ in range(size)]
+    for r, c in zip(rows[sort].tolist(), cols[sort].tolist()):
+        lst = near[r]
+        if len(lst) < k and c not in lst:
+            lst.append(c)
+    return near
+
+
+def local_search(lt: LocalTour, neighbours: list[list[int]], active: Iterable[int] | None = None) -> float:
+    """Improve ``lt`` in place until no 2-opt / Or-opt move helps; returns the total gain, mm.
+
+    ``active``: nodes whose don't-look bit starts off (default: all).
+    """
+    n = lt.size
+    if n < 3:
+        return _flip_only(lt)
+    queue = deque(range(n) if active is None else active)
+    queued = [False] * n
+    for c in queue:
+        queued[c] = True
+    gain = 0.0
+    while queue:
+        a = queue.popleft()
+        queued[a] = False
+        touched = _improve_node(lt, a, neighbours)
+        if touched:
+            gain += touched[0]
+            for c in touched[1]:
+                if not queued[c]:
+                    queued[c] = True
+                    queue.append(c)
+    return gain
+
+
+def _flip_only(lt: LocalTour) -> float:
+    """Tours of <= 2 nodes: only orientations can change."""
+    before = lt.length()
+    for c in range(lt.size):
+        old = lt.length()
+        lt.f[c] ^= 1
+        if lt.length() >= old - EPS:
+            lt.f[c] ^= 1
+    return before - lt.length()
+
+
+def _improve_node(
+    lt: LocalTour, a: int, near_of: list[list[int]]
+) -> tuple[float, list[int]] | None:
+    """Apply the first improving move around node a: (gain, nodes to re-activate) or None.
+
+    Neighbour moves are pruned by the gain criterion: the first new edge must be shorter than the
+    edge it replaces. The scalar code is inlined on purpose (it is the hot loop).
+    """
+    n = lt.size
+    t, pos, f, x, y, ph = lt.t, lt.pos, lt.f, lt.x, lt.y, lt.phantom
+    hypot = math.hypot
+
+    def d(u: int, v: int) -> float:
+        if u == ph or v == ph:
+            return 0.0
+        return hypot(x[u] - x[v], y[u] - y[v])
+
+    def end_in(p: int) -> int:
+        c = t[p % n]
+        return 2 * c + f[c]
+
+    def end_out(p: int) -> int:
+        c = t[p % n]
+        return 2 * c + 1 - f[c]
+
+    near = near_of[a]
+    pa = pos[a]
+    a_in, a_out = 2 * a + f[a], 2 * a + 1 - f[a]
+    succ_in, pred_out = end_in(pa + 1), end_out(pa - 1)
+    g_succ, g_pred = d(a_out, succ_in), d(pred_out, a_in)
+    # 2-opt: new edge out(a)-out(c) (reverse pa+1..pc) or in(a)-in(c) (reverse pa..pc-1).
+    for c in near:
+        pc = pos[c]
+        c_in, c_out = 2 * c + f[c], 2 * c + 1 - f[c]
+        g1 = d(a_out, c_out)
+        if g1 < g_succ and pc != pa:
+            i, j = pa, pc
+            ij1 = end_in(j + 1)
+            delta = g1 + d(succ_in, ij1) - g_succ - d(c_out, ij1)
+            if delta < -EPS:
+                nodes = [a, t[(i + 1) % n], c, t[(j + 1) % n]]
+                lt.two_opt(i, j)
+                return -delta, nodes
+        g1 = d(a_in, c_in)
+        if g1 < g_pred and pc != pa:
+            i, j = (pa - 1) % n, (pc - 1) % n
+            oj = end_out(j)
+            delta = d(pred_out, oj) + g1 - g_pred - d(oj, c_in)
+            if delta < -EPS:
+                nodes = [t[i], a, t[j], c]
+                lt.two_opt(i, j)
+                return -delta, nodes
+    # Or-opt: segments of 1-3 nodes starting or ending at a, moved next to a neighbour.
+    for seg in (1, 2, 3):
+        if seg > n - 3:
+            break
+        for s in {pa, (pa - seg + 1) % n}:
+            e = (s + seg - 1) % n
+            prev, nxt = (s - 1) % n, (e + 1) % n
+            o_prev, i_s, o_e, i_next = end_out(prev), end_in(s), end_out(e), end_in(nxt)
+            removed = d(o_prev, i_s) + d(o_e, i_next) - d(o_prev, i_next)
+            if removed <= EPS:
+                continue
+            for c in near:
+                pc = pos[c]
+                c_in, c_out = 2 * c + f[c], 2 * c + 1 - f[c]
+                # c before the segment (p = pc) or after it (p = pc - 1).
+                for p, op, ip1 in ((pc, c_out, None), ((pc - 1) % n, None, c_in)):
+                    if (p - s) % n < seg or p == prev:
+                        continue
+                    if op is None:
+                        op = end_out(p)
+                        link = min(d(o_e, ip1), d(i_s, ip1))
+                    else:
+                        ip1 = end_in(p + 1)
+                        link = min(d(op, i_s), d(op, o_e))
+                    if link >= removed:
+                        continue
+                    base = d(op, ip1)
+                    fwd = d(op, i_s) + d(o_e, ip1) - base
+                    bwd = d(op, o_e) + d(i_s, ip1) - base
+                    best = min(fwd, bwd)
+                    if best - removed < -EPS:
+                        nodes = [t[prev], t[nxt], t[p], t[(p + 1) % n], t[s], t[e]]
+                        lt.or_move(s, e, p, flipped=bwd < fwd)
+                        return removed - best, nodes
+    # Or-3opt (segment swap): i = pa; new edges out(i)-in(j+1), out(k)-in(i+1), out(j)-in(k+1).
+    succ = t[(pa + 1) % n]
+    for c1 in near_of[succ] if n >= 6 else []:
+        k = pos[c1]
+        dk = (k - pa) % n
+        if dk < 2:
+            continue
+        o_k = 2 * c1 + 1 - f[c1]
+        g_k = d(o_k, succ_in)
+        if g_k >= g_succ:
+            continue
+        i_k1 = end_in(k + 1)
+        base_k = g_succ + d(o_k, i_k1)
+        for c2 in near:
+            j1 = pos[c2]
+            dj = (j1 - 1 - pa) % n
+            if dj < 1 or dj >= dk:
+                continue
+            j = (j1 - 1) % n
+            o_j = end_out(j)
+            c2_in = 2 * c2 + f[c2]
+            delta = d(a_out, c2_in) + g_k + d(o_j, i_k1) - base_k - d(o_j, c2_in)
+            if delta < -EPS:
+                nodes = [a, succ, t[j], c2, c1, t[(k + 1) % n]]
+                lt.swap_segments(pa, j, k)
+                return -delta, nodes
+    return None

@@ -1,0 +1,218 @@
+"""Ordering: valid tours, independent length checks, reproducibility, aco vs greedy, brute force."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from planning.contour import Contour
+from planning.errors import OrderingError
+from planning.ordering import METHODS, OrderingProblem, random_baseline, solve
+from planning.ordering.aco_paper import pheromone_update
+from planning.ordering.entry_rule import start_point
+
+FAST = {
+    "random": {},
+    "aco-paper": {"ants": 8, "iterations": 10},
+    "ga": {"population": 10, "generations": 10},
+    "pso": {"particles": 10, "iterations": 10},
+    "greedy": {},
+    "aco": {"iterations": 30},
+}
+
+
+def circle(cx: float, cy: float, r: float, k: int = 16, phase: float = 0.0) -> np.ndarray:
+    a = phase + np.linspace(0.0, 2.0 * np.pi, k, endpoint=False)
+    return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
+
+
+def mixed_problem(n: int, seed: int, return_to_start: bool = True) -> OrderingProblem:
+    rng = np.random.default_rng(seed)
+    contours = []
+    for _ in range(n):
+        c = rng.uniform(0, 100, 2)
+        pts = circle(c[0], c[1], rng.uniform(1, 4), int(rng.integers(5, 20)), rng.uniform(0, 6))
+        closed = bool(rng.random() < 0.6)
+        contours.append(Contour(pts if closed else pts[: len(pts) // 2 + 2], closed=closed))
+    return OrderingProblem(contours, np.array([-5.0, -5.0]), return_to_start)
+
+
+def plain_free_travel(problem: OrderingProblem, tour) -> float:
+    """Independent recomputation: a plain loop over the legs."""
+    pos = (float(problem.start[0]), float(problem.start[1]))
+    total = 0.0
+    for i, e, rev in zip(tour.order, tour.entries, tour.reversed):
+        c = problem.contours[i]
+        pts = c.points.tolist()
+        if c.closed:
+            entry = exit_ = pts[e]
+        else:
+            entry, exit_ = (pts[-1], pts[0]) if rev else (pts[0], pts[-1])
+        total += math.dist(pos, entry)
+        pos = exit_
+    if problem.return_to_start:
+        total += math.dist(pos, problem.start.tolist())
+    return total
+
+
+def plain_centroid_path(problem: OrderingProblem, order) -> float:
+    pts = [problem.start.tolist()] + [problem.contours[i].points.mean(axis=0).tolist() for i in order]
+    if problem.return_to_start:
+        pts.append(problem.start.tolist())
+    return sum(math.dist(a, b) for a, b in zip(pts, pts[1:]))
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+@pytest.mark.parametrize("ret", [True, False])
+def test_every_method_gives_a_valid_tour_with_the_length_it_reports(method: str, ret: bool) -> None:
+    problem = mixed_problem(25, seed=3, return_to_start=ret)
+    tour = solve(problem, method, seed=1, **FAST[method])
+    assert sorted(tour.order.tolist()) == list(range(problem.n))
+    for i, e, rev in zip(tour.order, tour.entries, tour.reversed):
+        c = problem.contours[i]
+        assert 0 <= e < c.n_points
+        if c.closed:
+            assert not rev
+        else:
+            assert e == (c.n_points - 1 if rev else 0)
+    assert tour.free_travel_mm == pytest.approx(plain_free_travel(problem, tour), rel=1e-12)
+    assert tour.centroid_path_mm == pytest.approx(plain_centroid_path(problem, tour.order), rel=1e-12)
+    assert tour.history and 1 <= tour.iterations_to_converge <= len(tour.history)
+    d = tour.to_dict(problem)
+    assert d["order"] == tour.order.tolist() and len(d["entries"]) == problem.n
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_seeded_runs_repeat_exactly_and_one_contour_works(method: str) -> None:
+    problem = mixed_problem(15, seed=4)
+    a = solve(problem, method, seed=7, **FAST[method])
+    b = solve(problem, method, seed=7, **FAST[method])
+    assert a.order.tolist() == b.order.tolist() and a.entries.tolist() == b.entries.tolist()
+    assert a.free_travel_mm == b.free_travel_mm and a.history == b.history
+    one = OrderingProblem([Contour(circle(10, 0, 2))], np.zeros(2))
+    t = solve(one, method, **FAST[method])
+    assert t.order.tolist() == [0]
+    if method in ("greedy", "aco", "random"):
+        assert t.free_travel_mm == pytest.approx(2 * 8.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_aco_is_never_longer_than_greedy(seed: int) -> None:
+    problem = mixed_problem(40, seed=seed, return_to_start=seed % 2 == 0)
+    greedy = solve(problem, "greedy")
+    aco = solve(problem, "aco", seed=seed, iterations=20)
+    assert aco.free_travel_mm <= greedy.free_travel_mm + 1e-9
+
+
+def test_open_contours_are_reversed_when_that_is_shorter() -> None:
+    # Two horizontal lines drawn left to right would need a long return; reversing the second
+    # one (drawn right to left) makes a zig-zag with short legs.
+    lines = [
+        Contour(np.array([[0.0, 0.0], [100.0, 0.0]]), closed=False),
+        Contour(np.array([[0.0, 5.0], [100.0, 5.0]]), closed=False),
+    ]
+    problem = OrderingProblem(lines, np.array([0.0, -1.0]), return_to_start=False)
+    for method in ("greedy", "aco"):
+        tour = solve(problem, method)
+        assert tour.order.tolist() == [0, 1]
+        assert tour.reversed.tolist() == [False, True]
+        assert tour.free_travel_mm == pytest.approx(1.0 + 5.0)
+
+
+def test_paper_start_rule_on_concentric_contours() -> None:
+    # An outer circle; inner rings nested on the right only: the radial line towards +x crosses
+    # the most inner contours, so the start is the outer point at angle 0.
+    outer = Contour(circle(0, 0, 50, k=72))
+    inner = [Contour(circle(20 + 6 * k, 0, 2, k=12)) for k in range(4)]
+    problem = OrderingProblem([inner[0], outer, *inner[1:]], np.zeros(2))
+    contour, entry = start_point(problem)
+    assert contour == 1
+    np.testing.assert_allclose(outer.points[entry], [50.0, 0.0], atol=1e-9)
+    tour = solve(problem, "aco-paper", ants=4, iterations=3)
+    assert tour.order[0] == 1 and tour.entries[0] == entry
+
+
+def test_pheromone_update_against_hand_computation() -> None:
+    tau = np.full((3, 3), 1.0)
+    tours = np.array([[0, 1, 2], [0, 2, 1]])
+    lengths = np.array([10.0, 20.0])
+    new = pheromone_update(tau, tours, lengths, rho=0.5, q=2.0)
+    # Both ants use every edge of the triangle (either direction): Delta = 2/10 + 2/20 = 0.3.
+    expected = np.full((3, 3), 0.5 * 1.0 + 0.5 * 0.3)
+    np.fill_diagonal(expected, 0.5)
+    np.testing.assert_allclose(new, expected)
+    # One ant on a 4-city tour: only its edges get Q/L.
+    tau4 = np.zeros((4, 4))
+    new4 = pheromone_update(tau4, np.array([[0, 2, 1, 3]]), np.array([4.0]), rho=1.0, q=1.0)
+    on = {(0, 2), (2, 1), (1, 3), (3, 0)}
+    for i, j in itertools.product(range(4), range(4)):
+        assert new4[i, j] == pytest.approx(0.25 if (i, j) in on or (j, i) in on else 0.0)
+
+
+def brute_force(problem: OrderingProblem) -> float:
+    """Optimum over every order and every allowed entry state (tiny problems only)."""
+    states = []
+    for c in problem.contours:
+        pts = c.points
+        if c.closed:
+            states.append([(tuple(p), tuple(p)) for p in pts])
+        else:
+            states.append([(tuple(pts[0]), tuple(pts[-1])), (tuple(pts[-1]), tuple(pts[0]))])
+    s = tuple(problem.start)
+    best = math.inf
+    for order in itertools.permutations(range(problem.n)):
+        # DP-free exhaustive: every combination of states along this order.
+        for combo in itertools.product(*(states[i] for i in order)):
+            pos, total = s, 0.0
+            for entry, exit_ in combo:
+                total += math.dist(pos, entry)
+                pos = exit_
+            if problem.return_to_start:
+                total += math.dist(pos, s)
+            best = min(best, total)
+    return best
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_aco_finds_the_brute_force_optimum_on_a_tiny_problem(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    contours = []
+    for k in range(6):
+        c = rng.uniform(0, 60, 2)
+        pts = circle(c[0], c[1], 3.0, k=3, phase=rng.uniform(0, 6))
+        contours.append(Contour(pts, closed=True) if k % 3 else Contour(pts[:2], closed=False))
+    problem = OrderingProblem(contours, np.array([0.0, 0.0]), return_to_start=seed == 0)
+    optimum = brute_force(problem)
+    tour = solve(problem, "aco", seed=0, iterations=40)
+    assert tour.free_travel_mm == pytest.approx(optimum, rel=1e-9)
+
+
+def test_random_baseline_is_the_mean_of_random_orders() -> None:
+    problem = mixed_problem(12, seed=5)
+    mean, std = random_baseline(problem, seed=3, shuffles=4)
+    lengths = [solve(problem, "random", seed=3 + k).free_travel_mm for k in range(4)]
+    assert mean == pytest.approx(np.mean(lengths)) and std == pytest.approx(np.std(lengths))
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda p: solve(OrderingProblem([], np.zeros(2))), "no contours"),
+        (lambda p: solve(OrderingProblem(p.contours, np.array([np.nan, 0.0]))), "start must be a finite"),
+        (lambda p: solve(p, "tabu"), "unknown ordering method 'tabu'"),
+        (lambda p: solve(p, "aco-paper", ants=0), "parameter ants must be an integer >= 1"),
+        (lambda p: solve(p, "aco-paper", rho=1.5), "parameter rho must be a number in (0.0, 1.0]"),
+        (lambda p: solve(p, "ga", elite=60), "elite (60) must be smaller than population (50)"),
+        (lambda p: solve(p, "aco", time_budget_s=-1), "parameter time_budget_s"),
+        (lambda p: solve(p, "pso", speed=3), "method 'pso' has no parameter speed; accepted: particles"),
+        (lambda p: solve(p, "aco", seed=-1), "seed must be a non-negative integer"),
+        (lambda p: random_baseline(p, shuffles=0), "parameter shuffles must be an integer >= 1"),
+    ],
+)
+def test_errors_are_actionable(call, message: str) -> None:
+    with pytest.raises(OrderingError) as err:
+        call(mixed_problem(5, seed=0))
+    assert message in str(err.value)
