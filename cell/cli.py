@@ -13,6 +13,8 @@ import sys
 
 COMMAND_MODULES: tuple[str, ...] = (
     "cell.cmd_plan",
+    "cell.cmd_fake_robot",
+    "cell.cmd_demo",
 )
 
 

@@ -1,0 +1,59 @@
+"""``tracecell plan PICTURE --out DIR``: plan a picture (or a polylines JSON file) offline.
+
+Writes ``DIR/plan.json`` and prints a short human summary. A planning error prints its code
+and message and exits with status 2 (nothing is written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from planning.errors import PlanningError
+from planning.ordering import METHODS
+from planning.pipeline import PlanRequest, plan, write_plan
+from planning.placement import Placement
+
+log = logging.getLogger(__name__)
+
+
+def add_plan_options(parser: argparse.ArgumentParser) -> None:
+    """The planning options shared by ``plan`` and ``demo``."""
+    parser.add_argument("--out", default="out", help="output folder for plan.json (default: out)")
+    parser.add_argument("--method", default="aco", choices=sorted(METHODS), help="ordering method")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (plans are reproducible)")
+    parser.add_argument("--width-mm", type=float, default=200.0, help="picture width on the plane, mm")
+    parser.add_argument("--no-return", action="store_true", help="do not travel back to the start at the end")
+
+
+def request_from_args(picture: str, args: argparse.Namespace) -> PlanRequest:
+    """A :class:`PlanRequest` from the command line; ``*.json`` files hold polylines in mm."""
+    common = dict(method=args.method, seed=args.seed, return_to_start=not args.no_return)
+    if Path(picture).suffix.lower() == ".json":
+        return PlanRequest(polylines=json.loads(Path(picture).read_text()), **common)
+    return PlanRequest(picture=picture, placement=Placement(width_mm=args.width_mm), **common)
+
+
+def run_plan(picture: str, args: argparse.Namespace) -> int:
+    """Plan ``picture``, write plan.json, print the summary; exit code 0, or 2 on a planning error."""
+    try:
+        result = plan(request_from_args(picture, args))
+    except (PlanningError, OSError, ValueError) as exc:
+        code = exc.code if isinstance(exc, PlanningError) else type(exc).__name__
+        print(f"tracecell plan: {code}: {exc}", file=sys.stderr)
+        return 2
+    path = write_plan(result, args.out)
+    print(result.summary())
+    print(f"wrote {path}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``plan`` sub-command."""
+    parser = subparsers.add_parser("plan", help="plan a picture offline and write plan.json")
+    parser.add_argument("picture", help="PNG/JPEG picture, or a .json file of polylines in mm")
+    add_plan_options(parser)
+    parser.set_defaults(func=lambda args: run_plan(args.picture, args))
