@@ -1,0 +1,1 @@
+"""PNG plots of plans (optional: needs matplotlib, the ``plots`` extra)."""
