@@ -15,6 +15,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cell.cmd_plan",
     "cell.cmd_fake_robot",
     "cell.cmd_demo",
+    "cell.cmd_daemon",
+    "cell.cmd_client",
 )
 
 

@@ -1,0 +1,210 @@
+"""Streaming timing bench: the JAKA driver sends 125 Hz setpoints to the simulated arm.
+
+The simulated arm runs in its own process (``tracecell fake-robot``) and another process keeps a
+core busy with a CPU-bound numpy loop (standing for planning), so the driver's send timing is
+measured as it would be on the cell PC. Reports send-interval p50 / p99 / max and late cycles
+(> 4 ms past the deadline) as a table and as JSON.
+
+Run from the repository root:
+    python -m bench.stream [--seconds 60 | --quick] [--rt-priority 50] [--baseline] [--json out.json]
+``--baseline`` first runs a bare absolute-deadline sleep loop for as long under the same load: the
+scheduling floor of the machine, to tell the driver's lateness from the platform's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cell.cmd_fake_robot import load_limits
+from drivers.clock import PeriodicClock
+from drivers.jaka import JakaConfig, JakaDriver
+from drivers.realtime import set_thread_realtime
+
+log = logging.getLogger("bench.stream")
+ROOT = Path(__file__).resolve().parent.parent
+PERIOD_S = 0.008
+TARGET_P99_S = 0.009
+LATE_LIMIT_S = 0.004
+
+
+def cpu_load() -> None:
+    """Busy loop standing for planning: dense linear algebra on one thread, forever."""
+    rng = np.random.default_rng(0)
+    a = rng.standard_normal((200, 200))
+    b = rng.standard_normal(200)
+    while True:
+        np.linalg.solve(a, b)
+
+
+def sleep_loop_baseline(seconds: float, priority: int | None) -> dict[str, float]:
+    """The platform's floor: a bare absolute-deadline sleep loop (no sockets), lateness in ms."""
+    lateness = np.empty(int(round(seconds / PERIOD_S)))
+
+    def loop() -> None:
+        set_thread_realtime(priority)
+        clock = PeriodicClock(PERIOD_S)
+        for i in range(len(lateness)):
+            deadline = clock.wait()
+            lateness[i] = time.monotonic() - deadline
+
+    thread = threading.Thread(target=loop, name="baseline")
+    thread.start()
+    thread.join()
+    ms = lateness * 1e3
+    return {
+        "lateness_p99_ms": float(np.percentile(ms, 99)),
+        "lateness_max_ms": float(ms.max()),
+        "late_cycles_over_4ms": int(np.count_nonzero(ms > LATE_LIMIT_S * 1e3)),
+    }
+
+
+def start_fake_robot(
+    model: str, log_path: Path, priority: int | None
+) -> tuple[subprocess.Popen[bytes], int, int]:
+    """Start ``tracecell fake-robot`` on free ports (log to ``log_path``); return it and its ports.
+
+    ``priority``: SCHED_FIFO priority for it (set before it starts its threads, which inherit
+    it), as it stands for a controller that has a machine of its own.
+    """
+    with log_path.open("wb") as log_file:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "cell.cli", "fake-robot", "--port", "0", "--status-port", "0",
+             "--model", model, "--power-on-delay", "0.1"],
+            cwd=ROOT, stderr=log_file,
+        )
+    if priority is not None:
+        try:
+            os.sched_setscheduler(proc.pid, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError as exc:
+            log.warning("cannot give the simulated arm real-time priority: %s", exc)
+    deadline = time.monotonic() + 15.0
+    while time.monotonic() < deadline and proc.poll() is None:
+        if (m := re.search(r"command port (\d+), status port (\d+)", log_path.read_text())) is not None:
+            return proc, int(m.group(1)), int(m.group(2))
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait()
+    raise RuntimeError(f"fake-robot did not start; see {log_path}")
+
+
+def motion(start: np.ndarray, seconds: float) -> np.ndarray:
+    """Smooth joint motion from rest inside the limits: (1 - cos) swings of up to 0.3 rad, 4 s period, rad."""
+    t = np.arange(1, int(round(seconds / PERIOD_S)) + 1) * PERIOD_S
+    scale = np.linspace(1.0, 0.5, start.shape[0])
+    return start + 0.15 * (1.0 - np.cos(2 * np.pi * t / 4.0))[:, None] * scale
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry; returns 0 if the stream completed."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=60.0, help="stream length, s (default 60)")
+    parser.add_argument("--quick", action="store_true", help="5 s instead")
+    parser.add_argument("--model", default="jaka-zu7")
+    parser.add_argument("--json", type=Path, help="also write the figures to this file")
+    parser.add_argument("--no-load", action="store_true", help="skip the CPU-load process")
+    parser.add_argument(
+        "--rt-priority", type=int,
+        help="SCHED_FIFO priority of the driver's threads (the simulated arm gets 10 less)",
+    )
+    parser.add_argument(
+        "--baseline", action="store_true",
+        help="first measure a bare sleep loop for as long, under the same load (the platform's floor)",
+    )
+    parser.add_argument("--cpu-load", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.cpu_load:
+        cpu_load()
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    seconds = 5.0 if args.quick else args.seconds
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    loader = None if args.no_load else subprocess.Popen(
+        [sys.executable, "-m", "bench.stream", "--cpu-load"], cwd=ROOT, env=env
+    )
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            return _run(args, seconds, loader is not None, Path(tmp) / "fake-robot.log")
+    finally:
+        if loader is not None:
+            loader.terminate()
+            loader.wait()
+
+
+def _run(args: argparse.Namespace, seconds: float, loaded: bool, log_path: Path) -> int:
+    """Start the simulated arm, stream, print the figures; returns the exit code."""
+    load_before = os.getloadavg()
+    baseline = sleep_loop_baseline(seconds, args.rt_priority) if args.baseline else None
+    sim_priority = None if args.rt_priority is None else max(1, args.rt_priority - 10)
+    robot, command_port, status_port = start_fake_robot(args.model, log_path, sim_priority)
+    try:
+        limits = load_limits(args.model)
+        with JakaDriver(limits, JakaConfig(command_port=command_port, status_port=status_port, realtime_priority=args.rt_priority)) as driver:
+            driver.prepare()
+            setpoints = motion(driver.state.joints_rad, seconds)
+            started = time.monotonic()
+            result = driver.stream(setpoints)
+            elapsed = time.monotonic() - started
+    finally:
+        robot.send_signal(signal.SIGTERM)
+        robot.wait(timeout=10)
+    s = result.stats
+    figures = {
+        "seconds": seconds,
+        "elapsed_s": elapsed,
+        "reason": result.reason.value,
+        "setpoints": int(len(setpoints)),
+        "accepted": result.last_accepted_index + 1,
+        "interval_p50_ms": s.interval_p50_s * 1e3,
+        "interval_p99_ms": s.interval_p99_s * 1e3,
+        "interval_max_ms": s.interval_max_s * 1e3,
+        "lateness_max_ms": s.lateness_max_s * 1e3,
+        "late_cycles_over_4ms": s.late_cycles,
+        "cpu_load_process": loaded,
+        "realtime_priority": args.rt_priority,
+        "cores": os.cpu_count(),
+        "loadavg_1min_before": load_before[0],
+        "loadavg_1min_after": os.getloadavg()[0],
+        "target_met": s.interval_p99_s <= TARGET_P99_S and s.lateness_max_s <= LATE_LIMIT_S,
+        "baseline_sleep_loop": baseline,
+    }
+    rows = [
+        ("stream", f"{seconds:.0f} s, {len(setpoints)} setpoints at 125 Hz -> {result.reason.value}"),
+        ("accepted", f"{figures['accepted']}"),
+        ("interval p50", f"{figures['interval_p50_ms']:.3f} ms"),
+        ("interval p99", f"{figures['interval_p99_ms']:.3f} ms (target <= 9.000)"),
+        ("interval max", f"{figures['interval_max_ms']:.3f} ms"),
+        ("max lateness", f"{figures['lateness_max_ms']:.3f} ms (target <= 4.000)"),
+        ("late cycles > 4 ms", f"{s.late_cycles}"),
+        ("scheduling", "normal" if args.rt_priority is None
+         else f"SCHED_FIFO {args.rt_priority} (driver), {sim_priority} (simulated arm)"),
+        ("load", f"cpu-load process {'on' if loaded else 'off'}, {os.cpu_count()} cores, "
+                 f"loadavg {load_before[0]:.2f} -> {figures['loadavg_1min_after']:.2f}"),
+    ]
+    if baseline is not None:
+        rows.append((
+            "baseline sleep loop",
+            f"lateness p99 {baseline['lateness_p99_ms']:.3f} ms, max {baseline['lateness_max_ms']:.3f} ms, "
+            f"{baseline['late_cycles_over_4ms']} > 4 ms",
+        ))
+    width = max(len(k) for k, _ in rows)
+    print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))
+    print(json.dumps(figures))
+    if args.json is not None:
+        args.json.write_text(json.dumps(figures, indent=2) + "\n")
+    return 0 if result.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
