@@ -1,0 +1,170 @@
+"""Client sub-commands: ``submit PICTURE [--wait]``, ``jobs``, ``cancel ID``, ``schema``.
+
+They reach the daemon over Zenoh at the endpoints of the cell config (``--config``) or
+``--connect``. Exit codes: 0 success (a job done, or queued without ``--wait``), 1 the job ended
+failed/cancelled/interrupted, 2 refused or no answer from the daemon.
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from cell.client import CellClient, CellClientError, daemon_endpoints
+from cell.jobs import job_schema
+from cell.keys import CellKeys
+from cell.settings import DEFAULT_CONFIG, SettingsError, load_settings
+from planning.ordering import METHODS
+
+_BAR = 30
+
+
+def add_connection_options(parser: argparse.ArgumentParser) -> None:
+    """``--config`` and ``--connect``: which cell, and where its daemon listens."""
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="cell.toml of the cell (keys, endpoints)")
+    parser.add_argument("--connect", action="append", help="daemon endpoint (default: the config's listen endpoints)")
+
+
+def open_client(args: argparse.Namespace) -> CellClient:
+    """A client for the cell named by ``--config``/``--connect``; raises SettingsError."""
+    settings = load_settings(args.config)
+    return CellClient(CellKeys(settings.key_prefix), args.connect or daemon_endpoints(settings))
+
+
+def job_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The job document for ``submit``: a PNG/JPEG file, or a JSON file of contours in mm."""
+    path = Path(args.picture)
+    if path.suffix.lower() == ".json":
+        contours = json.loads(path.read_text())
+        picture: dict[str, Any] = {"contours": contours["contours"] if isinstance(contours, dict) else contours}
+    else:
+        fmt = "jpeg" if path.suffix.lower() in (".jpg", ".jpeg") else "png"
+        picture = {"format": fmt, "data_base64": base64.b64encode(path.read_bytes()).decode()}
+    job: dict[str, Any] = {"picture": picture, "priority": args.priority, "dry_run": args.dry_run}
+    placement = {k: v for k, v in (("width_mm", args.width_mm), ("origin_mm", args.origin_mm)) if v is not None}
+    if placement:
+        job["placement"] = placement
+    for key, value in (("id", args.id), ("drawing_speed_mm_s", args.speed), ("clearance_mm", args.clearance),
+                       ("method", args.method), ("seed", args.seed)):
+        if value is not None:
+            job[key] = value
+    return job
+
+
+def progress_line(doc: dict[str, Any]) -> str:
+    """One status line: state, and a bar with contour and ETA while running."""
+    progress = doc.get("progress")
+    if not progress:
+        return f"{doc.get('state', '?')}"
+    done = int(round(progress["fraction"] * _BAR))
+    contour = f" contour {progress['contour']}" if progress.get("contour") is not None else f" {progress['segment']}"
+    return f"[{'#' * done}{'.' * (_BAR - done)}] {progress['fraction']:4.0%}{contour}, ETA {progress['eta_s']:5.1f} s"
+
+
+def follow_job(client: CellClient, job_id: str, timeout_s: float) -> int:
+    """Follow a job with a progress line on stderr; print the final document; exit code."""
+    def show(doc: dict[str, Any]) -> None:
+        print(f"\r{job_id[:12]} {progress_line(doc):<70}", end="", file=sys.stderr, flush=True)
+
+    final = client.follow(job_id, show, timeout_s)
+    print(file=sys.stderr)
+    print(json.dumps({k: final.get(k) for k in ("id", "state", "error", "execution") if final.get(k) is not None}, indent=1))
+    return 0 if final.get("state") == "done" else 1
+
+
+def run_submit(args: argparse.Namespace) -> int:
+    """``submit``."""
+    try:
+        job = job_from_args(args)
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"tracecell submit: cannot read {args.picture}: {exc}", file=sys.stderr)
+        return 2
+    with open_client(args) as client:
+        reply = client.submit(job)
+        if "id" not in reply or reply.get("state") in (None, "failed"):
+            print(json.dumps(reply, indent=1), file=sys.stderr)
+            return 2
+        print(reply["id"])
+        return follow_job(client, reply["id"], args.timeout) if args.wait else 0
+
+
+def run_jobs(args: argparse.Namespace) -> int:
+    """``jobs``: a table of recent jobs."""
+    with open_client(args) as client:
+        reply = client.list(args.limit, tuple(args.state or ()))
+    if "error" in reply:
+        print(json.dumps(reply), file=sys.stderr)
+        return 2
+    print(f"{'id':34} {'state':12} {'prio':>4} {'dry':3} error")
+    for job in reply["jobs"]:
+        error = job.get("error", {}).get("error", "") if job.get("error") else ""
+        print(f"{job['id']:34} {job['state']:12} {job['priority']:>4} {'y' if job['dry_run'] else '-':3} {error}")
+    print("counts: " + ", ".join(f"{k} {v}" for k, v in reply["counts"].items() if v))
+    return 0
+
+
+def run_cancel(args: argparse.Namespace) -> int:
+    """``cancel ID``."""
+    with open_client(args) as client:
+        reply = client.cancel(args.id)
+        print(json.dumps(reply))
+        if "error" in reply:
+            return 2
+        return follow_job(client, args.id, args.timeout) if args.wait else 0
+
+
+def run_schema(_args: argparse.Namespace) -> int:
+    """``schema``: the job's JSON Schema."""
+    print(json.dumps(job_schema(), indent=2))
+    return 0
+
+
+def guarded(run: Any) -> Any:
+    """``run`` with configuration and daemon-unreachable errors turned into exit code 2."""
+    def wrapped(args: argparse.Namespace) -> int:
+        try:
+            return int(run(args))
+        except (SettingsError, CellClientError) as exc:
+            print(f"tracecell {args.command}: {exc}", file=sys.stderr)
+            return 2
+
+    return wrapped
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``submit``, ``jobs``, ``cancel`` and ``schema``."""
+    p = subparsers.add_parser("submit", help="submit a picture (PNG/JPEG, or JSON contours in mm) to the cell")
+    p.add_argument("picture")
+    p.add_argument("--wait", action="store_true", help="follow the job to its end with a progress bar")
+    p.add_argument("--id", help="client-chosen job id")
+    p.add_argument("--width-mm", type=float, help="picture width on the plane, mm")
+    p.add_argument("--origin-mm", type=float, nargs=2, metavar=("X", "Y"), help="picture centre on the plane, mm")
+    p.add_argument("--speed", type=float, help="drawing speed, mm/s")
+    p.add_argument("--clearance", type=float, help="travel height above the plane, mm")
+    p.add_argument("--method", choices=sorted(METHODS), help="ordering method")
+    p.add_argument("--seed", type=int, help="ordering seed")
+    p.add_argument("--priority", type=int, default=0, help="higher runs first")
+    p.add_argument("--dry-run", action="store_true", help="plan and validate only")
+    p.add_argument("--timeout", type=float, default=3600.0, help="--wait gives up after this many s")
+    add_connection_options(p)
+    p.set_defaults(func=guarded(run_submit))
+
+    p = subparsers.add_parser("jobs", help="list the cell's recent jobs")
+    p.add_argument("--limit", type=int, default=20)
+    p.add_argument("--state", action="append", help="only jobs in this state (repeatable)")
+    add_connection_options(p)
+    p.set_defaults(func=guarded(run_jobs))
+
+    p = subparsers.add_parser("cancel", help="cancel a job (the arm stops in a controlled way)")
+    p.add_argument("id")
+    p.add_argument("--wait", action="store_true", help="follow the job to its end")
+    p.add_argument("--timeout", type=float, default=120.0)
+    add_connection_options(p)
+    p.set_defaults(func=guarded(run_cancel))
+
+    p = subparsers.add_parser("schema", help="print the job's JSON Schema")
+    p.set_defaults(func=run_schema)

@@ -1,0 +1,261 @@
+"""The cell daemon: wiring of store, planner process, executor, scheduler and Zenoh API.
+
+Signals: SIGTERM/SIGINT stop accepting jobs, re-queue what is being planned, bring a running
+job to a controlled stop (``interrupted``) or let it finish (``shutdown.on_sigterm``), persist
+and exit 0. SIGHUP reloads ``cell.toml``: planning defaults, job limits, shutdown behaviour,
+driver retry/reposition settings and publication rates apply at once; the cell id, Zenoh
+endpoints, robot and driver connection are read only at start (a restart applies them).
+systemd: READY=1 once the API is up, WATCHDOG=1 from the main loop, STOPPING=1 on shutdown.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from cell import notify
+from cell.board import JobBoard
+from cell.cmd_fake_robot import load_limits
+from cell.executor import Executor
+from cell.intake import Intake, Refusal, reply_for
+from cell.jobs import ErrorCode, JobState
+from cell.keys import CellKeys
+from cell.planner_worker import PlannerWorker
+from cell.scheduler import Scheduler
+from cell.settings import CellSettings, SettingsError, load_settings
+from cell.store import JobStore
+from cell.zenoh_api import CellApi, Handlers, daemon_config
+from drivers.jaka import JakaConfig, JakaDriver
+from drivers.sim import SimulatedArm
+from planning.kinematics.model import load_robot
+
+log = logging.getLogger(__name__)
+
+_RESTART_ONLY = ("cell", "sim")
+_DRIVER_AT_START = {"kind", "host", "command_port", "status_port", "status_timeout_s"}
+
+
+class Daemon:
+    """One run of the daemon.
+
+    :param config_path: the ``cell.toml`` to load (and reload on SIGHUP).
+    :param verbose: debug logging (also in the planner process).
+    """
+
+    def __init__(self, config_path: str | Path | None, verbose: bool = False) -> None:
+        self.config_path = config_path
+        self.verbose = verbose
+        self.settings: CellSettings = load_settings(config_path)
+        self.keys = CellKeys(self.settings.key_prefix)
+        self.api: CellApi | None = None
+        self._stop = threading.Event()
+        self._reload = threading.Event()
+        self._state = "starting"
+        self._started = time.monotonic()
+        self._seq = 0
+
+    # -- publisher for the board (publications start once the API is up) ---------------------
+
+    def publish(self, key: str, doc: dict[str, Any]) -> None:
+        """Publish on the API if it is up."""
+        if self.api is not None:
+            self.api.publish(key, doc)
+
+    # -- run ------------------------------------------------------------------------------------
+
+    def run(self) -> int:
+        """Serve until SIGTERM/SIGINT; returns the exit code."""
+        s = self.settings
+        store = JobStore(s.cell.state_dir)
+        recovered = store.recover()
+        for record in recovered:
+            log.info("restart: job %s is now %s", record.id, record.state.value)
+        robot = load_robot(s.cell.robot)
+        limits = load_limits(s.cell.robot)
+        arm = None
+        if s.driver.kind == "sim":
+            if not self.verbose:
+                logging.getLogger("drivers.sim").setLevel(logging.WARNING)  # it logs every request
+            arm = SimulatedArm(
+                limits, command_port=s.sim.command_port, status_port=s.sim.status_port,
+                status_period_s=s.sim.status_period_s, power_on_delay_s=s.sim.power_on_delay_s,
+                initial_joints_rad=robot.home_q, record=False,
+            ).start()
+            host, command_port, status_port = "127.0.0.1", arm.command_port, arm.status_port
+        else:
+            host, command_port, status_port = s.driver.host, s.driver.command_port, s.driver.status_port
+        jaka = JakaConfig(
+            host=host, command_port=command_port, status_port=status_port, status_timeout_s=s.driver.status_timeout_s
+        )
+        board = JobBoard(store, self, self.keys)
+        self.intake = Intake(board, s.jobs.max_payload_bytes, s.jobs.max_queued)
+        planner = PlannerWorker(self.verbose)
+        planner.start()
+        self.scheduler: Scheduler
+        executor = Executor(JakaDriver(limits, jaka), limits, lambda: self.settings.driver, board, lambda: self.scheduler.wake())
+        self.executor = executor
+        self.scheduler = Scheduler(board, planner, executor, lambda: self.settings)
+        self.store = store
+        handlers = Handlers(self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list)
+        previous = self._install_signals()
+        try:
+            self.api = CellApi(daemon_config(s.zenoh.config, s.zenoh.listen, s.zenoh.connect), self.keys, handlers)
+            for record in recovered:
+                board.announce(record)
+            executor.start()
+            self.scheduler.start()
+            self._state = "running"
+            notify.notify("READY=1")
+            log.info("daemon ready: cell %s, robot %s, driver %s, state in %s",
+                     s.cell.id, s.cell.robot, s.driver.kind, s.cell.state_dir)
+            self._main_loop()
+        finally:
+            self._shutdown(arm)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+        return 0
+
+    def _install_signals(self) -> dict[int, Any]:
+        def on_stop(signum: int, _frame: FrameType | None) -> None:
+            log.info("signal %s: shutting down", signal.Signals(signum).name)
+            self._stop.set()
+
+        def on_hup(_signum: int, _frame: FrameType | None) -> None:
+            self._reload.set()
+
+        handlers = {signal.SIGTERM: on_stop, signal.SIGINT: on_stop, signal.SIGHUP: on_hup}
+        return {sig: signal.signal(sig, fn) for sig, fn in handlers.items()}
+
+    def _main_loop(self) -> None:
+        """Heartbeat, joints and watchdog on absolute deadlines until told to stop."""
+        watchdog = notify.watchdog_period_s()
+        now = time.monotonic()
+        next_beat = next_joints = now
+        next_dog = now if watchdog else float("inf")
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now >= next_beat:
+                self._heartbeat()
+                next_beat += self.settings.zenoh.heartbeat_period_s
+                next_beat = max(next_beat, now)
+            if now >= next_joints:
+                self._publish_joints()
+                next_joints = max(next_joints + self.settings.zenoh.joints_period_s, now)
+            if now >= next_dog:
+                notify.notify("WATCHDOG=1")
+                next_dog = max(next_dog + (watchdog or 1.0), now)
+            if self._reload.is_set():
+                self._reload.clear()
+                self._reload_settings()
+            self._stop.wait(max(0.0, min(next_beat, next_joints, next_dog) - time.monotonic()))
+
+    def _shutdown(self, arm: SimulatedArm | None) -> None:
+        self._state = "stopping"
+        notify.notify("STOPPING=1")
+        intake = getattr(self, "intake", None)
+        if intake is not None:
+            intake.accepting = False
+        if self.api is not None:
+            self._heartbeat()
+        s = self.settings.shutdown
+        if hasattr(self, "scheduler"):
+            self.scheduler.shutdown(finish=s.on_sigterm == "finish", finish_timeout_s=s.finish_timeout_s)
+        self._state = "stopped"
+        if self.api is not None:
+            self._heartbeat()
+            self.api.close()
+            self.api = None
+        if arm is not None:
+            arm.close()
+        if hasattr(self, "store"):
+            self.store.close()
+        log.info("daemon stopped")
+
+    def _reload_settings(self) -> None:
+        try:
+            new = load_settings(self.config_path)
+        except SettingsError as exc:
+            log.error("SIGHUP: keeping the current configuration: %s", exc)
+            return
+        old = self.settings
+        pending = [name for name in _RESTART_ONLY if getattr(old, name) != getattr(new, name)]
+        if (old.zenoh.model_dump(exclude={"heartbeat_period_s", "joints_period_s"})
+                != new.zenoh.model_dump(exclude={"heartbeat_period_s", "joints_period_s"})):
+            pending.append("zenoh endpoints/prefix")
+        if old.driver.model_dump(include=_DRIVER_AT_START) != new.driver.model_dump(include=_DRIVER_AT_START):
+            pending.append("driver connection")
+        self.settings = new
+        self.intake.max_payload_bytes = new.jobs.max_payload_bytes
+        self.intake.max_queued = new.jobs.max_queued
+        log.info("SIGHUP: configuration reloaded%s",
+                 f"; a restart is needed for: {', '.join(pending)}" if pending else "")
+
+    # -- publications ---------------------------------------------------------------------------
+
+    def _heartbeat(self) -> None:
+        assert self.api is not None
+        self._seq += 1
+        self.api.heartbeat({
+            "cell": self.settings.cell.id,
+            "seq": self._seq,
+            "at": time.time(),
+            "period_s": self.settings.zenoh.heartbeat_period_s,
+            "daemon": self._state,
+            "pid": os.getpid(),
+            "uptime_s": time.monotonic() - self._started,
+            "robot": self.executor.robot_status(),
+            "queue_depth": self.store.count(JobState.QUEUED),
+            "current_job": self.executor.current,
+            "planning_job": self.scheduler.planning,
+        })
+
+    def _publish_joints(self) -> None:
+        assert self.api is not None
+        status = self.executor.robot_status()
+        self.api.joints({"at": time.time(), "joints_rad": status["joints_rad"], "state": status["state"]})
+
+    # -- request handlers (Zenoh threads) ------------------------------------------------------------
+
+    def _submit(self, payload: bytes) -> dict[str, Any]:
+        outcome = self.intake.submit(payload)
+        if isinstance(outcome, Refusal):
+            return outcome.to_reply()
+        self.scheduler.wake()
+        return reply_for(outcome)
+
+    def _enqueue(self, payload: bytes) -> None:
+        outcome = self.intake.submit(payload)
+        if isinstance(outcome, Refusal):
+            self.publish(self.keys.rejected, {**outcome.to_reply(), "at": time.time()})
+        else:
+            self.scheduler.wake()
+
+    def _info(self, job_id: str) -> dict[str, Any]:
+        record = self.store.get(job_id)
+        if record is None:
+            return {"error": ErrorCode.UNKNOWN_JOB.value, "details": f"no job {job_id!r}", "id": job_id}
+        return {
+            **record.summary(),
+            "request": record.request,
+            "events": self.store.events(job_id),
+            "plan": record.plan,
+            "execution": record.execution,
+        }
+
+    def _list(self, params: dict[str, str]) -> dict[str, Any]:
+        cap = self.settings.jobs.list_limit
+        try:
+            limit = min(max(int(params.get("limit", cap)), 1), cap)
+            states = tuple(JobState(v) for v in params["state"].split(",")) if params.get("state") else ()
+        except ValueError as exc:
+            return {"error": "invalid_parameters", "details": str(exc)}
+        return {
+            "jobs": [r.summary() for r in self.store.list(limit, states)],
+            "counts": {state.value: self.store.count(state) for state in JobState},
+        }

@@ -1,0 +1,344 @@
+"""Streams validated plans to the arm, one job at a time, on the executor's own thread.
+
+For each job: bring the arm to ready (connect, power, enable, servo mode; retried every
+``driver.reconnect_period_s`` while it is unavailable — the job stays ``ready`` meanwhile), move
+it to the plan's first setpoint if it is elsewhere (a jerk-limited joint move at
+``driver.reposition_speed_fraction`` of the limits, e.g. after an interrupted job), then stream.
+Outcomes: every setpoint accepted -> ``done``; cancel -> the driver decelerates to rest ->
+``cancelled``; a daemon stop -> same controlled stop -> ``interrupted``; a driver fault
+(connection lost, robot error, protective stop, ...) -> ``failed`` with the stop reason as the
+error code and the driver's message; the driver is then reset and the next job waits until the
+arm is ready again.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cell.board import JobBoard
+from cell.jobs import ErrorCode, JobState
+from cell.planner_worker import PlannedJob
+from cell.settings import DriverSection
+from cell.store import StoreError
+from drivers.base import Driver, StopReason, StreamProgress, StreamResult
+from drivers.errors import DriverError
+from drivers.limits import ArmLimits
+from planning.errors import TrajectoryError
+from planning.trajectory.profiles import plan_segment
+
+log = logging.getLogger(__name__)
+
+_IDLE_CHECK_S = 0.5
+_STALE_STATUS_S = 1.0
+_FRESH_STATUS_S = 0.3
+
+
+@dataclass
+class _Slot:
+    plan: PlannedJob
+    cancel: threading.Event
+    interrupt: bool = False
+
+
+def _draw_contour(label: str) -> int | None:
+    return int(label.split(":", 1)[1]) if label.startswith("draw:") else None
+
+
+def progress_doc(plan: PlannedJob, progress: StreamProgress) -> dict[str, Any]:
+    """Progress of a stream: fraction sent, current segment and contour, ETA (s)."""
+    n = len(plan.setpoints)
+    i = min(max(progress.sent_index, 0), n - 1)
+    label = str(plan.labels[i])
+    return {
+        "fraction": (progress.sent_index + 1) / n,
+        "setpoint": progress.sent_index + 1,
+        "setpoints": n,
+        "segment": label,
+        "contour": _draw_contour(label),
+        "eta_s": (n - 1 - progress.sent_index) * plan.period_s,
+        "late_cycles": progress.late_cycles,
+        "decelerating": progress.decelerating,
+    }
+
+
+def execution_doc(result: StreamResult, started_at: float, kind: str) -> dict[str, Any]:
+    """The execution summary stored with a finished job (times UNIX s, intervals s)."""
+    s = result.stats
+    return {
+        "stream": kind,
+        "reason": result.reason.value,
+        "sent": result.sent,
+        "last_accepted_index": result.last_accepted_index,
+        "decel_sent": result.decel_sent,
+        "started_at": started_at,
+        "finished_at": time.time(),
+        "late_cycles": s.late_cycles,
+        "interval_p50_s": s.interval_p50_s,
+        "interval_p99_s": s.interval_p99_s,
+        "interval_max_s": s.interval_max_s,
+        "lateness_max_s": s.lateness_max_s,
+    }
+
+
+class Executor:
+    """Owns the driver; runs the jobs handed to it on its own thread.
+
+    :param driver: the arm (not yet connected).
+    :param limits: the arm's limits (repositioning move).
+    :param settings: returns the current ``[driver]`` settings (re-read on each use: SIGHUP).
+    :param board: where job states go.
+    :param on_idle: called (on the executor thread) whenever it becomes free for the next job.
+    """
+
+    def __init__(
+        self,
+        driver: Driver,
+        limits: ArmLimits,
+        settings: Callable[[], DriverSection],
+        board: JobBoard,
+        on_idle: Callable[[], None],
+    ) -> None:
+        self.driver = driver
+        self.limits = limits
+        self._settings = settings
+        self.board = board
+        self._on_idle = on_idle
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._closing = threading.Event()
+        self._slot: _Slot | None = None
+        self._connected = False
+        self._prepared = False
+        self._streaming = False
+        self._last_error = ""
+        self._next_attempt = 0.0
+        self._thread = threading.Thread(target=self._run, name="tracecell-executor")
+
+    # -- control (any thread) -----------------------------------------------------------------
+
+    def start(self) -> None:
+        """Start the executor thread (it connects to the arm right away)."""
+        self._thread.start()
+
+    @property
+    def idle(self) -> bool:
+        """No job handed over (a new one may be offered)."""
+        with self._lock:
+            return self._slot is None
+
+    @property
+    def current(self) -> str | None:
+        """Id of the job handed over (ready, waiting for the arm, or running), or None."""
+        with self._lock:
+            return None if self._slot is None else self._slot.plan.job_id
+
+    def offer(self, plan: PlannedJob) -> bool:
+        """Hand over a ready job if idle; returns whether it was taken."""
+        with self._lock:
+            if self._slot is not None or self._closing.is_set():
+                return False
+            self._slot = _Slot(plan, threading.Event())
+        self._wake.set()
+        return True
+
+    def cancel(self, job_id: str, interrupt: bool = False) -> bool:
+        """Stop ``job_id`` in a controlled way (``interrupt``: a daemon stop, not a user cancel)."""
+        with self._lock:
+            slot = self._slot
+            if slot is None or slot.plan.job_id != job_id:
+                return False
+            slot.interrupt = interrupt
+            slot.cancel.set()
+        self._wake.set()
+        return True
+
+    def close(self) -> None:
+        """Stop the thread (a running job is stopped as interrupted first), disconnect the arm."""
+        current = self.current
+        self._closing.set()
+        if current is not None:
+            self.cancel(current, interrupt=True)
+        self._wake.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        self.driver.disconnect()
+
+    def join(self, timeout_s: float) -> bool:
+        """Wait until no job is handed over; True if idle within ``timeout_s`` (s)."""
+        deadline = time.monotonic() + timeout_s
+        while not self.idle:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.05)
+        return True
+
+    def robot_status(self) -> dict[str, Any]:
+        """For the heartbeat: ``state`` (disconnected, connected, ready, running, fault), error, joints."""
+        state = self.driver.state
+        if not self._connected:
+            name = "disconnected"
+        elif state.emergency_stop or state.protective_stop or state.has_error:
+            name = "fault"
+        elif self._streaming:
+            name = "running"
+        elif self._prepared:
+            name = "ready"
+        else:
+            name = "connected"
+        doc: dict[str, Any] = {"state": name, "joints_rad": [float(v) for v in state.joints_rad]}
+        if self._last_error:
+            doc["error"] = self._last_error
+        return doc
+
+    # -- executor thread --------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        while not self._closing.is_set():
+            with self._lock:
+                slot = self._slot
+            if slot is None:
+                self._check_health()
+                self._wake.wait(_IDLE_CHECK_S)
+                self._wake.clear()
+                continue
+            try:
+                self._execute(slot)
+            except (DriverError, StoreError) as exc:
+                log.exception("executing job %s failed: %s", slot.plan.job_id, exc)
+                self._fail_quietly(slot.plan.job_id, f"{type(exc).__name__}: {exc}")
+                self._reset(str(exc))
+            with self._lock:
+                self._slot = None
+            if not self._closing.is_set():
+                self._on_idle()
+
+    def _check_health(self) -> None:
+        if not self._prepared:
+            self._ready(threading.Event(), blocking=False)
+        elif time.monotonic() - self.driver.state.received_at > _STALE_STATUS_S:
+            self._reset("the robot's status stream went silent")
+
+    def _reset(self, reason: str) -> None:
+        log.warning("resetting the arm connection: %s", reason)
+        self._last_error = reason
+        self._prepared = False
+        self._connected = False
+        self.driver.disconnect()
+
+    def _ensure_ready(self, cancel: threading.Event) -> bool:
+        """Ready with a live status stream (a connection lost while idle is re-opened first)."""
+        while self._ready(cancel):
+            if time.monotonic() - self.driver.state.received_at <= _FRESH_STATUS_S:
+                return True
+            self._reset("the robot's status is stale")
+        return False
+
+    def _ready(self, cancel: threading.Event, blocking: bool = True) -> bool:
+        """Connect and prepare the arm; retries while ``blocking`` until cancelled or closing."""
+        while not (self._prepared or cancel.is_set() or self._closing.is_set()):
+            wait = self._next_attempt - time.monotonic()
+            if wait > 0:
+                if not blocking:
+                    return False
+                self._wake.wait(wait)
+                self._wake.clear()
+                continue
+            try:
+                if not self._connected:
+                    self.driver.connect()
+                    self._connected = True
+                self.driver.prepare()
+                self._prepared = True
+                self._last_error = ""
+                log.info("arm ready")
+            except DriverError as exc:
+                self._last_error = f"{type(exc).__name__}: {exc}"
+                log.warning("arm not ready (%s); retrying in %.1f s", self._last_error, self._settings().reconnect_period_s)
+                self._next_attempt = time.monotonic() + self._settings().reconnect_period_s
+                if self._connected:
+                    self._reset(self._last_error)
+                if not blocking:
+                    return False
+        return self._prepared
+
+    def _execute(self, slot: _Slot) -> None:
+        plan = slot.plan
+        job_id = plan.job_id
+        if not self._ensure_ready(slot.cancel) or slot.cancel.is_set():
+            self._finish_unstarted(slot)
+            return
+        try:
+            record = self.board.transition(job_id, JobState.RUNNING)
+        except StoreError as exc:
+            log.info("job %s not started: %s", job_id, exc)
+            return
+        started_at = time.time()
+        self._streaming = True
+        try:
+            result, kind = self._reposition(plan, slot), "reposition"
+            if result is None or result.reason is StopReason.COMPLETED:
+                kind = "plan"
+                result = self.driver.stream(
+                    plan.setpoints,
+                    plan.period_s,
+                    on_progress=lambda p: self.board.progress(record, progress_doc(plan, p)),
+                    cancel=slot.cancel,
+                )
+        finally:
+            self._streaming = False
+        execution = execution_doc(result, started_at, kind)
+        if result.reason is StopReason.COMPLETED:
+            self.board.transition(job_id, JobState.DONE, execution=execution)
+        elif result.reason is StopReason.CANCELLED:
+            state = JobState.INTERRUPTED if slot.interrupt else JobState.CANCELLED
+            error = {"error": ErrorCode.SHUTTING_DOWN.value, "message": "stopped by the daemon's shutdown"} if slot.interrupt else None
+            self.board.transition(job_id, state, execution=execution, error=error)
+        else:
+            message = str(result.error) if result.error is not None else result.reason.value
+            self.board.transition(
+                job_id, JobState.FAILED, execution=execution, error={"error": result.reason.value, "message": message}
+            )
+            self._reset(f"{result.reason.value}: {message}")
+
+    def _fail_quietly(self, job_id: str, message: str) -> None:
+        try:
+            self.board.transition(
+                job_id, JobState.FAILED, error={"error": ErrorCode.EXECUTOR_ERROR.value, "message": message}
+            )
+        except StoreError as exc:
+            log.info("job %s: %s", job_id, exc)
+
+    def _finish_unstarted(self, slot: _Slot) -> None:
+        """A job that never started: back to the queue on a daemon stop, else cancelled."""
+        state = JobState.QUEUED if slot.interrupt or self._closing.is_set() else JobState.CANCELLED
+        try:
+            self.board.transition(slot.plan.job_id, state)
+        except StoreError as exc:
+            log.info("job %s: %s", slot.plan.job_id, exc)
+
+    def _reposition(self, plan: PlannedJob, slot: _Slot) -> StreamResult | None:
+        """Move the arm to the plan's first setpoint if it is not there (None: already there)."""
+        here = np.asarray(self.driver.state.joints_rad, dtype=float)
+        target = plan.setpoints[0]
+        if np.max(np.abs(here - target)) <= self._settings().reposition_tolerance_rad:
+            return None
+        f = self._settings().reposition_speed_fraction
+        lim = self.limits
+        log.info("moving the arm to the plan's start (max joint offset %.3f rad)", float(np.max(np.abs(here - target))))
+        try:
+            segment = plan_segment(
+                here, target, lim.servo_velocity_rad_s * f, lim.acceleration_rad_s2 * f, lim.jerk_rad_s3 * f, plan.period_s
+            )
+        except TrajectoryError as exc:
+            raise DriverError(f"cannot plan the move to the start: {exc}") from exc
+        steps = max(1, int(round(segment.duration_s / plan.period_s)))
+        q, _, _ = segment.evaluate(np.arange(1, steps + 1) * plan.period_s)
+        q[-1] = target
+        return self.driver.stream(q, plan.period_s, cancel=slot.cancel)

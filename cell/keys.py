@@ -1,0 +1,78 @@
+"""The cell's Zenoh key expressions, all under ``<prefix>/<cell id>/`` (default ``tracecell/cell1``).
+
+Job-level keys have three chunks after the root (``jobs/<id>/<leaf>``) and cell-level job keys
+two (``jobs/submit``), so a wildcard such as ``jobs/*/cancel`` never matches ``jobs/submit``.
+See docs/zenoh-api.md for the payloads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+
+@dataclass(frozen=True)
+class CellKeys:
+    """Key expressions of one cell; ``root`` is ``<prefix>/<cell id>``."""
+
+    root: str
+
+    @property
+    def submit(self) -> str:
+        """Queryable: submit a job, reply ``{"id", "state"}`` or ``{"error", "details"}``."""
+        return f"{self.root}/jobs/submit"
+
+    @property
+    def enqueue(self) -> str:
+        """Subscriber: fire-and-forget submission (outcome on the job's status key)."""
+        return f"{self.root}/jobs/enqueue"
+
+    @property
+    def rejected(self) -> str:
+        """Publication: a fire-and-forget submission refused before it became a job."""
+        return f"{self.root}/jobs/rejected"
+
+    @property
+    def list(self) -> str:
+        """Queryable: recent jobs (parameters ``limit``, ``state``)."""
+        return f"{self.root}/jobs/list"
+
+    @property
+    def status(self) -> str:
+        """Publication: the cell's heartbeat."""
+        return f"{self.root}/status"
+
+    @property
+    def joints(self) -> str:
+        """Publication: the robot's joint angles."""
+        return f"{self.root}/robot/joints"
+
+    @property
+    def alive(self) -> str:
+        """Liveliness token of the daemon."""
+        return f"{self.root}/alive"
+
+    def job(self, job_id: str, leaf: str) -> str:
+        """``<root>/jobs/<job_id>/<leaf>``; ``job_id="*"`` gives the wildcard over every job."""
+        return f"{self.root}/jobs/{job_id}/{leaf}"
+
+    def job_status(self, job_id: str) -> str:
+        """Publication: the job's state changes and progress."""
+        return self.job(job_id, "status")
+
+    def job_metrics(self, job_id: str) -> str:
+        """Publication: the finished plan's metrics."""
+        return self.job(job_id, "metrics")
+
+    def job_cancel(self, job_id: str) -> str:
+        """Queryable: cancel the job."""
+        return self.job(job_id, "cancel")
+
+    def job_info(self, job_id: str) -> str:
+        """Queryable: the job's full record (request, events, plan report, execution)."""
+        return self.job(job_id, "info")
+
+    @staticmethod
+    def job_id_of(key: str) -> str:
+        """The ``<id>`` chunk of a ``.../jobs/<id>/<leaf>`` key."""
+        return key.rsplit("/", 2)[-2]

@@ -1,0 +1,42 @@
+"""Turn a submitted job plus the cell's planning defaults into a :class:`PlanRequest`.
+
+Runs in the planner process: building the placement or the trajectory parameters may raise a
+:class:`~planning.errors.PlanningError` (e.g. ``invalid_placement``), which becomes the job's error.
+"""
+
+from __future__ import annotations
+
+from cell.jobs import JobSpec, RasterPicture
+from cell.settings import PlanningSection
+from planning.pipeline import PlanRequest
+from planning.placement import Placement
+from planning.trajectory import TrajectoryParams
+
+
+def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str) -> PlanRequest:
+    """The planner's request for ``spec``; what the job leaves out comes from ``defaults``."""
+    trajectory = TrajectoryParams(
+        period_s=defaults.period_s,
+        draw_speed_mm_s=spec.drawing_speed_mm_s or defaults.drawing_speed_mm_s,
+        clearance_mm=defaults.clearance_mm if spec.clearance_mm is None else spec.clearance_mm,
+        draw_height_mm=defaults.draw_height_mm,
+    )
+    common = dict(
+        robot=robot,
+        trajectory=trajectory,
+        method=spec.method or defaults.method,
+        seed=defaults.seed if spec.seed is None else spec.seed,
+        start_mm=spec.start_mm,
+        return_to_start=defaults.return_to_start if spec.return_to_start is None else spec.return_to_start,
+    )
+    if isinstance(spec.picture, RasterPicture):
+        p = spec.placement
+        sized = p.width_mm is not None or p.mm_per_px is not None
+        placement = Placement(
+            width_mm=p.width_mm if sized else defaults.width_mm,
+            mm_per_px=p.mm_per_px,
+            origin_mm=p.origin_mm,
+            y_up=p.y_up,
+        )
+        return PlanRequest(picture=spec.picture.data(), placement=placement, **common)
+    return PlanRequest(polylines=spec.picture.polylines(), **common)

@@ -1,0 +1,286 @@
+"""The durable job queue: one SQLite database (WAL) in the cell's state directory.
+
+It holds each job's full request, its current state, every state change with its time (UNIX
+time, s), the plan report, the execution summary and errors. Every change is committed before
+the call returns, so callers publish only what is already on disk.
+
+Restart rules (:meth:`JobStore.recover`): a job that was ``running`` becomes ``interrupted``
+(the arm is never resumed mid-motion by itself); a job that was ``planning`` or ``ready`` goes
+back to ``queued`` (plans are deterministic and are not persisted, so it is planned again);
+queued jobs stay queued, in their order.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cell.jobs import ErrorCode, JobState
+
+DB_FILE = "jobs.sqlite3"
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS jobs (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    id TEXT UNIQUE NOT NULL,
+    priority INTEGER NOT NULL,
+    dry_run INTEGER NOT NULL,
+    state TEXT NOT NULL,
+    request TEXT,
+    submitted_at REAL NOT NULL,
+    updated_at REAL NOT NULL,
+    error TEXT,
+    plan TEXT,
+    execution TEXT
+);
+CREATE INDEX IF NOT EXISTS jobs_queue ON jobs (state, priority DESC, seq);
+CREATE TABLE IF NOT EXISTS events (
+    n INTEGER PRIMARY KEY AUTOINCREMENT,
+    job_id TEXT NOT NULL REFERENCES jobs (id),
+    state TEXT NOT NULL,
+    at REAL NOT NULL,
+    detail TEXT
+);
+CREATE INDEX IF NOT EXISTS events_job ON events (job_id, n);
+"""
+
+ALLOWED: dict[JobState, frozenset[JobState]] = {
+    JobState.QUEUED: frozenset({JobState.PLANNING, JobState.FAILED, JobState.CANCELLED}),
+    JobState.PLANNING: frozenset({JobState.READY, JobState.DONE, JobState.FAILED, JobState.CANCELLED, JobState.QUEUED}),
+    JobState.READY: frozenset({JobState.RUNNING, JobState.FAILED, JobState.CANCELLED, JobState.QUEUED}),
+    JobState.RUNNING: frozenset({JobState.DONE, JobState.FAILED, JobState.CANCELLED, JobState.INTERRUPTED}),
+}
+"""Transitions the store accepts; final states have none."""
+
+
+class StoreError(Exception):
+    """Base of the store's refusals."""
+
+
+class DuplicateJobError(StoreError):
+    """A job with this id already exists."""
+
+
+class UnknownJobError(StoreError):
+    """No job with this id."""
+
+
+class TransitionError(StoreError):
+    """The job's current state does not allow the requested change (e.g. it was cancelled)."""
+
+
+def _dumps(value: Any) -> str | None:
+    return None if value is None else json.dumps(value, separators=(",", ":"))
+
+
+def _loads(text: str | None) -> Any:
+    return None if text is None else json.loads(text)
+
+
+@dataclass(frozen=True)
+class JobRecord:
+    """One job as stored. Times are UNIX time, s; JSON columns are decoded."""
+
+    seq: int
+    id: str
+    priority: int
+    dry_run: bool
+    state: JobState
+    request: dict[str, Any] | None
+    submitted_at: float
+    updated_at: float
+    error: dict[str, Any] | None
+    plan: dict[str, Any] | None
+    execution: dict[str, Any] | None
+
+    def summary(self) -> dict[str, Any]:
+        """Short JSON form (for lists and status): no request, no plan."""
+        out: dict[str, Any] = {
+            "id": self.id,
+            "state": self.state.value,
+            "priority": self.priority,
+            "dry_run": self.dry_run,
+            "submitted_at": self.submitted_at,
+            "updated_at": self.updated_at,
+        }
+        if self.error is not None:
+            out["error"] = self.error
+        return out
+
+
+_COLUMNS = "seq, id, priority, dry_run, state, request, submitted_at, updated_at, error, plan, execution"
+
+
+def _record(row: tuple[Any, ...]) -> JobRecord:
+    seq, job_id, priority, dry_run, state, request, submitted, updated, error, plan, execution = row
+    return JobRecord(
+        seq, job_id, priority, bool(dry_run), JobState(state), _loads(request), submitted, updated,
+        _loads(error), _loads(plan), _loads(execution),
+    )
+
+
+class JobStore:
+    """Thread-safe access to the job database at ``state_dir/jobs.sqlite3`` (created if needed)."""
+
+    def __init__(self, state_dir: str | Path) -> None:
+        path = Path(state_dir)
+        path.mkdir(parents=True, exist_ok=True)
+        self.path = path / DB_FILE
+        self._lock = threading.Lock()
+        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=NORMAL")
+        self._db.execute("PRAGMA foreign_keys=ON")
+        self._db.executescript(_SCHEMA)
+
+    def close(self) -> None:
+        """Close the database (further calls fail)."""
+        with self._lock:
+            self._db.close()
+
+    def insert(
+        self,
+        job_id: str,
+        request: dict[str, Any] | None,
+        *,
+        priority: int = 0,
+        dry_run: bool = False,
+        state: JobState = JobState.QUEUED,
+        error: dict[str, Any] | None = None,
+    ) -> JobRecord:
+        """Store a new job (``queued``, or ``failed`` with ``error`` for a rejected submission).
+
+        Raises:
+            DuplicateJobError: ``job_id`` is taken.
+        """
+        now = time.time()
+        with self._lock:
+            try:
+                self._db.execute("BEGIN IMMEDIATE")
+                self._db.execute(
+                    "INSERT INTO jobs (id, priority, dry_run, state, request, submitted_at, updated_at, error)"
+                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                    (job_id, priority, int(dry_run), state.value, _dumps(request), now, now, _dumps(error)),
+                )
+                self._db.execute(
+                    "INSERT INTO events (job_id, state, at, detail) VALUES (?, ?, ?, ?)",
+                    (job_id, state.value, now, _dumps(error)),
+                )
+                self._db.execute("COMMIT")
+            except sqlite3.IntegrityError:
+                self._db.execute("ROLLBACK")
+                raise DuplicateJobError(f"a job with id {job_id!r} already exists") from None
+            return self._get(job_id)  # type: ignore[return-value]
+
+    def transition(
+        self,
+        job_id: str,
+        state: JobState,
+        *,
+        error: dict[str, Any] | None = None,
+        plan: dict[str, Any] | None = None,
+        execution: dict[str, Any] | None = None,
+    ) -> JobRecord:
+        """Move a job to ``state`` (recording the event), optionally storing error/plan/execution.
+
+        Raises:
+            UnknownJobError: no such job.
+            TransitionError: the current state does not allow ``state``.
+        """
+        now = time.time()
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                current = self._get(job_id)
+                if current is None:
+                    raise UnknownJobError(f"no job {job_id!r}")
+                if state not in ALLOWED.get(current.state, frozenset()):
+                    raise TransitionError(f"job {job_id!r} is {current.state.value}, cannot become {state.value}")
+                sets = ["state = ?", "updated_at = ?"]
+                args: list[Any] = [state.value, now]
+                for column, value in (("error", error), ("plan", plan), ("execution", execution)):
+                    if value is not None:
+                        sets.append(f"{column} = ?")
+                        args.append(_dumps(value))
+                self._db.execute(f"UPDATE jobs SET {', '.join(sets)} WHERE id = ?", (*args, job_id))
+                self._db.execute(
+                    "INSERT INTO events (job_id, state, at, detail) VALUES (?, ?, ?, ?)",
+                    (job_id, state.value, now, _dumps(error)),
+                )
+                self._db.execute("COMMIT")
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            return self._get(job_id)  # type: ignore[return-value]
+
+    def get(self, job_id: str) -> JobRecord | None:
+        """The job, or None."""
+        with self._lock:
+            return self._get(job_id)
+
+    def _get(self, job_id: str) -> JobRecord | None:
+        row = self._db.execute(f"SELECT {_COLUMNS} FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return None if row is None else _record(row)
+
+    def next_queued(self) -> JobRecord | None:
+        """The queued job to plan next: highest priority, then first submitted."""
+        with self._lock:
+            row = self._db.execute(
+                f"SELECT {_COLUMNS} FROM jobs WHERE state = ? ORDER BY priority DESC, seq LIMIT 1",
+                (JobState.QUEUED.value,),
+            ).fetchone()
+        return None if row is None else _record(row)
+
+    def count(self, *states: JobState) -> int:
+        """Number of jobs in any of ``states``."""
+        marks = ", ".join("?" * len(states))
+        with self._lock:
+            (n,) = self._db.execute(
+                f"SELECT COUNT(*) FROM jobs WHERE state IN ({marks})", [s.value for s in states]
+            ).fetchone()
+        return int(n)
+
+    def list(self, limit: int, states: tuple[JobState, ...] = ()) -> list[JobRecord]:
+        """The newest ``limit`` jobs (optionally only those in ``states``), newest first."""
+        where = f"WHERE state IN ({', '.join('?' * len(states))})" if states else ""
+        with self._lock:
+            rows = self._db.execute(
+                f"SELECT {_COLUMNS} FROM jobs {where} ORDER BY seq DESC LIMIT ?",
+                (*[s.value for s in states], limit),
+            ).fetchall()
+        return [_record(r) for r in rows]
+
+    def events(self, job_id: str) -> list[dict[str, Any]]:
+        """Every state change of a job, oldest first: ``{"state", "at", "error"?}``."""
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT state, at, detail FROM events WHERE job_id = ? ORDER BY n", (job_id,)
+            ).fetchall()
+        out = []
+        for state, at, detail in rows:
+            event: dict[str, Any] = {"state": state, "at": at}
+            if detail is not None:
+                event["error"] = _loads(detail)
+            out.append(event)
+        return out
+
+    def recover(self) -> list[JobRecord]:
+        """Apply the restart rules (module docstring); returns the jobs changed, in queue order."""
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT id, state FROM jobs WHERE state IN (?, ?, ?) ORDER BY seq",
+                (JobState.RUNNING.value, JobState.PLANNING.value, JobState.READY.value),
+            ).fetchall()
+        changed = []
+        for job_id, state in rows:
+            if state == JobState.RUNNING.value:
+                error = {"error": ErrorCode.DAEMON_RESTARTED.value, "message": "the daemon stopped while the job was running"}
+                changed.append(self.transition(job_id, JobState.INTERRUPTED, error=error))
+            else:
+                changed.append(self.transition(job_id, JobState.QUEUED))
+        return changed

@@ -1,0 +1,347 @@
+"""The daemon as a real process: real Zenoh sessions (peer, loopback, free ports, no multicast),
+a real simulated arm over TCP (in this process, so its recorded setpoints can be checked, or
+inside the daemon), and the real planner.
+
+Small contours are used so that plans are quick and streams last a few seconds.
+"""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import zenoh
+
+from cell.client import CellClient, CellClientError
+from cell.jobs import JobSpec
+from cell.keys import CellKeys
+from cell.plan_request import plan_request
+from cell.settings import PlanningSection
+from cell.store import JobStore
+from cell.cmd_fake_robot import load_limits
+from drivers.sim import SimulatedArm
+from planning.kinematics.model import load_robot
+from planning.pipeline import PlanResult, plan
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOT = "paper-arm"
+KEYS = CellKeys("tracecell/cell1")
+# a 16 mm square, drawn at 40 mm/s: a stream of a few seconds
+SQUARE = [[-8.0, -8.0], [8.0, -8.0], [8.0, 8.0], [-8.0, 8.0]]
+SLOW_MM_S = 5.0  # the same square at this speed: a stream of ~15 s
+
+needs_trajectory = pytest.mark.skipif(
+    "trajectory" not in {f.name for f in dataclasses.fields(PlanResult)},
+    reason="planning.pipeline does not produce trajectories yet",
+)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def job(contours: list[list[float]] = SQUARE, **fields: Any) -> dict[str, Any]:
+    return {"picture": {"contours": [contours]}, "drawing_speed_mm_s": 40.0, **fields}
+
+
+class Daemon:
+    """``python -m cell.cli daemon`` with its own cell.toml, state folder and Zenoh port."""
+
+    def __init__(self, tmp: Path, arm: SimulatedArm | None = None, extra: str = "") -> None:
+        self.tmp = tmp
+        self.port = free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        driver = (
+            f'[driver]\nkind = "jaka"\ncommand_port = {arm.command_port}\nstatus_port = {arm.status_port}\n'
+            "reconnect_period_s = 0.3\nstatus_timeout_s = 1.0\n"
+            if arm is not None
+            else "[driver]\nreconnect_period_s = 0.3\nstatus_timeout_s = 1.0\n[sim]\npower_on_delay_s = 0.0\n"
+        )
+        self.config = tmp / "cell.toml"
+        self.config.write_text(
+            f'[cell]\nstate_dir = "{tmp / "state"}"\nrobot = "{ROBOT}"\n'
+            f'[zenoh]\nconfig = "{ROOT / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
+            "heartbeat_period_s = 0.2\n" + driver + extra
+        )
+        self.process: subprocess.Popen[bytes] | None = None
+        self.log = tmp / "daemon.log"
+
+    def start(self) -> Daemon:
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        with self.log.open("ab") as log:
+            self.process = subprocess.Popen(
+                [sys.executable, "-m", "cell.cli", "daemon", "--config", str(self.config)],
+                cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+            )
+        deadline = time.monotonic() + 30
+        with self.client(timeout_s=1.0) as c:
+            while True:
+                try:
+                    c.list(1)
+                    return self
+                except CellClientError:
+                    assert self.process.poll() is None, self.log.read_text()
+                    assert time.monotonic() < deadline, "daemon did not come up"
+
+    def client(self, timeout_s: float = 10.0) -> CellClient:
+        return CellClient(KEYS, [self.endpoint], timeout_s)
+
+    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 30.0) -> int:
+        assert self.process is not None
+        if self.process.poll() is None:
+            self.process.send_signal(sig)
+        return self.process.wait(timeout_s)
+
+    def alive(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+
+@pytest.fixture()
+def arm():
+    limits = load_limits(ROBOT)
+    sim = SimulatedArm(limits, initial_joints_rad=load_robot(ROBOT).home_q, record=True).start()
+    yield sim
+    sim.close()
+
+
+@pytest.fixture()
+def daemons(tmp_path):
+    started: list[Daemon] = []
+
+    def make(arm: SimulatedArm | None = None, extra: str = "", sub: str = "") -> Daemon:
+        folder = tmp_path / sub if sub else tmp_path
+        folder.mkdir(exist_ok=True)
+        d = Daemon(folder, arm, extra).start()
+        started.append(d)
+        return d
+
+    yield make
+    for d in started:
+        if d.alive():
+            assert d.stop() == 0, d.log.read_text()
+
+
+def planned(doc: dict[str, Any]) -> PlanResult:
+    """The plan the daemon makes for ``doc`` (planning is deterministic)."""
+    return plan(plan_request(JobSpec.model_validate(doc), PlanningSection(), ROBOT))
+
+
+def wait_state(client: CellClient, job_id: str, states: set[str], timeout_s: float = 30.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        info = client.info(job_id)
+        if info.get("state") in states:
+            return info
+        time.sleep(0.02)
+    raise AssertionError(f"job {job_id} never reached {states}: {client.info(job_id).get('state')}")
+
+
+def at_rest(arm: SimulatedArm) -> bool:
+    a = arm.joints_rad.copy()
+    time.sleep(0.2)
+    return bool(np.allclose(a, arm.joints_rad, atol=1e-9))
+
+
+# -- tests ---------------------------------------------------------------------------------------
+
+
+@needs_trajectory
+def test_submit_to_done_streams_exactly_the_validated_plan(daemons, arm):
+    d = daemons(arm)
+    doc = job(id="square-1")
+    expected = planned(doc)
+    assert expected.validation.passed
+    statuses: list[dict[str, Any]] = []
+    with d.client() as c:
+        reply = c.submit(doc)
+        assert reply == {"id": "square-1", "state": "queued"}
+        final = c.follow("square-1", statuses.append, timeout_s=60)
+        assert final["state"] == "done", final
+        info = c.info("square-1")
+    states = [e["state"] for e in info["events"]]
+    assert states == ["queued", "planning", "ready", "running", "done"]
+    recorded = arm.recorded_joints_rad()
+    assert recorded.shape == expected.trajectory.q.shape
+    np.testing.assert_allclose(recorded, expected.trajectory.q, atol=1e-7)  # wire: 1e-6 deg
+    progress = [s["progress"] for s in statuses if "progress" in s]
+    assert progress and progress[-1]["fraction"] == pytest.approx(1.0)
+    assert info["plan"]["validation"]["passed"] and info["execution"]["sent"] == len(expected.trajectory.q)
+
+
+@needs_trajectory
+def test_bad_jobs_fail_with_their_error_and_the_next_job_completes(daemons):
+    d = daemons()
+    noise = base64.b64encode(os.urandom(300)).decode()
+    with d.client() as c:
+        malformed = c.submit({"picture": {"contours": [SQUARE]}, "drawing_speed": 3})
+        assert malformed["state"] == "failed" and malformed["error"] == "invalid_job"
+        assert c.submit_raw("{not json")["error"] == "invalid_json"
+        unreadable = c.submit({"id": "noise", "picture": {"format": "png", "data_base64": noise}})
+        far = c.submit(job([[5000.0 + x, y] for x, y in SQUARE], id="far"))
+        good = c.submit(job(id="good", dry_run=True))
+        assert c.follow("noise")["error"]["error"] == "unreadable_picture"
+        assert c.follow("far")["error"]["error"] == "unreachable"
+        assert c.follow(good["id"], timeout_s=60)["state"] == "done"
+        assert c.info(malformed["id"])["state"] == "failed"
+    assert unreadable["state"] == far["state"] == "queued"
+    assert d.alive()
+
+
+@needs_trajectory
+def test_cancel_while_planning_drops_the_plan(daemons, arm):
+    d = daemons(arm)
+    logo = base64.b64encode((ROOT / "config" / "samples" / "logo.png").read_bytes()).decode()
+    with d.client() as c:
+        c.submit({"id": "logo", "picture": {"format": "png", "data_base64": logo}})
+        wait_state(c, "logo", {"planning"})
+        assert c.cancel("logo") == {"id": "logo", "state": "cancelled"}
+        assert c.submit(job(id="after"))["state"] == "queued"
+        assert c.follow("after", timeout_s=60)["state"] == "done"
+        assert [e["state"] for e in c.info("logo")["events"]] == ["queued", "planning", "cancelled"]
+    assert len(arm.recorded_setpoints()) == len(planned(job(id="after")).trajectory.q)
+
+
+@needs_trajectory
+def test_cancel_while_running_decelerates_the_arm_to_rest(daemons, arm):
+    d = daemons(arm)
+    doc = job(id="long", drawing_speed_mm_s=SLOW_MM_S)
+    with d.client() as c:
+        c.submit(doc)
+        wait_state(c, "long", {"running"})
+        time.sleep(1.5)
+        reply = c.cancel("long")
+        assert reply.get("cancel") == "requested", reply
+        final = c.follow("long", timeout_s=30)
+    assert final["state"] == "cancelled"
+    assert at_rest(arm)
+    n_plan = len(planned(doc).trajectory.q)
+    info_execution = final.get("execution") or {}
+    assert arm.accepted_setpoints < n_plan
+    steps = np.abs(np.diff(arm.recorded_joints_rad()[-30:], axis=0)).max(axis=1)
+    assert steps[-1] <= steps.max()  # slowing down at the end, not cut off at speed
+    assert info_execution == {} or info_execution["reason"] == "cancelled"
+
+
+@needs_trajectory
+def test_arm_dropping_the_connection_fails_the_job_and_the_next_runs_after_it_is_back(daemons, arm):
+    d = daemons(arm)
+    arm.faults.drop_after_setpoints = 150
+    with d.client() as c:
+        c.submit(job(id="dropped", drawing_speed_mm_s=SLOW_MM_S))
+        final = c.follow("dropped", timeout_s=60)
+        assert final["state"] == "failed" and final["error"]["error"] == "connection_lost", final
+        arm.faults.drop_after_setpoints = None
+        c.submit(job(id="next"))
+        assert c.follow("next", timeout_s=60)["state"] == "done"
+
+
+@needs_trajectory
+def test_kill_9_with_jobs_queued_and_one_running_then_restart(daemons, arm, tmp_path):
+    d = daemons(arm, sub="first")
+    with d.client() as c:
+        c.submit(job(id="running", drawing_speed_mm_s=SLOW_MM_S))
+        for i in range(3):
+            c.submit(job(id=f"queued-{i}", dry_run=i > 0))
+        wait_state(c, "running", {"running"})
+        time.sleep(0.5)
+    d.process.kill()
+    d.process.wait(10)
+    store = JobStore(d.tmp / "state")
+    before = {job_id: store.get(job_id).state.value for job_id in ("running", "queued-0", "queued-1", "queued-2")}
+    store.close()
+    assert before["running"] == "running"
+    assert all(before[f"queued-{i}"] in {"queued", "planning", "ready"} for i in range(3))
+
+    restarted = daemons(arm, sub="first")  # same state folder
+    with restarted.client() as c:
+        info = c.info("running")
+        assert info["state"] == "interrupted" and info["error"]["error"] == "daemon_restarted"
+        for i in range(3):
+            assert c.follow(f"queued-{i}", timeout_s=90)["state"] == "done"
+
+
+@needs_trajectory
+def test_200_jobs_submitted_fast_are_all_accounted_for(daemons):
+    d = daemons(extra="[jobs]\nmax_queued = 120\n")
+    n = 200
+    rejected: list[dict[str, Any]] = []
+    with d.client() as c:
+        c.subscribe(KEYS.rejected, lambda _k, doc: rejected.append(doc))
+        replies = {}
+        for i in range(n):
+            doc = job(id=f"j{i:03d}", dry_run=True) if i % 10 else {"id": f"j{i:03d}", "picture": {}}
+            if i % 2:
+                replies[f"j{i:03d}"] = c.submit(doc)
+            else:
+                c.enqueue(doc)
+        deadline = time.monotonic() + 150
+        while True:
+            counts = c.list(1)["counts"]
+            refused = {r["id"] for r in rejected} | {k for k, r in replies.items() if "state" not in r}
+            if counts["done"] + counts["failed"] + len(refused) >= n:
+                break
+            assert time.monotonic() < deadline, (counts, len(refused))
+            time.sleep(0.5)
+        accounted = {}
+        for i in range(n):
+            info = c.info(f"j{i:03d}")
+            accounted[f"j{i:03d}"] = info.get("state") or info["error"]
+    for job_id, state in accounted.items():
+        assert state in {"done", "failed"} or (state == "unknown_job" and job_id in refused), (job_id, state)
+    assert counts["done"] + counts["failed"] + len(refused) == n
+    assert counts["failed"] == n // 10
+
+
+def test_plain_zenoh_clients_can_use_the_api(daemons):
+    """Plain get/put/subscribe with JSON text: what zenoh's own example programs do."""
+    d = daemons()
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("connect/endpoints", json.dumps([d.endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    beats: list[dict[str, Any]] = []
+    statuses: list[dict[str, Any]] = []
+    with zenoh.open(conf) as session:
+        session.declare_subscriber(KEYS.status, lambda s: beats.append(json.loads(s.payload.to_string())))
+        session.declare_subscriber(KEYS.job("*", "status"), lambda s: statuses.append(json.loads(s.payload.to_string())))
+        replies = list(session.get(KEYS.submit, payload='{"picture": {"contours": []}}', timeout=10))
+        reply = json.loads(replies[0].ok.payload.to_string())
+        assert reply["error"] == "invalid_job" and reply["state"] == "failed"
+        session.put(KEYS.enqueue, '{"id": "plain-put", "picture": {"format": "png", "data_base64": "AAAA"}}')
+        deadline = time.monotonic() + 20
+        while not any(s["id"] == "plain-put" and s["state"] == "failed" for s in statuses):
+            assert time.monotonic() < deadline, statuses
+            time.sleep(0.05)
+        time.sleep(1.0)
+        listed = json.loads(list(session.get(KEYS.list + "?limit=5", timeout=10))[0].ok.payload.to_string())
+        alive = list(session.liveliness().get(KEYS.alive, timeout=5))
+    assert [j["id"] for j in listed["jobs"]][0] == "plain-put"
+    assert len(alive) == 1
+    assert len(beats) >= 3 and [b["seq"] for b in beats] == sorted(b["seq"] for b in beats)
+    assert beats[-1]["daemon"] == "running" and beats[-1]["robot"]["state"] in {"ready", "connected", "disconnected"}
+
+
+def test_sigterm_exits_0_and_queued_jobs_survive(daemons, tmp_path):
+    d = daemons()
+    with d.client() as c:
+        for i in range(3):
+            assert c.submit({"id": f"later-{i}", "picture": {"contours": [SQUARE]}, "priority": i})["state"] == "queued"
+    # a restart must keep them; stop before the planner gets far (or at all)
+    assert d.stop() == 0
+    store = JobStore(d.tmp / "state")
+    states = {store.get(f"later-{i}").state.value for i in range(3)}
+    store.close()
+    assert states <= {"queued", "done", "failed"}
