@@ -1,6 +1,7 @@
 """Ordering benchmark: every method on the bundled pictures and random instances, vs references.
 
     python bench/ordering.py [--quick] [--out bench/results/ordering.json]
+        [--instances logo,rand100] [--methods aco,greedy] [--no-paper-table]
 
 Prints a table and writes JSON (and PNG plots when matplotlib is installed).
 
@@ -210,14 +211,15 @@ def reference(problem: OrderingProblem, seeds: list[Tour], ortools_s: float) -> 
 # ---------------------------------------------------------------- benchmark
 
 
-def run_instance(name: str, problem: OrderingProblem, quick: bool, ref_max_n: int) -> dict[str, Any]:
-    """Every method once (seed 0) on one instance, with the random baseline and the reference."""
+def run_instance(name: str, problem: OrderingProblem, quick: bool, ref_max_n: int,
+                 methods: list[str]) -> dict[str, Any]:
+    """``methods`` once (seed 0) on one instance, with the random baseline and the reference."""
     n = problem.n
     mean, std = random_baseline(problem, seed=0, shuffles=20)
     row: dict[str, Any] = {"instance": name, "n": n, "random_mean_mm": mean, "random_std_mm": std,
                            "methods": {}, "skipped": []}
     tours: dict[str, Tour] = {}
-    for method in METHODS:
+    for method in methods:
         if method in PAPER_METHODS and n > (200 if quick else PAPER_MAX_N):
             row["skipped"].append(method)
             continue
@@ -295,20 +297,41 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="CI-sized: N = 20, 100; short references")
     ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "ordering.json"))
     ap.add_argument("--ref-max-n", type=int, default=None, help="largest N given a reference")
+    ap.add_argument("--instances", default=None,
+                    help="comma-separated instance names (default: all), e.g. logo,rand100")
+    ap.add_argument("--methods", default=None,
+                    help="comma-separated methods (default: all; aco and greedy always run)")
+    ap.add_argument("--no-paper-table", action="store_true", help="skip the 4-run paper table")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     sizes = (20, 100) if args.quick else (20, 100, 500, 2000)
     ref_max_n = args.ref_max_n if args.ref_max_n is not None else (150 if args.quick else 500)
     instances = dict(picture_instances())
     instances.update({f"rand{n}": random_instance(n, seed=n) for n in sizes})
-    rows = [run_instance(name, p, args.quick, ref_max_n) for name, p in instances.items()]
+    if args.instances:
+        wanted = args.instances.split(",")
+        unknown = sorted(set(wanted) - set(instances))
+        if unknown:
+            ap.error(f"unknown instance(s) {', '.join(unknown)}; choose from {', '.join(instances)}")
+        instances = {name: instances[name] for name in wanted}
+    methods = list(METHODS)
+    if args.methods:
+        chosen = set(args.methods.split(",")) | {"aco", "greedy"}
+        if chosen - set(METHODS):
+            ap.error(f"unknown method(s) {', '.join(sorted(chosen - set(METHODS)))}")
+        methods = [m for m in METHODS if m in chosen]
+    rows = [run_instance(name, p, args.quick, ref_max_n, methods) for name, p in instances.items()]
     print(format_rows(rows))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if args.no_paper_table:
+        out.write_text(json.dumps({"instances": rows, "quick": args.quick}, indent=1))
+        print(f"\nwrote {out}")
+        return 0
     paper_name = "logo" if "logo" in instances else "rand100"
     table, tours = paper_table(instances[paper_name])
     print()
     print(format_paper(paper_name, table))
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"instances": rows, "paper_table": {paper_name: table},
                                "quick": args.quick}, indent=1))
     if importlib.util.find_spec("matplotlib") is not None:

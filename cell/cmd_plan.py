@@ -1,7 +1,8 @@
 """``tracecell plan PICTURE --out DIR``: plan a picture (or a polylines JSON file) offline.
 
-Writes ``DIR/plan.json`` and prints a short human summary. A planning error prints its code
-and message and exits with status 2 (nothing is written).
+Writes ``DIR/plan.json``, ``DIR/trajectory.csv`` (and PNG plots with matplotlib) and prints a
+short human summary. A planning error prints its code and message and exits with status 2
+(nothing is written); a plan that fails validation is written (for diagnosis) and exits 3.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from planning.errors import PlanningError
 from planning.ordering import METHODS
 from planning.pipeline import PlanRequest, plan, write_plan
 from planning.placement import Placement
+from planning.trajectory import TrajectoryParams
 
 log = logging.getLogger(__name__)
 
@@ -27,11 +29,20 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed (plans are reproducible)")
     parser.add_argument("--width-mm", type=float, default=200.0, help="picture width on the plane, mm")
     parser.add_argument("--no-return", action="store_true", help="do not travel back to the start at the end")
+    parser.add_argument("--robot", default="paper-arm", help="robot preset or robot TOML path (default: paper-arm)")
+    parser.add_argument("--speed", type=float, default=TrajectoryParams.draw_speed_mm_s, help="drawing speed, mm/s")
+    parser.add_argument("--clearance-mm", type=float, default=TrajectoryParams.clearance_mm, help="travel height above the plane, mm")
 
 
 def request_from_args(picture: str, args: argparse.Namespace) -> PlanRequest:
     """A :class:`PlanRequest` from the command line; ``*.json`` files hold polylines in mm."""
-    common = dict(method=args.method, seed=args.seed, return_to_start=not args.no_return)
+    common = dict(
+        method=args.method,
+        seed=args.seed,
+        return_to_start=not args.no_return,
+        robot=args.robot,
+        trajectory=TrajectoryParams(draw_speed_mm_s=args.speed, clearance_mm=args.clearance_mm),
+    )
     if Path(picture).suffix.lower() == ".json":
         return PlanRequest(polylines=json.loads(Path(picture).read_text()), **common)
     return PlanRequest(picture=picture, placement=Placement(width_mm=args.width_mm), **common)
@@ -48,6 +59,9 @@ def run_plan(picture: str, args: argparse.Namespace) -> int:
     path = write_plan(result, args.out)
     print(result.summary())
     print(f"wrote {path}")
+    if not result.validation.passed:
+        print("tracecell plan: validation_failed: this plan must not be streamed", file=sys.stderr)
+        return 3
     return 0
 
 

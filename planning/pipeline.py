@@ -1,9 +1,11 @@
-"""The whole planner as one call: a picture (or polylines) in, a plan out.
+"""The whole planner as one call: a picture (or polylines) in, a validated plan out.
 
-Stages (each timed, in seconds, in :attr:`PlanResult.timings_s`):
-``contours`` (picture -> contours in mm on the plane), ``ordering`` (drawing order and entry
-points), then the trajectory stages once a robot is involved. Every stage raises a
-:class:`~planning.errors.PlanningError` subclass on bad input; nothing here catches them.
+Stages (each timed, in seconds, in :attr:`PlanResult.timings_s`): ``contours`` (picture ->
+contours in mm on the work plane), ``ordering`` (drawing order and entry points),
+``trajectory`` (splines, IK, quintic B-splines, Ruckig transitions: one joint trajectory at the
+servo period) and ``validation`` (the gate: a plan whose report did not pass is never streamed).
+Every stage raises a :class:`~planning.errors.PlanningError` subclass on bad input; the
+validation verdict is returned, not raised (:meth:`PlanResult.require_valid` raises it).
 """
 
 from __future__ import annotations
@@ -27,13 +29,18 @@ from planning.contours import (
     contours_from_picture,
     contours_from_polylines,
 )
-from planning.errors import InvalidContoursError
+from planning.errors import InvalidContoursError, ValidationFailedError
+from planning.kinematics import Kinematics, RobotModel, load_robot
 from planning.ordering import OrderingProblem, Tour, random_baseline, solve
 from planning.placement import Placement
+from planning.trajectory import Trajectory, TrajectoryParams, build_trajectory
+from planning.validation import ValidationReport, validate
+from planning.workplane import WorkPlane
 
 log = logging.getLogger(__name__)
 
 PLAN_FILE = "plan.json"
+TRAJECTORY_FILE = "trajectory.csv"
 
 
 @dataclass(frozen=True)
@@ -48,9 +55,14 @@ class PlanRequest:
         extraction: thresholding, filtering, simplification and size limits.
         method: ordering method (see :data:`planning.ordering.METHODS`).
         seed: random seed of the ordering method (plans are reproducible).
-        start_mm: (x, y) mm in the plane frame where the tool starts; None = the plane origin.
+        start_mm: (x, y) mm in the plane frame where the tool starts; None = the point of the
+            plane below the robot's home pose.
         return_to_start: whether the free travel ends back at the start.
         random_shuffles: random orders averaged for the ``random_free_travel_mm`` baseline.
+        robot: a robot preset (``config/robots/``) or a robot TOML path.
+        work_plane: where the picture's plane lies in the robot base frame; None = the robot's
+            default work plane.
+        trajectory: drawing speed, heights, Cartesian limits and the other trajectory settings.
     """
 
     picture: bytes | str | os.PathLike[str] | None = None
@@ -62,37 +74,72 @@ class PlanRequest:
     start_mm: tuple[float, float] | None = None
     return_to_start: bool = True
     random_shuffles: int = 20
+    robot: str = "paper-arm"
+    work_plane: WorkPlane | None = None
+    trajectory: TrajectoryParams = field(default_factory=TrajectoryParams)
 
 
 @dataclass(frozen=True)
 class PlanResult:
-    """A finished plan: contours, their order, and what each stage measured."""
+    """A finished plan: contours, their order, the trajectory, its validation and timings."""
 
     request: PlanRequest
+    robot: RobotModel
+    work_plane: WorkPlane
     contours: list[Contour]
     contour_report: ContourReport
     problem: OrderingProblem
     tour: Tour
     random_free_travel_mm: float
+    trajectory: Trajectory
+    validation: ValidationReport
     timings_s: dict[str, float]
 
-    def to_dict(self) -> dict[str, Any]:
-        """The ``plan.json`` document (lengths mm, times s, plane frame)."""
+    def require_valid(self) -> None:
+        """Raise :class:`ValidationFailedError` unless the plan passed validation."""
+        if not self.validation.passed:
+            counts = ", ".join(f"{k} {v}" for k, v in sorted(self.validation.failure_counts.items()))
+            raise ValidationFailedError(
+                f"the plan failed validation ({counts}); it is never streamed", self.validation
+            )
+
+    def to_dict(self, trajectory_file: str | None = None) -> dict[str, Any]:
+        """The ``plan.json`` document (lengths mm, angles rad, times s; plane and base frames)."""
         tour = self.tour.to_dict(self.problem)
+        params = self.request.trajectory
+        traj = self.trajectory.summary()
         metrics = {
             **tour.pop("metrics"),
             "random_free_travel_mm": self.random_free_travel_mm,
             "draw_length_mm": float(sum(c.length_mm for c in self.contours)),
+            "cycle_time_s": traj.pop("cycle_time_s"),
+            "draw_time_s": traj.pop("draw_time_s"),
+            "transit_time_s": traj.pop("transit_time_s"),
             "planning_time_s": float(sum(self.timings_s.values())),
             "stage_times_s": dict(self.timings_s),
+            "max_deviation_mm": self.validation.max_deviation_mm,
+            "limit_usage": self.validation.limit_usage,
+            "smoothness": traj.pop("smoothness"),
+            "slowed_contours": traj.pop("slowed_contours"),
         }
+        robot = self.robot.to_dict()
         return {
             "contours": [
                 {"points": c.points.tolist(), "closed": bool(c.closed)} for c in self.contours
             ],
             **tour,
             "picture": self.contour_report.to_dict(),
+            "robot": robot,
+            "tool_offset_mm": robot.pop("tool_offset_mm"),
+            "work_plane": self.work_plane.to_dict(),
+            "draw_height_mm": params.draw_height_mm,
+            "clearance_mm": params.clearance_mm,
+            "period_s": self.trajectory.period_s,
+            "draw_speed_mm_s": params.draw_speed_mm_s,
             "metrics": metrics,
+            "validation": self.validation.to_dict(),
+            "trajectory": traj,
+            "trajectory_file": trajectory_file,
         }
 
     def summary(self) -> str:
@@ -101,6 +148,8 @@ class PlanResult:
         w, h = r.picture_size_mm
         saved = 1.0 - m["free_travel_mm"] / m["random_free_travel_mm"] if m["random_free_travel_mm"] else 0.0
         dropped = ", ".join(f"{k} {v}" for k, v in sorted(r.dropped.items())) or "none"
+        v = self.validation
+        usage = max(max(row) for row in v.limit_usage.values()) if v.limit_usage else float("nan")
         return "\n".join(
             [
                 f"picture     {w:.1f} x {h:.1f} mm, {r.kept} contours ({r.found} found, dropped: {dropped}), "
@@ -108,8 +157,15 @@ class PlanResult:
                 f"ordering    {self.tour.method} seed {self.tour.seed}: free travel {m['free_travel_mm']:.1f} mm "
                 f"vs random {m['random_free_travel_mm']:.1f} mm ({saved:.0%} shorter), "
                 f"in {m['ordering_time_s']:.3f} s",
+                f"trajectory  {self.robot.name}: cycle {m['cycle_time_s']:.1f} s (drawing "
+                f"{m['draw_time_s']:.1f} s, moves {m['transit_time_s']:.1f} s), "
+                f"{self.trajectory.t.size} setpoints at {self.trajectory.period_s * 1e3:.0f} ms, "
+                f"{len(m['slowed_contours'])} contours slowed to fit the joint limits",
+                f"validation  {'passed' if v.passed else 'FAILED'}: max deviation "
+                f"{v.max_deviation_mm:.3f} mm, highest limit usage {usage:.0%}"
+                + ("" if v.passed else f", failures {dict(v.failure_counts)}"),
                 f"planning    {m['planning_time_s']:.3f} s ("
-                + ", ".join(f"{k} {v:.3f}" for k, v in self.timings_s.items())
+                + ", ".join(f"{k} {t:.3f}" for k, t in self.timings_s.items())
                 + ")",
             ]
         )
@@ -123,38 +179,95 @@ def _contours(request: PlanRequest) -> tuple[list[Contour], ContourReport]:
     return contours_from_polylines(request.polylines, request.extraction)
 
 
+def home_point_on_plane(kinematics: Kinematics, home_q: np.ndarray, work_plane: WorkPlane) -> np.ndarray:
+    """(x, y) mm in the plane frame of the tool centre point at ``home_q``, projected on the plane."""
+    tcp = kinematics.fk(home_q)[:3, 3]
+    return work_plane.to_plane(tcp[None, :])[0, :2]
+
+
 def plan(request: PlanRequest) -> PlanResult:
     """Run every stage for ``request``; raises a :class:`PlanningError` on bad input."""
     timings: dict[str, float] = {}
+    robot = load_robot(request.robot)
+    kinematics = Kinematics(robot)
+    work_plane = request.work_plane or robot.default_work_plane
 
     t0 = time.perf_counter()
     contours, report = _contours(request)
     timings["contours"] = time.perf_counter() - t0
 
-    start = np.zeros(2) if request.start_mm is None else np.asarray(request.start_mm, dtype=float)
+    if request.start_mm is None:
+        start = home_point_on_plane(kinematics, robot.home_q, work_plane)
+    else:
+        start = np.asarray(request.start_mm, dtype=float)
     problem = OrderingProblem(contours=contours, start=start, return_to_start=request.return_to_start)
     t0 = time.perf_counter()
     tour = solve(problem, method=request.method, seed=request.seed)
     timings["ordering"] = time.perf_counter() - t0
     random_mean, _ = random_baseline(problem, seed=request.seed, shuffles=request.random_shuffles)
 
+    t0 = time.perf_counter()
+    trajectory = build_trajectory(
+        contours, tour, kinematics, work_plane, request.trajectory, robot.home_q
+    )
+    timings["trajectory"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    validation = validate(
+        trajectory, kinematics, robot.limits, contours, tour, work_plane, request.trajectory
+    )
+    timings["validation"] = time.perf_counter() - t0
+
     result = PlanResult(
         request=request,
+        robot=robot,
+        work_plane=work_plane,
         contours=contours,
         contour_report=report,
         problem=problem,
         tour=tour,
         random_free_travel_mm=float(random_mean),
+        trajectory=trajectory,
+        validation=validation,
         timings_s=timings,
     )
-    log.info("planned %d contours with %s in %.3f s", len(contours), tour.method, sum(timings.values()))
+    log.info(
+        "planned %d contours on %s in %.3f s: cycle %.1f s, validation %s",
+        len(contours), robot.name, sum(timings.values()), trajectory.cycle_time_s,
+        "passed" if validation.passed else "FAILED",
+    )
     return result
 
 
-def write_plan(result: PlanResult, out_dir: str | os.PathLike[str]) -> Path:
-    """Write ``plan.json`` into ``out_dir`` (created if needed); returns its path."""
+def write_plan(result: PlanResult, out_dir: str | os.PathLike[str], plots: bool = True) -> Path:
+    """Write ``plan.json`` and ``trajectory.csv`` (and the PNG plots when matplotlib is
+    installed and ``plots``) into ``out_dir`` (created if needed); returns plan.json's path."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    result.trajectory.to_csv(out / TRAJECTORY_FILE)
     path = out / PLAN_FILE
-    path.write_text(json.dumps(result.to_dict(), indent=1))
+    path.write_text(json.dumps(result.to_dict(trajectory_file=TRAJECTORY_FILE), indent=1))
+    if plots:
+        write_plots(result, out)
     return path
+
+
+def write_plots(result: PlanResult, out: Path) -> list[Path]:
+    """The paper's figures as PNG in ``out``: joint motion (Fig. 11), tool path, order and
+    convergence (Figs. 8-9). Returns the files written; none without matplotlib."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        log.info("matplotlib is not installed: no plots written")
+        return []
+    from planning.plots.ordering import plot_convergence, plot_order
+    from planning.plots.trajectory import plot_joint_motion, plot_tool_path
+
+    kinematics = Kinematics(result.robot)
+    method = result.tour.method
+    written = [out / "joints.png", out / "tool_path.png", out / "order.png", out / "convergence.png"]
+    plot_joint_motion(result.trajectory, written[0])
+    plot_tool_path(result.trajectory, kinematics, result.work_plane, written[1])
+    plot_order(result.problem, {method: result.tour}, written[2])
+    plot_convergence({method: result.tour.history}, written[3])
+    return written

@@ -149,10 +149,16 @@ def wait_state(client: CellClient, job_id: str, states: set[str], timeout_s: flo
     raise AssertionError(f"job {job_id} never reached {states}: {client.info(job_id).get('state')}")
 
 
-def at_rest(arm: SimulatedArm) -> bool:
-    a = arm.joints_rad.copy()
-    time.sleep(0.2)
-    return bool(np.allclose(a, arm.joints_rad, atol=1e-9))
+def at_rest(arm: SimulatedArm, within_s: float = 2.0) -> bool:
+    """The arm stops moving (two reads 0.2 s apart agree) within ``within_s``: the simulated
+    controller may still be executing the last few buffered setpoints of a stop profile."""
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        a = arm.joints_rad.copy()
+        time.sleep(0.2)
+        if np.allclose(a, arm.joints_rad, atol=1e-9):
+            return True
+    return False
 
 
 # -- tests ---------------------------------------------------------------------------------------

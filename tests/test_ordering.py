@@ -216,3 +216,90 @@ def test_errors_are_actionable(call, message: str) -> None:
     with pytest.raises(OrderingError) as err:
         call(mixed_problem(5, seed=0))
     assert message in str(err.value)
+
+
+def _local_tour_length_matches(problem: OrderingProblem, lt) -> float:
+    """The local tour's own length, checked against the reference objective of its reading."""
+    from planning.ordering.local_search import read_tour
+    from planning.ordering.problem import free_travel_length
+
+    order, entries, rev = read_tour(problem, lt)
+    length = free_travel_length(problem, order, entries, rev)
+    assert lt.length() == pytest.approx(length, rel=1e-12)
+    return length
+
+
+@pytest.mark.parametrize("ret", [True, False])
+def test_local_search_gain_is_exact_and_moves_entries(ret: bool) -> None:
+    from planning.ordering.greedy import greedy_order
+    from planning.ordering.local_search import build_local_tour, local_search, neighbour_lists
+
+    problem = mixed_problem(60, seed=8, return_to_start=ret)
+    order, entries, rev = greedy_order(problem)
+    lt = build_local_tour(problem, order, entries, rev)
+    before = _local_tour_length_matches(problem, lt)
+    gain = local_search(lt, neighbour_lists(lt, 6))
+    after = _local_tour_length_matches(problem, lt)
+    assert gain > 0 and before - after == pytest.approx(gain, abs=1e-6)
+    assert any(lt.entry[c] != e for c, e in zip(order, entries) if problem.contours[c].closed)
+
+
+def test_closed_contours_are_reentered_at_their_best_points() -> None:
+    from planning.ordering.local_search import build_local_tour, local_search, neighbour_lists
+
+    # Start (0, 0) -> ring around (10, 0) -> ring around (10, 10) -> back, both rings entered at
+    # their point of angle 0 (x + 2): re-choosing the entries alone reaches the optimum.
+    rings = [Contour(circle(10, 0, 2, k=8), closed=True), Contour(circle(10, 10, 2, k=8), closed=True)]
+    problem = OrderingProblem(rings, np.zeros(2))
+    lt = build_local_tour(problem, np.array([0, 1]), np.array([0, 0]), np.zeros(2, dtype=bool))
+    local_search(lt, neighbour_lists(lt, 2))
+    assert lt.entry != [0, 0]
+    assert _local_tour_length_matches(problem, lt) == pytest.approx(brute_force(problem), rel=1e-12)
+
+
+def test_reinsertion_moves_a_contour_and_rechooses_its_entry_in_one_move() -> None:
+    from planning.ordering.local_search import _reinsert, build_local_tour
+
+    # Rings A (10, 0), B (20, 0), then X (10, 5), radius 3, entered at (13, 5). The best move is
+    # X between A and B entered at its lowest point (10, 2): place and entry found together.
+    rings = [Contour(circle(10, 0, 1, k=4)), Contour(circle(20, 0, 1, k=4)),
+             Contour(circle(10, 5, 3, k=4))]
+    problem = OrderingProblem(rings, np.zeros(2), return_to_start=False)
+    lt = build_local_tour(problem, np.array([0, 1, 2]), np.array([2, 2, 0]), np.zeros(3, dtype=bool))
+    before = lt.length()
+    best = min(  # plain loops: X (point q) between consecutive stops u -> v of the tour without it
+        math.dist(u, q) + math.dist(q, v) - math.dist(u, v)
+        for u, v in [((0, 0), (9, 0)), ((9, 0), (19, 0))] for q in rings[2].points.tolist()
+    )
+    removed = math.dist((19, 0), (13, 5))
+    gain, _ = _reinsert(lt, 2, [0, 1, 3], removed)
+    assert gain == pytest.approx(removed - best) and lt.length() == pytest.approx(before - gain)
+    assert lt.entry[2] == 3 and lt.t == [3, 0, 2, 1]
+    _local_tour_length_matches(problem, lt)
+
+
+@pytest.mark.parametrize("ant_every", [1, 2, 1000])
+def test_colony_perturbations_keep_an_exact_length_and_improve(ant_every: int) -> None:
+    # ant_every=1: ants only (ruin and recreate); 1000: kicks only; 2: the default alternation.
+    from planning.ordering.aco import _candidate_states, _Colony
+    from planning.ordering.greedy import greedy_order
+    from planning.ordering.local_search import build_local_tour, local_search, neighbour_lists
+
+    problem = mixed_problem(50, seed=11, return_to_start=ant_every != 2)
+    lt = build_local_tour(problem, *greedy_order(problem))
+    length = lt.length() - local_search(lt, neighbour_lists(lt, 6))
+    colony = _Colony(problem, lt, length, _candidate_states(problem, 6), 6, ants=8, window=8,
+                     ant_every=ant_every, alpha=1.0, beta=3.0, rho=0.1, tau_min=0.05,
+                     rng=np.random.default_rng(0))
+    improved = sum(colony.iterate() for _ in range(60))
+    assert improved >= 1 and colony.length < length - 1e-6
+    assert colony.length == pytest.approx(_local_tour_length_matches(problem, colony.lt), abs=1e-6)
+
+
+def test_the_default_aco_repeats_exactly_with_its_default_parameters() -> None:
+    """Plans must be reproducible on any machine: the default run depends on no clock."""
+    problem = mixed_problem(60, seed=9)
+    a, b = solve(problem, seed=5), solve(problem, seed=5)
+    assert a.method == "aco"
+    assert a.order.tolist() == b.order.tolist() and a.entries.tolist() == b.entries.tolist()
+    assert a.reversed.tolist() == b.reversed.tolist() and a.history == b.history

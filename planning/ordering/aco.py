@@ -1,20 +1,33 @@
 """The default: an improved ant colony on the real free travel (order + entries + directions).
 
-1. Start: the greedy tour (nearest neighbour on entry points), *polished*: 2-opt + Or-opt with
-   neighbour lists on the real objective (:mod:`local_search`), then the exact DP over candidate
-   entry points for that order plus entry refinement (:mod:`entry_dp`), repeated while it helps.
-2. Colony, until the time budget (or ``iterations``) is spent: each iteration, ``ants`` ants
-   rebuild one window of ``window`` consecutive contours of the best tour between its two fixed
-   neighbours. All ants move at once (one numpy step per window contour): an ant at an exit point
-   chooses the next contour *and its entry state* (a candidate point of a closed contour, either
-   end of an open one) with probability ~ tau^alpha * (1 / d)^beta, d the real leg length, tau
-   the pheromone of the contour pair (MAX-MIN: normalised to [tau_min, 1], pairs off the
-   neighbour lists at tau_min). The best ant's window replaces the old one, local search repairs
-   the region (don't-look bits off only there) and the result is kept if the free travel got
-   shorter. Pheromone evaporates by ``rho`` and is deposited on the best tour's pairs every
-   iteration. Every ``dp_every`` iterations and at the end the entries are re-optimised for the
-   whole order (DP) and the search re-polished.
-3. The result is never longer than the greedy tour (the colony only accepts improvements of it).
+1. Start: the greedy tour (nearest neighbour on entry points), *polished*: local search on the
+   real objective (:mod:`local_search`: 2-opt, Or-opt, segment swap, and moves that re-choose a
+   closed contour's entry point, alone or while re-inserting it elsewhere), then the exact DP over
+   candidate entry points for that order plus entry refinement (:mod:`entry_dp`), repeated while
+   it helps.
+2. Colony, for ``iterations`` iterations (default :func:`default_iterations`: a count, not a
+   time, so that a seeded plan repeats exactly on any machine; an optional ``time_budget_s``
+   caps the wall time on top of it, at the cost of that reproducibility). Each iteration perturbs the best
+   tour, repairs it with local search started from the perturbed contours only (don't-look bits
+   off there: a repair costs little, not a full O(n) pass) and keeps the result if the free
+   travel got shorter (iterated local search with the colony as its main perturbation):
+   - every ``ant_every``-th iteration, *the ants* ruin and recreate: a random contour and its
+     nearest contours in the plane (its candidate list; ``window`` contours at most) are taken
+     out of the tour wherever they are; ``ants`` ants (all at once, one numpy step per contour) build a path
+     through them from the seed's kept predecessor to its kept successor, an ant at an exit point
+     choosing the next contour *and its entry state* (a candidate point of a closed contour,
+     either end of an open one) with probability ~ tau^alpha * (1 / d)^beta, d the real leg
+     length, tau the pheromone of the contour pair (MAX-MIN: normalised to [tau_min, 1], pairs
+     off the neighbour lists at tau_min); the best ant's path is put back as one run;
+   - the other iterations, a random *kick*: a double bridge on a short stretch (two adjacent
+     segments of 1..``window`` contours swapped), which the ants' sequential paths cannot make.
+   Pheromone evaporates by ``rho`` and is deposited on the best tour's pairs every iteration.
+   Every ``dp_every`` iterations and at the end the entries are re-optimised for the whole order
+   (DP) and the search re-polished from the contours whose entry changed.
+3. The result is never longer than the greedy tour (every step only accepts improvements of it).
+
+Measured on badge, logo, rand100 and rand500 (3 seeds each, equal CPU time): the alternation ends
+shorter on average, and never far off, than ants alone (``ant_every=1``) or kicks alone.
 
 ``history``: best free travel (mm) after each colony iteration (the first value: after polish).
 """
@@ -22,6 +35,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 
@@ -49,9 +63,10 @@ from planning.ordering.problem import (
 log = logging.getLogger(__name__)
 
 
-def default_time_budget(n: int) -> float:
-    """Default wall-time budget for ``n`` contours, s (0.35 s at 200, ~2.6 s at 2000, <= 4 s)."""
-    return min(4.0, 0.1 + 0.00125 * n)
+def default_iterations(n: int) -> int:
+    """Default colony iterations for ``n`` contours: 120 up to 100 contours, 140 at 200, 200 at
+    500, 400 from 1,500 on. Measured on 2 cores: ~0.3 s at 100, ~0.36 s at 200, ~2.8 s at 2,000."""
+    return int(min(400, max(120, 100 + 0.2 * n)))
 
 
 @dataclass(frozen=True)
@@ -82,23 +97,34 @@ def _candidate_states(problem: OrderingProblem, per_contour: int) -> _States:
 
 
 def _polish(
-    problem: OrderingProblem, order: np.ndarray, entries: np.ndarray, rev: np.ndarray,
-    neighbours: int, deadline: float, max_rounds: int = 4,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Alternate local search (fixed entries) and the entry DP while it helps (never worse)."""
-    best = free_travel_length(problem, order, entries, rev)
+    problem: OrderingProblem, lt: LocalTour, length: float, neighbours: int,
+    deadline: float, max_rounds: int,
+) -> tuple[LocalTour, float]:
+    """Alternate the exact entry DP (fixed order) and local search while it helps (never worse).
+
+    ``lt`` must be a local optimum: the search after a DP starts from the contours whose entry it
+    changed only (the others keep their don't-look bits). The neighbour lists are rebuilt after
+    each DP: they depend on the entry points.
+    """
     for _ in range(max_rounds):
-        lt = build_local_tour(problem, order, entries, rev)
-        local_search(lt, neighbour_lists(lt, neighbours))
-        o, e, r = read_tour(problem, lt)
-        e, r = improve_entries(problem, o, e)
-        length = free_travel_length(problem, o, e, r)
-        if length >= best - 1e-9:
+        order, entries, _ = read_tour(problem, lt)
+        new_entries, rev = improve_entries(problem, order, entries)
+        new_length = free_travel_length(problem, order, new_entries, rev)
+        if new_length >= length - 1e-9:
             break
-        order, entries, rev, best = o, e, r, length
+        changed = [int(c) for c, old, new in zip(order, entries, new_entries) if old != new]
+        lt = build_local_tour(problem, order, new_entries, rev)
+        length = new_length - local_search(lt, neighbour_lists(lt, neighbours), changed)
         if time.perf_counter() > deadline:
             break
-    return order, entries, rev, best
+    return lt, length
+
+
+def _edges_cost(lt: LocalTour, nodes: set[int], leaving: set[int]) -> float:
+    """Length of the tour edges that touch ``nodes`` or leave a node of ``leaving``, mm."""
+    n = lt.size
+    starts = {(lt.pos[c] - 1) % n for c in nodes} | {lt.pos[c] for c in nodes | leaving}
+    return sum(lt.d(lt.end_out(p), lt.end_in(p + 1)) for p in starts)
 
 
 class _Colony:
@@ -106,13 +132,14 @@ class _Colony:
 
     def __init__(
         self, problem: OrderingProblem, lt: LocalTour, length: float, states: _States,
-        neighbours: int, ants: int, window: int, alpha: float, beta: float, rho: float,
-        tau_min: float, rng: np.random.Generator,
+        neighbours: int, ants: int, window: int, ant_every: int, alpha: float, beta: float,
+        rho: float, tau_min: float, rng: np.random.Generator,
     ) -> None:
         self.problem, self.lt, self.length, self.states = problem, lt, length, states
         self.ants, self.window, self.alpha, self.beta, self.rho = ants, window, alpha, beta, rho
-        self.tau_min, self.rng, self.k = tau_min, rng, neighbours
+        self.tau_min, self.rng = tau_min, rng
         self.near = neighbour_lists(lt, neighbours)
+        self.iteration, self.ant_every = 0, ant_every
         size = lt.size
         self.near_arr = np.full((size, neighbours), -1, dtype=np.int64)
         for c, lst in enumerate(self.near):
@@ -131,7 +158,7 @@ class _Colony:
         np.clip(self.tau, self.tau_min, 1.0, out=self.tau)
 
     def replace(self, lt: LocalTour, length: float) -> None:
-        """Continue from a better tour (e.g. after an entry DP), keeping the pheromone."""
+        """Continue from a tour at least as good (e.g. after an entry DP), keeping the pheromone."""
         self.lt, self.length = lt, length
 
     def _pair_tau(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -146,52 +173,85 @@ class _Colony:
         return min(self.window, self.lt.size - 3) >= 2
 
     def iterate(self) -> bool:
-        """One colony iteration; True if the best tour improved."""
-        lt, n = self.lt, self.lt.size
-        start = self.problem.n
-        w = min(self.window, n - 3)
-        p0 = (lt.pos[start] + 1 + int(self.rng.integers(0, n - w - 2))) % n
-        positions = [(p0 + 1 + k) % n for k in range(w)]
-        nodes = np.array([lt.t[p] for p in positions])
-        before_out = lt.end_out(p0)
-        after_in = lt.end_in(p0 + w + 1)
-        old_cost = sum(lt.d(lt.end_out(p), lt.end_in(p + 1)) for p in [p0] + positions)
-        seq_nodes, seq_states, cost = self._construct(nodes, before_out, after_in, p0)
-        trial = lt.copy()
-        trial.x, trial.y, trial.entry = lt.x[:], lt.y[:], lt.entry[:]
-        for p, c, s in zip(positions, seq_nodes, seq_states):
-            self._set_state(trial, int(c), int(s))
-            trial.t[p] = int(c)
-            trial.pos[int(c)] = p
-        active = list(nodes) + [lt.t[p0], lt.t[(p0 + w + 1) % n]]
-        gain = local_search(trial, self.near, active)
-        new_length = self.length - (old_cost - cost) - gain
-        if new_length < self.length - 1e-9:
+        """One iteration (ants every ``ant_every``-th, else a kick); True if the tour improved."""
+        self.iteration += 1
+        ants_turn = self.iteration % self.ant_every == 0
+        trial, delta, active = self._ant_window() if ants_turn else self._kick()
+        new_length = self.length + delta - local_search(trial, self.near, active)
+        improved = new_length < self.length - 1e-9
+        if improved:
             self.lt, self.length = trial, new_length
-            self._deposit()
-            return True
         self._deposit()
-        return False
+        return improved
+
+    def _kick(self) -> tuple[LocalTour, float, list[int]]:
+        """Double bridge on a short stretch: swap two adjacent segments of 1..window contours.
+
+        Returns the kicked copy, its length change (mm) and the nodes at the six cut ends (only
+        their don't-look bits are reset, so the repair costs little).
+        """
+        lt, n = self.lt, self.lt.size
+        span = min(self.window, (n - 2) // 2)
+        len1, len2 = (int(v) for v in self.rng.integers(1, span + 1, 2))
+        i = int(self.rng.integers(0, n))
+        j, k = (i + len1) % n, (i + len1 + len2) % n
+        ends = [(lt.end_out(p), lt.end_in(p + 1)) for p in (i, j, k)]
+        delta = (lt.d(ends[0][0], ends[1][1]) + lt.d(ends[2][0], ends[0][1])
+                 + lt.d(ends[1][0], ends[2][1]) - sum(lt.d(u, v) for u, v in ends))
+        active = [lt.t[p % n] for p in (i, i + 1, j, j + 1, k, k + 1)]
+        trial = lt.copy()
+        trial.swap_segments(i, j, k)
+        return trial, delta, active
+
+    def _ant_window(self) -> tuple[LocalTour, float, list[int]]:
+        """Ruin and recreate by the ants: (new tour, length change mm, nodes to re-examine).
+
+        The window is a random contour and its nearest contours *in the plane* (its candidate
+        list), wherever they are in the tour: they are taken out, and the best ant's path through
+        them is put back as one run after the seed's first kept predecessor.
+        """
+        lt, n = self.lt, self.lt.size
+        seed = int(self.rng.integers(0, self.problem.n))
+        window = [seed] + [c for c in self.near[seed] if c != self.problem.n]
+        window = window[: min(self.window, n - 3)]
+        removed = set(window)
+        anchor = lt.pos[seed]
+        while lt.t[anchor % n] in removed:
+            anchor -= 1
+        kept = [c for c in lt.t[anchor % n + 1 :] + lt.t[: anchor % n + 1] if c not in removed]
+        before, after = kept[-1], kept[0]  # the run goes between them
+        seq_nodes, seq_states, _ = self._construct(
+            np.array(window), lt.end_out(lt.pos[before]), lt.end_in(lt.pos[after]), before)
+        trial = lt.copy()
+        for c, s in zip(seq_nodes, seq_states):
+            self._set_state(trial, int(c), int(s))
+        trial.t = [int(c) for c in seq_nodes] + kept
+        for p, c in enumerate(trial.t):
+            trial.pos[c] = p
+        closing = {c for c in kept if lt.t[(lt.pos[c] + 1) % n] in removed}  # new successor
+        delta = _edges_cost(trial, removed, closing) - _edges_cost(lt, removed, set())
+        gaps = {lt.t[(lt.pos[c] + k) % n] for c in window for k in (-1, 1)} - removed
+        return trial, delta, window + [before, after, *gaps]
 
     def _set_state(self, lt: LocalTour, c: int, s: int) -> None:
         """Give node c the candidate state s (closed: entry point; open: direction)."""
         st = self.states
         contour = self.problem.contours[c]
         if contour.closed:
-            lt.entry[c] = int(st.index[c, s])
-            lt.x[2 * c] = lt.x[2 * c + 1] = float(st.entry_xy[c, s, 0])
-            lt.y[2 * c] = lt.y[2 * c + 1] = float(st.entry_xy[c, s, 1])
+            if lt.points[c] is not None:
+                lt.set_entry(c, int(st.index[c, s]))
             lt.f[c] = 0
         else:
             lt.f[c] = 0 if st.index[c, s] == 0 else 1
 
     def _construct(
-        self, nodes: np.ndarray, before_out: int, after_in: int, p0: int
+        self, nodes: np.ndarray, before_out: int, after_in: int, before: int
     ) -> tuple[np.ndarray, np.ndarray, float]:
-        """All ants rebuild the window at once; returns the best ant's nodes, states and cost, mm."""
+        """All ants build a path through ``nodes`` from end ``before_out`` (of node ``before``)
+        to end ``after_in``; returns the best ant's nodes, states and cost, mm."""
         lt, st, m, w = self.lt, self.states, self.ants, len(nodes)
         ent, ext, valid = st.entry_xy[nodes], st.exit_xy[nodes], st.valid[nodes]  # (w, S, ...)
-        rows = np.concatenate([[lt.t[p0]], nodes])
+        rows = np.concatenate([[before], nodes])
         tau_w = self._pair_tau(rows, nodes) ** self.alpha  # (w + 1, w)
         cur = np.tile([lt.x[before_out], lt.y[before_out]], (m, 1))
         prev_row = np.zeros(m, dtype=np.int64)
@@ -226,6 +286,7 @@ def solve_aco(
     iterations: int | None = None,
     ants: int = 16,
     window: int = 10,
+    ant_every: int = 2,
     alpha: float = 1.0,
     beta: float = 3.0,
     rho: float = 0.1,
@@ -234,14 +295,18 @@ def solve_aco(
     entry_candidates: int = 8,
     dp_every: int = 50,
 ) -> Solution:
-    """Improved ACO on the real objective (see the module docstring); budget in seconds."""
+    """Improved ACO on the real objective (see the module docstring).
+
+    ``iterations``: colony iterations (default :func:`default_iterations`); ``time_budget_s``:
+    an optional wall-time cap, s (None: none, and the run is exactly reproducible).
+    """
     t0 = time.perf_counter()
-    budget = default_time_budget(problem.n) if time_budget_s is None else check_float(
-        "time_budget_s", time_budget_s, 0.0)
-    if iterations is not None:
-        iterations = check_int("iterations", iterations, 0)
+    iterations = default_iterations(problem.n) if iterations is None else check_int(
+        "iterations", iterations, 0)
+    budget = math.inf if time_budget_s is None else check_float("time_budget_s", time_budget_s, 0.0)
     ants = check_int("ants", ants, 1)
     window = check_int("window", window, 2)
+    ant_every = check_int("ant_every", ant_every, 1)
     alpha = check_float("alpha", alpha, 0.0)
     beta = check_float("beta", beta, 0.0)
     rho = check_float("rho", rho, 0.0, 1.0, low_open=True)
@@ -251,33 +316,27 @@ def solve_aco(
     dp_every = check_int("dp_every", dp_every, 1)
     if tau_min >= 1.0:
         raise OrderingError("parameter tau_min must be below 1 (the normalised tau_max)")
+    # Without a time cap nothing depends on time: the run is exactly reproducible.
     deadline = t0 + budget
     rng = np.random.default_rng(seed)
     order, entries, rev = greedy_order(problem)
     greedy_len = free_travel_length(problem, order, entries, rev)
-    order, entries, rev, best = _polish(problem, order, entries, rev, neighbours, deadline)
-    history = [best]
-    states = _candidate_states(problem, entry_candidates)
     lt = build_local_tour(problem, order, entries, rev)
-    colony = _Colony(problem, lt, best, states, neighbours, ants, window, alpha, beta, rho,
-                     tau_min, rng)
+    length = greedy_len - local_search(lt, neighbour_lists(lt, neighbours))
+    lt, length = _polish(problem, lt, length, neighbours, deadline, max_rounds=4)
+    history = [length]
+    states = _candidate_states(problem, entry_candidates)
+    colony = _Colony(problem, lt, length, states, neighbours, ants, window, ant_every, alpha, beta,
+                     rho, tau_min, rng)
     it = 0
-    while colony.can_iterate and (
-        (iterations is None and time.perf_counter() < deadline)
-        or (iterations is not None and it < iterations)
-    ):
+    while colony.can_iterate and it < iterations and time.perf_counter() < deadline:
         colony.iterate()
         it += 1
         if it % dp_every == 0:
-            o, e, r = read_tour(problem, colony.lt)
-            o, e, r, length = _polish(problem, o, e, r, neighbours, deadline, max_rounds=1)
-            if length < colony.length - 1e-9:
-                colony.replace(build_local_tour(problem, o, e, r), length)
+            colony.replace(*_polish(problem, colony.lt, colony.length, neighbours, deadline, 1))
         history.append(colony.length)
-    o, e, r = read_tour(problem, colony.lt)
-    o, e, r, length = _polish(problem, o, e, r, neighbours, deadline + 1e9, max_rounds=2)
-    if length <= best:
-        order, entries, rev, best = o, e, r, length
-    history.append(best)
-    log.debug("aco: n=%d greedy %.1f -> %.1f mm in %d iterations", problem.n, greedy_len, best, it)
+    lt, length = _polish(problem, colony.lt, colony.length, neighbours, math.inf, max_rounds=2)
+    order, entries, rev = read_tour(problem, lt)
+    history.append(length)
+    log.debug("aco: n=%d greedy %.1f -> %.1f mm in %d iterations", problem.n, greedy_len, length, it)
     return Solution(order, entries, rev, history)

@@ -1,17 +1,23 @@
-"""2-opt and Or-opt on the real free travel, with neighbour lists and don't-look bits.
+"""Local search on the real free travel: 2-opt, Or-opt, segment swap and entry moves.
 
-Entries are fixed during the search: every contour is a node with two ends, A and B (the same
-point for a closed contour entered at a fixed point; first and last point of an open one) and an
-orientation (0: enter at A, leave at B; 1: the reverse). The tool start is a node too: a closed
-one at the start point when the tour returns there, else an "open" one whose A end is a phantom
-at distance 0 from everything (the free last leg) and whose B end is the start point. The tour is
-a cycle of nodes; reversing a segment flips its nodes' orientation, so an open contour is drawn
-in whichever direction is shorter and the objective is symmetric: 2-opt and Or-opt moves (segments
-of 1-3 nodes, inserted either way round) are exact on it.
+Every contour is a node with two ends, A and B (the same point for a closed contour, its current
+entry; first and last point of an open one) and an orientation (0: enter at A, leave at B; 1: the
+reverse). The tool start is a node too: a closed one at the start point when the tour returns
+there, else an "open" one whose A end is a phantom at distance 0 from everything (the free last
+leg) and whose B end is the start point. The tour is a cycle of nodes; reversing a segment flips
+its nodes' orientation, so an open contour is drawn in whichever direction is shorter and the
+objective is symmetric: 2-opt and Or-opt moves (segments of 1-3 nodes, inserted either way round)
+are exact on it.
+
+Order and entries are improved together: a closed contour may be re-entered at its best point
+between its tour neighbours (*entry move*), or taken out and re-inserted next to a neighbour
+contour at the best (place, entry point) pair (*re-insertion*: all candidate places against up
+to ``REINSERT_POINTS`` spread points in one numpy pass), so a move that only pays with a new entry
+point is found.
 
 Moves are scanned around nodes whose don't-look bit is off (a queue), towards their ``k`` nearest
 contours (cKDTree over the ends); the first improving move is applied. Pure Python on lists for
-the scalar inner loop (faster than numpy scalars), numpy for set-up.
+the scalar inner loop (faster than numpy scalars), numpy for set-up and the point-wise moves.
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ from planning.ordering.problem import OrderingProblem
 
 EPS = 1e-9
 """Smallest accepted improvement, mm."""
+REINSERT_POINTS = 32
+"""Most points of a contour scored per re-insertion (evenly spread)."""
 
 
 @dataclass
@@ -36,7 +44,10 @@ class LocalTour:
 
     ``x``/``y``: coordinates of end 2c (A) and 2c+1 (B) of node c, mm. ``phantom``: end id at
     distance 0 from everything (-1 if none). ``t``: node at each position; ``pos``: position of
-    each node; ``f``: orientation of each node. ``entry``: fixed entry index of each closed contour.
+    each node; ``f``: orientation of each node. ``entry``: current entry index of each closed
+    contour. ``points``: (2, k) x and y rows of the points of each closed contour (None for open
+    ones and the start): the entry moves choose among them. ``circles``: (x, y, radius) of a
+    circle around those points (same None pattern), mm: a cheap bound that prunes re-insertions.
     """
 
     x: list[float]
@@ -46,6 +57,8 @@ class LocalTour:
     pos: list[int]
     f: list[int]
     entry: list[int]
+    points: list[np.ndarray | None]
+    circles: list[tuple[float, float, float] | None]
 
     @property
     def size(self) -> int:
@@ -53,8 +66,16 @@ class LocalTour:
         return len(self.t)
 
     def copy(self) -> LocalTour:
-        """Independent copy (coordinates shared: they are not mutated by moves)."""
-        return LocalTour(self.x, self.y, self.phantom, self.t[:], self.pos[:], self.f[:], self.entry)
+        """Independent copy (the contour points are shared: they are never mutated)."""
+        return LocalTour(self.x[:], self.y[:], self.phantom, self.t[:], self.pos[:], self.f[:],
+                         self.entry[:], self.points, self.circles)
+
+    def set_entry(self, c: int, index: int) -> None:
+        """Enter closed contour c at its point ``index`` (both ends move there)."""
+        px, py = self.points[c][:, index]
+        self.entry[c] = index
+        self.x[2 * c] = self.x[2 * c + 1] = float(px)
+        self.y[2 * c] = self.y[2 * c + 1] = float(py)
 
     def d(self, u: int, v: int) -> float:
         """Distance between ends u and v, mm."""
@@ -141,6 +162,10 @@ def build_local_tour(
     y = np.empty(2 * n + 2)
     f = [0] * (n + 1)
     entry = [0] * n
+    points: list[np.ndarray | None] = [
+        np.ascontiguousarray(c.points.T) if c.closed and c.n_points > 1 else None
+        for c in problem.contours
+    ] + [None]
     for k, c in enumerate(order):
         contour = problem.contours[int(c)]
         e = int(entries[k])
@@ -159,7 +184,14 @@ def build_local_tour(
     pos = [0] * (n + 1)
     for p, c in enumerate(t):
         pos[c] = p
-    return LocalTour(x.tolist(), y.tolist(), phantom, t, pos, f, entry)
+    return LocalTour(x.tolist(), y.tolist(), phantom, t, pos, f, entry, points,
+                     [None if p is None else _circle(p) for p in points])
+
+
+def _circle(points: np.ndarray) -> tuple[float, float, float]:
+    """(x, y, radius) of a circle around the (2, k) points: centred on their mean, mm."""
+    cx, cy = points.mean(axis=1)
+    return float(cx), float(cy), float(np.hypot(points[0] - cx, points[1] - cy).max())
 
 
 def read_tour(problem: OrderingProblem, lt: LocalTour) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -205,7 +237,7 @@ def neighbour_lists(lt: LocalTour, k: int) -> list[list[int]]:
 
 
 def local_search(lt: LocalTour, neighbours: list[list[int]], active: Iterable[int] | None = None) -> float:
-    """Improve ``lt`` in place until no 2-opt / Or-opt move helps; returns the total gain, mm.
+    """Improve ``lt`` in place until no move helps; returns the total gain, mm.
 
     ``active``: nodes whose don't-look bit starts off (default: all).
     """
@@ -271,6 +303,12 @@ def _improve_node(
     a_in, a_out = 2 * a + f[a], 2 * a + 1 - f[a]
     succ_in, pred_out = end_in(pa + 1), end_out(pa - 1)
     g_succ, g_pred = d(a_out, succ_in), d(pred_out, a_in)
+    if lt.points[a] is not None:
+        moved = _entry_move(lt, a, pred_out, succ_in, g_pred + g_succ)
+        if moved is None:
+            moved = _reinsert(lt, a, near, g_pred + g_succ - d(pred_out, succ_in))
+        if moved is not None:
+            return moved
     # 2-opt: new edge out(a)-out(c) (reverse pa+1..pc) or in(a)-in(c) (reverse pa..pc-1).
     for c in near:
         pc = pos[c]
@@ -294,7 +332,8 @@ def _improve_node(
                 lt.two_opt(i, j)
                 return -delta, nodes
     # Or-opt: segments of 1-3 nodes starting or ending at a, moved next to a neighbour.
-    for seg in (1, 2, 3):
+    # (A closed contour alone was already tried by the re-insertion, a superset of that move.)
+    for seg in (1, 2, 3) if lt.points[a] is None else (2, 3):
         if seg > n - 3:
             break
         for s in {pa, (pa - seg + 1) % n}:
@@ -354,3 +393,72 @@ def _improve_node(
                 lt.swap_segments(pa, j, k)
                 return -delta, nodes
     return None
+
+
+def _legs(lt: LocalTour, pts: np.ndarray, ends: list[int]) -> np.ndarray:
+    """(len(ends), k) distances from the ends to the (2, k) points (0 from the phantom), mm."""
+    ex = np.array([lt.x[e] for e in ends])
+    ey = np.array([lt.y[e] for e in ends])
+    leg = np.hypot(pts[0] - ex[:, None], pts[1] - ey[:, None])
+    if lt.phantom in ends:
+        leg[np.asarray(ends) == lt.phantom] = 0.0
+    return leg
+
+
+def _entry_move(
+    lt: LocalTour, a: int, pred_out: int, succ_in: int, current: float
+) -> tuple[float, list[int]] | None:
+    """Re-enter closed contour a at its best point between its tour neighbours, if shorter."""
+    cost = _legs(lt, lt.points[a], [pred_out, succ_in]).sum(axis=0)
+    best = int(np.argmin(cost))
+    if cost[best] >= current - EPS:
+        return None
+    lt.set_entry(a, best)
+    n, pa = lt.size, lt.pos[a]
+    return current - float(cost[best]), [a, lt.t[(pa - 1) % n], lt.t[(pa + 1) % n]]
+
+
+def _to(lt: LocalTour, end: int, x: float, y: float) -> float:
+    """Distance from end ``end`` to (x, y) (0 from the phantom), mm."""
+    return 0.0 if end == lt.phantom else math.hypot(lt.x[end] - x, lt.y[end] - y)
+
+
+def _reinsert(
+    lt: LocalTour, a: int, near: list[int], removed: float
+) -> tuple[float, list[int]] | None:
+    """Or-opt of closed contour a next to a neighbour, re-choosing its entry point there.
+
+    ``removed``: what taking a out of the tour saves, mm. The insertion edges p -> p+1 beside a
+    neighbour are first bounded through a's enclosing circle; those left are scored against a's
+    current entry and every ``stride``-th point (at most REINSERT_POINTS of them) in one numpy
+    pass (so the move covers the plain Or-opt of a alone); the entry move later fine-tunes the
+    entry among all points.
+    """
+    if removed <= EPS or lt.size < 4:
+        return None
+    n, pa, pos = lt.size, lt.pos[a], lt.pos
+    cx, cy, radius = lt.circles[a]
+    places, u, v, base = [], [], [], []
+    for p in sorted({p % n for c in near for p in (pos[c], pos[c] - 1)} - {pa, (pa - 1) % n}):
+        i, j = lt.end_out(p), lt.end_in(p + 1)
+        dij = lt.d(i, j)
+        # Lower bound over every point of a: via its circle's centre, less the radius each way.
+        if _to(lt, i, cx, cy) + _to(lt, j, cx, cy) - 2.0 * radius - dij < removed - EPS:
+            places.append(p)
+            u.append(i)
+            v.append(j)
+            base.append(dij)
+    if not places:
+        return None
+    count = lt.points[a].shape[1]
+    index = np.append(np.arange(0, count, -(-count // REINSERT_POINTS)), lt.entry[a])
+    pts = lt.points[a][:, index]
+    cost = _legs(lt, pts, u) + _legs(lt, pts, v) - np.array(base)[:, None]
+    e, k = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    if cost[e, k] >= removed - EPS:
+        return None
+    p = places[e]
+    nodes = [a, lt.t[(pa - 1) % n], lt.t[(pa + 1) % n], lt.t[p], lt.t[(p + 1) % n]]
+    lt.set_entry(a, int(index[k]))
+    lt.or_move(pa, pa, p, flipped=False)
+    return removed - float(cost[e, k]), nodes
