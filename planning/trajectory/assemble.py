@@ -1,0 +1,140 @@
+"""The trajectory stage's algorithm: ordered contours -> one timed joint trajectory.
+
+1. Reachability gate first: every drawing pose (each contour point at the contact height) and
+   every clearance pose (each entry / exit lifted to the clearance) is checked with
+   ``kinematics.first_unreachable`` in the configuration chosen from home; the first failure
+   raises :class:`~planning.errors.UnreachableError` naming the contour and point, before any
+   spline, IK path or ruckig work.
+2. Each contour in tour order: spline, raw IK (configuration carried on from the previous
+   contour), fitted speed (:mod:`.limits_fit`), quintic samples.
+3. Moves (:mod:`.transitions`): home -> first entry, exit -> next entry, last exit -> home.
+4. Concatenation on one grid t_k = k * period with labels.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from planning.contour import Contour
+from planning.errors import TrajectoryError, UnreachableError
+from planning.kinematics import Kinematics
+from planning.trajectory.drawing import ContourDrawer
+from planning.trajectory.joint_smoothing import smoothness_table
+from planning.trajectory.limits_fit import fit_contour
+from planning.trajectory.params import TrajectoryParams
+from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETURN, KIND_TRANSIT, SegmentInfo, Trajectory
+from planning.trajectory.transitions import TransitPlanner
+from planning.workplane import WorkPlane
+
+log = logging.getLogger(__name__)
+
+
+def drawn_contours(contours: Sequence[Contour], tour: Any) -> list[np.ndarray]:
+    """Points (n, 2) mm of each contour in drawing order, in tour order (closed ones end on the entry)."""
+    return [contours[i].drawn_from(int(e), bool(r)) for i, e, r in zip(tour.order, tour.entries, tour.reversed)]
+
+
+def check_reachable(
+    drawn: list[np.ndarray], order: Sequence[int], kinematics: Kinematics, work_plane: WorkPlane,
+    params: TrajectoryParams, home_q: np.ndarray,
+) -> None:
+    """Raise UnreachableError for the first drawing or clearance pose the arm cannot reach."""
+    pts = np.vstack(drawn)
+    owner = np.concatenate([np.full(len(d), c) for d, c in zip(drawn, order)])
+    point = np.concatenate([np.arange(len(d)) for d in drawn])
+    ends = np.vstack([d[[0, -1]] for d in drawn])
+    poses = np.concatenate([
+        work_plane.tool_poses(pts, params.draw_height_mm),
+        work_plane.tool_poses(ends, params.clearance_mm),
+    ])
+    bad = kinematics.first_unreachable(poses, home_q)
+    if bad is None:
+        return
+    if bad < len(pts):
+        what = f"contour {owner[bad]} point {point[bad]} at ({pts[bad, 0]:.2f}, {pts[bad, 1]:.2f}) mm on the plane"
+    else:
+        k = bad - len(pts)
+        what = (f"the clearance pose {params.clearance_mm} mm above the "
+                f"{'entry' if k % 2 == 0 else 'exit'} of contour {order[k // 2]}")
+    raise UnreachableError(bad, poses[bad, :3, 3], f"{what} cannot be reached; move or shrink the picture")
+
+
+def build_trajectory(
+    contours: Sequence[Contour],
+    tour: Any,
+    kinematics: Kinematics,
+    work_plane: WorkPlane,
+    params: TrajectoryParams,
+    home_q: np.ndarray,
+) -> Trajectory:
+    """One trajectory: home -> every contour in ``tour`` order -> home, every ``params.period_s``.
+
+    Args:
+        contours: the job's contours (mm, work-plane frame).
+        tour: an ordering ``Tour`` (``order``, ``entries``, ``reversed`` in drawing order).
+        kinematics: the arm (its model's limits are used).
+        work_plane: where the contours lie (base frame).
+        params: speeds, heights, tolerances.
+        home_q: (6,) start and end joint angles, rad (at rest).
+
+    Raises:
+        UnreachableError: a drawing / clearance pose is unreachable (checked first).
+        TrajectoryError: a contour cannot be fitted into the limits or a move cannot stay clear.
+    """
+    if len(tour.order) == 0:
+        raise TrajectoryError("the tour has no contour to draw")
+    home_q = np.asarray(home_q, dtype=np.float64)
+    limits = kinematics.model.limits
+    order = [int(i) for i in tour.order]
+    drawn = drawn_contours(contours, tour)
+    check_reachable(drawn, order, kinematics, work_plane, params, home_q)
+
+    drawer = ContourDrawer(kinematics, work_plane, limits, params)
+    mover = TransitPlanner(kinematics, work_plane, limits, params)
+    dt = params.period_s
+    parts: list[np.ndarray] = [home_q[None, :]]
+    infos: list[SegmentInfo] = []
+    raw: list[tuple[np.ndarray, np.ndarray]] = []
+    smoothed: list[np.ndarray] = []
+    n = 1  # samples so far
+
+    def add_move(kind: str, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray | None, xy_to: np.ndarray | None) -> None:
+        nonlocal n
+        move = mover.plan(q_from, q_to, xy_from, xy_to)
+        parts.append(move.q)
+        infos.append(SegmentInfo(kind, None, n, n + len(move.q) - 1, (n - 1) * dt, (n - 1 + len(move.q)) * dt,
+                                 blend=move.blend, extra_lift_mm=move.extra_lift_mm))
+        n += len(move.q)
+
+    q_prev = home_q
+    xy_prev: np.ndarray | None = None
+    for ci, pts in zip(order, drawn):
+        prepared = drawer.prepare(pts, contours[ci].closed, q_prev)
+        fitted = fit_contour(drawer, prepared, limits, params, f"contour {ci}")
+        add_move(KIND_APPROACH if xy_prev is None else KIND_TRANSIT, q_prev, prepared.q_raw[0], xy_prev, pts[0])
+        q_draw = fitted.sampled.q[1:]
+        parts.append(q_draw)
+        infos.append(SegmentInfo(KIND_DRAW, ci, n, n + len(q_draw) - 1, (n - 1) * dt, (n - 1 + len(q_draw)) * dt,
+                                 speed_mm_s=float(fitted.caps.max()), speed_factor=fitted.speed_factor))
+        n += len(q_draw)
+        raw.append((fitted.sampled.raw_times(prepared.s_raw, params.period_s), prepared.q_raw))
+        smoothed.append(fitted.sampled.q)
+        q_prev, xy_prev = prepared.q_raw[-1], pts[-1]
+    add_move(KIND_RETURN, q_prev, home_q, xy_prev, None)
+
+    q = np.vstack(parts)
+    labels = np.empty(len(q), dtype=object)
+    labels[0] = infos[0].label
+    for info in infos:
+        labels[info.start: info.end + 1] = info.label
+    traj = Trajectory(
+        t=np.arange(len(q)) * dt, q=q, segment=labels.astype(str), period_s=dt, segments=tuple(infos),
+        smoothness=smoothness_table(raw, smoothed, dt), requested_speed_mm_s=params.draw_speed_mm_s,
+    )
+    log.info("trajectory: %d samples, cycle %.2f s (draw %.2f s, moves %.2f s), %d contour(s) slowed",
+             len(q), traj.cycle_time_s, traj.draw_time_s, traj.transit_time_s, len(traj.slowed))
+    return traj

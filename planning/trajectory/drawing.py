@@ -1,0 +1,154 @@
+"""Drawing one contour: Cartesian spline -> raw IK samples -> joint path q(s) -> timed samples.
+
+- Cartesian: natural cubic spline through the contour (:mod:`.cartesian`), placed by arc length.
+- Raw IK samples every ``ik_spacing_mm`` of arc length (denser at both ends), IK once per
+  contour in the configuration carried on from the previous contour.
+- Joint path: the clamped quintic q(s) through them (:mod:`.joint_smoothing`).
+- Time law s(t) (:mod:`.timing`): the requested speed, capped window by window where the
+  speed-limit curve of :mod:`.speed_limits` (corners) asks for less, with per-window tangential
+  limits; :mod:`.limits_fit` scales windows down further where needed. Samples q(s(t_k)) every
+  period. Only the law is recomputed when the scales change.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import BSpline, make_interp_spline
+
+from planning.errors import UnreachableError
+from planning.kinematics import JointLimits, Kinematics
+from planning.trajectory.cartesian import ContourPath
+from planning.trajectory.joint_smoothing import clamped_quintic
+from planning.trajectory.params import TrajectoryParams
+from planning.trajectory.speed_limits import path_derivatives, path_speed_limit, tangential_limits, window_maxima
+from planning.trajectory.timing import TimeLaw, capped_law, rest_to_rest_law, sample_times, window_caps
+from planning.workplane import WorkPlane
+
+_END_REFINE = 3
+"""Spacings at each end of a contour sampled ten times denser (the clamped ends bend the
+quintic most there)."""
+
+
+@dataclass(frozen=True)
+class PreparedContour:
+    """Geometry, raw IK, joint path and speed caps of one contour.
+
+    Attributes:
+        path: the Cartesian spline.
+        s_raw: (N,) arc lengths of the raw IK samples, 0 .. length, mm.
+        q_raw: (N, 6) IK at those points (tool at the contact height), rad.
+        joint_path: the clamped quintic q(s) through them (rad; s in mm).
+        edges, caps: the law's windows (W + 1,) mm and their speed caps (W,) mm/s from the
+            speed-limit curve.
+        g1, g2: (W, 6) per-window max |q'| and |q''| (rad/mm, rad/mm^2), which bound the
+            tangential acceleration and jerk of each window (:mod:`.speed_limits`).
+    """
+
+    path: ContourPath
+    s_raw: np.ndarray
+    q_raw: np.ndarray
+    joint_path: BSpline
+    edges: np.ndarray
+    caps: np.ndarray
+    g1: np.ndarray
+    g2: np.ndarray
+
+
+@dataclass(frozen=True)
+class SampledContour:
+    """One contour drawn under one set of window caps.
+
+    Attributes:
+        law: the time law.
+        caps: (W,) window speed caps used, mm/s.
+        s: (M,) arc length at each final sample, mm.
+        q: (M, 6) final samples every period from t = 0 (rest) to the end (rest), rad.
+    """
+
+    law: TimeLaw
+    caps: np.ndarray
+    s: np.ndarray
+    q: np.ndarray
+
+    @property
+    def duration_s(self) -> float:
+        """Drawing time, s (whole periods)."""
+        return self.law.duration_s
+
+    def raw_times(self, s_raw: np.ndarray, period_s: float) -> np.ndarray:
+        """Times (s) at which the law reaches the raw IK samples at ``s_raw`` (Table 4's "raw")."""
+        t = self.law.times_at(s_raw, period_s)
+        t[-1] = self.law.duration_s
+        return t
+
+
+def raw_arc_lengths(length_mm: float, spacing_mm: float) -> np.ndarray:
+    """Arc lengths (mm) of the raw IK samples: every ``spacing_mm`` or less, ten times denser
+    within ``_END_REFINE`` spacings of both ends."""
+    n = max(int(np.ceil(length_mm / spacing_mm)), 4)
+    base = np.linspace(0.0, length_mm, n + 1)
+    reach = min(_END_REFINE * spacing_mm, length_mm / 4)
+    fine = np.linspace(0.0, reach, int(np.ceil(10 * reach / spacing_mm)) + 1)
+    return np.unique(np.r_[base, fine, length_mm - fine])
+
+
+class ContourDrawer:
+    """Builds drawing samples for one job's robot, plane, limits and parameters."""
+
+    def __init__(self, kinematics: Kinematics, work_plane: WorkPlane, limits: JointLimits, params: TrajectoryParams) -> None:
+        self.kin = kinematics
+        self.plane = work_plane
+        self.limits = limits
+        self.params = params
+
+    def prepare(self, drawn_points: np.ndarray, closed: bool, q_seed: np.ndarray) -> PreparedContour:
+        """Spline, IK, joint path and caps for points (n, 2) mm in drawing order (a closed
+        contour ends on its first point), configuration from ``q_seed``.
+
+        Raises:
+            UnreachableError: a raw sample has no IK solution in the configuration.
+        """
+        p = self.params
+        path = ContourPath(
+            drawn_points, closed, smoothing_mm=p.smoothing_mm, spacing_mm=p.knot_spacing_mm,
+            corner_scale_mm=p.corner_scale_mm, corner_angle_deg=p.corner_angle_deg,
+            deviation_budget_mm=p.deviation_budget_mm,
+        )
+        s_raw = raw_arc_lengths(path.length_mm, p.ik_spacing_mm)
+        poses = self.plane.tool_poses(path.position(s_raw), p.draw_height_mm)
+        res = self.kin.ik_path(poses, q_seed)
+        bad = res.first_failure()
+        if bad is not None:
+            raise UnreachableError(bad, poses[bad, :3, 3], "drawing sample has no IK solution in the chosen configuration")
+        joint_path = clamped_quintic(s_raw, res.q)
+        # The clamped ends (q' = q'' = 0 in s) are a parameterisation artefact that the law's
+        # rest start hides (s ~ t^3 there): the constraints come from the same samples'
+        # unclamped (not-a-knot) quintic; limits_fit checks what the clamped path really does.
+        derivs = path_derivatives(s_raw, make_interp_spline(s_raw, res.q, k=5), p.period_s * p.draw_speed_mm_s)
+        v_limit = path_speed_limit(derivs, self.limits, p.curve_margin)
+        edges, caps = window_caps(s_raw, v_limit, path.length_mm, p.window_mm, p.draw_speed_mm_s)
+        g1, g2 = (window_maxima(s_raw, d, edges) for d in derivs[:2])
+        return PreparedContour(path, s_raw, res.q, joint_path, edges, caps, g1, g2)
+
+    def nominal_duration(self, prepared: PreparedContour) -> float:
+        """Rest-to-rest time over the contour at the requested speed and the job's tangential
+        limits, no caps (the lower bound the benchmark uses), s."""
+        p = self.params
+        return rest_to_rest_law(prepared.path.length_mm, p.draw_speed_mm_s, p.draw_accel_mm_s2,
+                                p.draw_jerk_mm_s3, p.period_s).duration_s
+
+    def sample(self, prepared: PreparedContour, scale: np.ndarray) -> SampledContour:
+        """Samples q(s(t_k)) every period, each window's speed cap and tangential limits
+        multiplied by ``scale`` (W,) (1 = as prepared)."""
+        p = self.params
+        length = prepared.path.length_mm
+        caps = prepared.caps * scale
+        accel, jerk = tangential_limits(prepared.g1, prepared.g2, caps, self.limits, p.curve_margin,
+                                        p.draw_accel_mm_s2, p.draw_jerk_mm_s3)
+        accel, jerk = accel * scale, jerk * scale
+        law = capped_law(prepared.edges, caps, accel, jerk, p.period_s)
+        s = np.clip(law.arc_length(sample_times(law.duration_s, p.period_s)), 0.0, length)
+        s[-1] = length
+        return SampledContour(law, caps, s, prepared.joint_path(s))

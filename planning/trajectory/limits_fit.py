@@ -1,0 +1,96 @@
+"""Slow a contour down where, and only as much as, its joint motion needs to fit the limits.
+
+The speed-limit curve already caps the windows of the time law at corners; what it cannot
+predict (the tangential and cross terms, the 8 ms sampling) is caught here. Each iteration
+samples the contour, takes the finite-difference ratios |v|/v_max, |a|/a_max, |j|/j_max per
+sample (the validator's definition), finds the windows the offending samples (and their
+difference stencils) fall in, with one neighbour on each side, and scales those windows' speed caps and tangential limits by
+``limit_margin * min(1 / r_v, 1 / sqrt(r_a), 1 / cbrt(r_j))`` (at least by the margin), until
+nothing exceeds. Only this contour changes; the caller reports its speed factor (nominal
+rest-to-rest duration at the requested speed / actual duration).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from planning.errors import TrajectoryError
+from planning.kinematics import JointLimits
+from planning.trajectory.differences import limit_ratios, uniform_differences
+from planning.trajectory.drawing import ContourDrawer, PreparedContour, SampledContour
+from planning.trajectory.params import TrajectoryParams
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class FittedContour:
+    """Result of the fit.
+
+    Attributes:
+        sampled: the contour under the final scales.
+        caps: (W,) final window caps, mm/s.
+        speed_factor: nominal duration (requested speed, no caps) / actual duration, <= 1.
+        usage: (3, 6) max |v|/v_max, |a|/a_max, |j|/j_max per joint.
+    """
+
+    sampled: SampledContour
+    caps: np.ndarray
+    speed_factor: float
+    usage: np.ndarray
+
+
+def _ratios(q: np.ndarray, dt: float, limits: JointLimits) -> np.ndarray:
+    """(N, 3) worst joint ratio of v, a, j for the difference starting at each sample (0 padded)."""
+    out = np.zeros((len(q), 3))
+    for col, (d, lim) in enumerate(zip(uniform_differences(q, dt), (limits.v_max, limits.a_max, limits.j_max))):
+        if len(d):
+            out[: len(d), col] = (np.abs(d) / lim).max(axis=1)
+    return out
+
+
+def fit_contour(
+    drawer: ContourDrawer, prepared: PreparedContour, limits: JointLimits, params: TrajectoryParams, label: str
+) -> FittedContour:
+    """Caps under which the contour's samples fit the joint limits (see module docstring).
+
+    Raises:
+        TrajectoryError: still over a limit after ``max_fit_iterations`` or with a window
+            below ``min_speed_factor`` of the requested speed.
+    """
+    scale = np.ones(len(prepared.caps))
+    floor = params.min_speed_factor
+    edges = prepared.edges
+    for _ in range(params.max_fit_iterations):
+        sampled = drawer.sample(prepared, scale)
+        ratio = _ratios(sampled.q, params.period_s, limits)
+        over = np.flatnonzero(ratio.max(axis=1) > 1.0)
+        if over.size == 0:
+            factor = drawer.nominal_duration(prepared) / sampled.duration_s
+            if factor < 0.999:
+                log.debug("%s drawn at %.0f %% of the requested speed to fit the joint limits", label, 100 * factor)
+            usage = limit_ratios(sampled.q, params.period_s, limits.v_max, limits.a_max, limits.j_max)
+            return FittedContour(sampled, sampled.caps, min(factor, 1.0), usage)
+        r = ratio[over]
+        step = params.limit_margin * np.minimum.reduce([1.0 / np.maximum(r[:, 0], 1.0),
+                                                        np.maximum(r[:, 1], 1.0) ** -0.5,
+                                                        np.maximum(r[:, 2], 1.0) ** (-1.0 / 3.0)])
+        # every window touched by the offending sample's stencil (samples k .. k + 3), and one
+        # neighbour each side: a speed change that ends at a window edge starts in the neighbour
+        s_lo = sampled.s[over]
+        s_hi = sampled.s[np.minimum(over + 3, len(sampled.s) - 1)]
+        w_lo = np.clip(np.searchsorted(edges, s_lo, side="right") - 2, 0, len(scale) - 1)
+        w_hi = np.clip(np.searchsorted(edges, s_hi, side="right"), 0, len(scale) - 1)
+        cut = np.ones(len(scale))
+        for lo, hi, f in zip(w_lo, w_hi, step):
+            cut[lo: hi + 1] = np.minimum(cut[lo: hi + 1], f)
+        if np.all(scale[cut < 1.0] <= floor):
+            break
+        scale = np.maximum(scale * cut, floor)
+    raise TrajectoryError(
+        f"{label} still exceeds the joint limits after slowing down (worst v, a, j usage "
+        f"{np.round(ratio.max(axis=0), 2).tolist()}); draw slower, simplify the contour or move the work plane"
+    )

@@ -1,0 +1,107 @@
+"""Parameters of the trajectory stage (units: mm, rad, s)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from planning.errors import TrajectoryError
+
+
+@dataclass(frozen=True)
+class TrajectoryParams:
+    """Everything the trajectory stage can be told; defaults suit a pen on the paper arm.
+
+    Attributes:
+        period_s: servo period; every sample and every segment duration is a whole number of
+            periods, s.
+        draw_speed_mm_s: the job's drawing speed along the contour, mm/s.
+        draw_accel_mm_s2: limit on the tangential (arc-length) acceleration of the drawing time
+            law, mm/s^2. 500 mm/s^2 reaches 50 mm/s in ~0.1 s: a short, gentle start.
+        draw_jerk_mm_s3: limit on the tangential jerk of the drawing time law, mm/s^3.
+        draw_height_mm: tool contact height above the work plane while drawing, mm.
+        clearance_mm: height above the plane the tool keeps while travelling between contours
+            (only the lift and lower legs are below it), mm.
+        smoothing_mm: largest Gaussian width along the contour used to undo pixel
+            quantisation before the spline (halved until the spline keeps the deviation
+            budget), mm. See :mod:`.cartesian`.
+        knot_spacing_mm: arc-length spacing of the spline knots between corners, mm.
+        corner_scale_mm, corner_angle_deg: a point where the chords to the points this far
+            before and after it turn by more than this angle is a corner, kept exactly as a
+            knot; mm, degrees.
+        deviation_budget_mm: largest distance the Cartesian spline may keep from the contour
+            polyline (the validator's tolerance is 0.1 mm; the rest is left to IK/sampling), mm.
+        ik_spacing_mm: arc-length spacing of the raw IK samples along the Cartesian spline
+            (the paper's "Cartesian samples" fed to IK and then to the quintic B-spline), mm.
+        curve_margin: fraction of each joint's acceleration and jerk limit the corner speed
+            limit (:mod:`.speed_limits`) may spend on path curvature; the rest bounds the
+            tangential acceleration and jerk of the drawing law, 0 < margin < 1.
+        window_mm: length of the drawing law's speed-cap windows (:mod:`.timing`), mm.
+        limit_margin: a contour is slowed until every joint's finite-difference v, a and j stay
+            within this fraction of its limit (leaves room for rounding), 0 < margin <= 1.
+        min_speed_factor: slowest fraction of the requested speed a window of a contour may be
+            slowed to; below it the plan is rejected with :class:`~planning.errors.TrajectoryError`.
+        max_fit_iterations: most slow-down iterations per contour.
+        lift_speed_mm_s, lift_accel_mm_s2, lift_jerk_mm_s3: Cartesian limits of the lift and
+            lower legs (straight along the plane normal), mm/s, mm/s^2, mm/s^3.
+        blend_factors: fractions of ``lift_speed_mm_s`` tried as the speed at the top of the
+            lift and lower legs, where the joint-space travel takes over without stopping; the
+            fastest that keeps the tool above the clearance wins (0 = stop at the lifted points).
+        clearance_step_mm: if no blend keeps a travel above the clearance, the lifted points are
+            raised by this much and the transit is planned again, mm.
+        max_extra_lift_mm: most extra lift added that way before the plan is rejected, mm.
+        height_tol_mm: numerical tolerance of the height checks, mm.
+    """
+
+    period_s: float = 0.008
+    draw_speed_mm_s: float = 50.0
+    draw_accel_mm_s2: float = 500.0
+    draw_jerk_mm_s3: float = 5000.0
+    draw_height_mm: float = 0.0
+    clearance_mm: float = 20.0
+    smoothing_mm: float = 0.3
+    knot_spacing_mm: float = 0.3
+    corner_scale_mm: float = 0.6
+    corner_angle_deg: float = 40.0
+    deviation_budget_mm: float = 0.08
+    ik_spacing_mm: float = 0.3
+    curve_margin: float = 0.5
+    window_mm: float = 1.0
+    limit_margin: float = 0.98
+    min_speed_factor: float = 0.005
+    max_fit_iterations: int = 20
+    lift_speed_mm_s: float = 100.0
+    lift_accel_mm_s2: float = 1000.0
+    lift_jerk_mm_s3: float = 10000.0
+    blend_factors: tuple[float, ...] = (1.0, 0.6, 0.3, 0.0)
+    clearance_step_mm: float = 5.0
+    max_extra_lift_mm: float = 60.0
+    height_tol_mm: float = 1e-3
+
+    def __post_init__(self) -> None:
+        positive = (
+            "period_s", "draw_speed_mm_s", "draw_accel_mm_s2", "draw_jerk_mm_s3",
+            "knot_spacing_mm", "ik_spacing_mm", "window_mm", "clearance_step_mm", "lift_speed_mm_s",
+            "lift_accel_mm_s2", "lift_jerk_mm_s3",
+            "height_tol_mm",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise TrajectoryError(f"{name} must be a finite number > 0, got {value!r}")
+        for name in ("smoothing_mm", "max_extra_lift_mm", "draw_height_mm", "corner_scale_mm",
+                     "corner_angle_deg", "deviation_budget_mm"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise TrajectoryError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not self.clearance_mm > self.draw_height_mm:
+            raise TrajectoryError(
+                f"clearance_mm ({self.clearance_mm}) must be above draw_height_mm "
+                f"({self.draw_height_mm})"
+            )
+        if not all(0 < x <= 1 for x in (self.limit_margin, self.min_speed_factor)) or not 0 < self.curve_margin < 1:
+            raise TrajectoryError("limit_margin and min_speed_factor must lie in (0, 1], curve_margin in (0, 1)")
+        if self.max_fit_iterations < 1 or not self.blend_factors:
+            raise TrajectoryError("max_fit_iterations must be >= 1 and blend_factors non-empty")
+        if any(not 0 <= b <= 1 for b in self.blend_factors):
+            raise TrajectoryError(f"blend_factors must lie in [0, 1], got {self.blend_factors}")

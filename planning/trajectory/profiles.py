@@ -1,0 +1,145 @@
+"""Jerk-limited, time-optimal state-to-state segments with ruckig, evaluated with numpy.
+
+Facts that shape this module (see library-notes): intermediate waypoints need the cloud, so
+paths are chains of state-to-state segments; ``at_time`` extrapolates past the end, so samples are
+clamped to the duration; position limits are not enforced by ruckig (the validator checks them);
+``DurationDiscretization.Discrete`` with ``delta_time = period`` makes every duration a whole
+number of periods, so chained joint-space segments meet exactly on the sample grid (chains of
+many short 1-DOF segments use continuous durations instead and only round the total, see
+:mod:`.timing`). Invalid input raises.
+
+Evaluation does not call ``at_time`` per sample: each DOF's profile is 7 constant-jerk phases
+whose start states ruckig exposes, so all samples are evaluated at once as cubic polynomials.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from ruckig import DurationDiscretization, InputParameter, Result, Ruckig, RuckigError
+from ruckig import Trajectory as RuckigTrajectory
+
+from planning.errors import TrajectoryError
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One state-to-state segment (all DOFs synchronised).
+
+    Attributes:
+        duration_s: whole number of periods, s.
+        start: (dofs,) start position; ``end`` the target (units of the DOFs: mm or rad).
+        phase_start: (dofs, P + 1) time at which each constant-jerk phase starts, s (last =
+            duration); P = 7 for one ruckig profile.
+        phase_state: (dofs, P + 1, 3) position, velocity, acceleration at each phase start.
+        phase_jerk: (dofs, P) jerk of each phase.
+    """
+
+    duration_s: float
+    start: np.ndarray
+    end: np.ndarray
+    phase_start: np.ndarray
+    phase_state: np.ndarray
+    phase_jerk: np.ndarray
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity, acceleration (each (N, dofs)) at times ``t`` (s, clamped to the span)."""
+        t = np.clip(np.asarray(t, dtype=np.float64), 0.0, self.duration_s)
+        dofs = self.phase_jerk.shape[0]
+        idx = np.empty((len(t), dofs), dtype=np.intp)
+        for d in range(dofs):  # a handful of DOFs; the samples are vectorised
+            idx[:, d] = np.searchsorted(self.phase_start[d, 1:-1], t, side="right")
+        cols = np.arange(dofs)[None, :]
+        tau = t[:, None] - self.phase_start[cols, idx]
+        p0, v0, a0 = (self.phase_state[cols, idx, k] for k in range(3))
+        j = self.phase_jerk[cols, idx]
+        pos = p0 + tau * (v0 + tau * (a0 / 2.0 + tau * j / 6.0))
+        vel = v0 + tau * (a0 + tau * j / 2.0)
+        acc = a0 + tau * j
+        return pos, vel, acc
+
+
+def concatenate(segments: tuple[Segment, ...] | list[Segment], starts: np.ndarray) -> Segment:
+    """One piecewise-cubic table for consecutive segments starting at times ``starts`` (s)."""
+    last = segments[-1]
+    return Segment(
+        float(starts[-1] + last.duration_s), segments[0].start, last.end,
+        np.concatenate([seg.phase_start[:, :-1] + t0 for seg, t0 in zip(segments, starts)]
+                       + [last.phase_start[:, -1:] + starts[-1]], axis=1),
+        np.concatenate([seg.phase_state[:, :-1] for seg in segments] + [last.phase_state[:, -1:]], axis=1),
+        np.concatenate([seg.phase_jerk for seg in segments], axis=1),
+    )
+
+
+@lru_cache(maxsize=16)
+def _solver(dofs: int, period_s: float) -> tuple[Ruckig, InputParameter, RuckigTrajectory]:
+    """Reusable ruckig objects per (dofs, period): building them costs more than a solve."""
+    return Ruckig(dofs, period_s), InputParameter(dofs), RuckigTrajectory(dofs)
+
+
+def plan_segment(
+    start: np.ndarray,
+    end: np.ndarray,
+    v_max: np.ndarray,
+    a_max: np.ndarray,
+    j_max: np.ndarray,
+    period_s: float,
+    start_velocity: np.ndarray | None = None,
+    end_velocity: np.ndarray | None = None,
+    start_acceleration: np.ndarray | None = None,
+    end_acceleration: np.ndarray | None = None,
+    discrete: bool = True,
+    minimum_duration_s: float | None = None,
+) -> Segment:
+    """Time-optimal jerk-limited segment from state ``start`` to state ``end``.
+
+    Args:
+        start, end: (dofs,) positions (mm or rad).
+        v_max, a_max, j_max: (dofs,) limits, > 0 (same units per s, s^2, s^3).
+        period_s: with ``discrete`` the duration is rounded up to a whole number of these, s.
+        start_velocity, end_velocity: (dofs,) pass-through velocities (default rest); must be
+            within ``v_max``.
+        start_acceleration, end_acceleration: (dofs,) boundary accelerations (default 0).
+        discrete: round the duration up to whole periods (``DurationDiscretization.Discrete``);
+            False keeps the time-optimal duration (segments chained inside a 1-DOF law).
+        minimum_duration_s: lower bound on the duration (ruckig ``minimum_duration``), s.
+
+    Raises:
+        TrajectoryError: on malformed input (sizes, non-finite values) or a ruckig failure.
+    """
+    start = np.asarray(start, dtype=np.float64).ravel()
+    dofs = start.size
+    arrays = [np.asarray(x, dtype=np.float64).ravel() for x in (end, v_max, a_max, j_max)]
+    vels = [
+        np.zeros(dofs) if v is None else np.asarray(v, dtype=np.float64).ravel()
+        for v in (start_velocity, end_velocity, start_acceleration, end_acceleration)
+    ]
+    if any(a.size != dofs for a in arrays + vels):
+        raise TrajectoryError(f"segment inputs must all have {dofs} entries")
+    if not np.isfinite(np.concatenate([start, *arrays, *vels])).all():
+        raise TrajectoryError("segment inputs must be finite")
+    otg, inp, traj = _solver(dofs, float(period_s))
+    inp.current_position = start.tolist()
+    inp.current_velocity = vels[0].tolist()
+    inp.target_position = arrays[0].tolist()
+    inp.target_velocity = vels[1].tolist()
+    inp.current_acceleration = vels[2].tolist()
+    inp.target_acceleration = vels[3].tolist()
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = (a.tolist() for a in arrays[1:])
+    inp.duration_discretization = DurationDiscretization.Discrete if discrete else DurationDiscretization.Continuous
+    inp.minimum_duration = minimum_duration_s
+    try:
+        result = otg.calculate(inp, traj)
+    except RuckigError as exc:
+        raise TrajectoryError(f"ruckig rejected the segment: {exc}") from exc
+    if result != Result.Working and result != Result.Finished:
+        raise TrajectoryError(f"ruckig could not plan the segment: {result}")
+    profiles = traj.profiles[0]
+    if any(p.brake.duration > 0 for p in profiles):
+        raise TrajectoryError("segment starts outside the limits (ruckig needed a brake phase)")
+    phase_start = np.array([np.r_[0.0, np.cumsum(p.t)] for p in profiles])
+    state = np.array([np.column_stack([p.p, p.v, p.a]) for p in profiles])
+    jerk = np.array([list(p.j) for p in profiles])
+    return Segment(float(traj.duration), start, arrays[0], phase_start, state, jerk)

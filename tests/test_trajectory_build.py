@@ -1,0 +1,127 @@
+"""build_trajectory end to end: reachability first, slow-downs per contour, output format, and
+the real paper arm."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from planning.contour import Contour
+from planning.errors import UnreachableError
+from planning.kinematics import Kinematics, load_robot
+from planning.trajectory import TrajectoryParams, build_trajectory
+from planning.trajectory.drawing import ContourDrawer
+from planning.validation import validate
+from test_trajectory_support import GantryKinematics, flat_plane, in_order
+
+DT = 0.008
+
+
+def circle(cx: float, cy: float, r: float, n: int = 200) -> Contour:
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return Contour(np.column_stack([cx + r * np.cos(th), cy + r * np.sin(th)]))
+
+
+def star(cx: float, cy: float, r: float) -> Contour:
+    """Five sharp points: needs slowing down at the tips."""
+    th = np.linspace(0, 2 * np.pi, 10, endpoint=False)
+    rad = np.where(np.arange(10) % 2 == 0, r, 0.4 * r)
+    return Contour(np.column_stack([cx + rad * np.cos(th), cy + rad * np.sin(th)]))
+
+
+@pytest.fixture(scope="module")
+def gantry_job():
+    kin = GantryKinematics(v=2.0, a=20.0, j=400.0)
+    plane = flat_plane()
+    contours = [circle(-20, 0, 12), star(25, 5, 8), circle(0, 30, 6)]
+    params = TrajectoryParams()
+    traj = build_trajectory(contours, in_order(3), kin, plane, params, kin.model.home_q)
+    return kin, plane, contours, params, traj
+
+
+def test_layout_labels_and_csv(gantry_job, tmp_path) -> None:
+    kin, plane, contours, params, traj = gantry_job
+    np.testing.assert_allclose(np.diff(traj.t), DT, atol=1e-12)
+    np.testing.assert_allclose(traj.q[0], kin.model.home_q)
+    np.testing.assert_allclose(traj.q[-1], kin.model.home_q, atol=1e-9)
+    kinds = [s.label for s in traj.segments]
+    assert kinds == ["approach", "draw:0", "transit", "draw:1", "transit", "draw:2", "return"]
+    for prev, seg in zip(traj.segments, traj.segments[1:]):
+        assert seg.start == prev.end + 1 and seg.t_start_s == pytest.approx(prev.t_end_s)
+    assert set(traj.segment) == set(kinds)
+    assert traj.cycle_time_s == pytest.approx(traj.draw_time_s + traj.transit_time_s)
+    path = tmp_path / "trajectory.csv"
+    traj.to_csv(path)
+    rows = list(csv.reader(path.open()))
+    assert rows[0] == ["t", "q1", "q2", "q3", "q4", "q5", "q6", "segment"]
+    assert len(rows) == traj.t.size + 1 and rows[1][-1] == "approach" and rows[-1][-1] == "return"
+    np.testing.assert_allclose(np.array([r[1:7] for r in rows[1:]], float), traj.q, rtol=0, atol=0)
+
+
+def test_good_job_validates(gantry_job) -> None:
+    kin, plane, contours, params, traj = gantry_job
+    rep = validate(traj, kin, kin.model.limits, contours, in_order(3), plane, params)
+    assert rep.passed, rep.failures[:5]
+    assert rep.max_deviation_mm < 0.1
+    assert max(max(v) for v in rep.limit_usage.values()) <= 1.0
+
+
+def test_only_the_over_fast_contour_is_slowed(gantry_job) -> None:
+    kin, plane, contours, params, traj = gantry_job
+    by_contour = {s.contour: s for s in traj.segments if s.kind == "draw"}
+    assert by_contour[0].speed_factor > 0.9 and by_contour[2].speed_factor > 0.9  # circles fit
+    assert by_contour[1].speed_factor < 0.7  # the star's tips do not
+    # the circles are drawn exactly as in a job without the star: the slow-down stays local
+    alone = build_trajectory([contours[0], contours[2]], in_order(2), kin, plane, params, kin.model.home_q)
+    for seg, ref in zip([by_contour[0], by_contour[2]], [s for s in alone.segments if s.kind == "draw"]):
+        assert seg.duration_s == pytest.approx(ref.duration_s)
+        np.testing.assert_allclose(traj.q[seg.start: seg.end + 1], alone.q[ref.start: ref.end + 1], atol=1e-12)
+
+
+def test_unreachable_point_is_named_before_any_heavy_work(monkeypatch) -> None:
+    kin = GantryKinematics(q_span=1.0)  # +-100 mm reach
+    far = circle(95, 0, 10)  # crosses x = 100 mm
+    def boom(*a, **k):
+        raise AssertionError("drawing was prepared before the reachability check")
+    monkeypatch.setattr(ContourDrawer, "prepare", boom)
+    with pytest.raises(UnreachableError) as err:
+        build_trajectory([circle(0, 0, 5), far], in_order(2), kin, flat_plane(), TrajectoryParams(), kin.model.home_q)
+    assert "contour 1 point" in str(err.value) and err.value.position_mm[0] > 100.0
+
+
+def test_paper_arm_small_job_validates() -> None:
+    model = load_robot("paper-arm")
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    contours = [circle(-30, 10, 10), circle(25, -15, 6)]
+    params = TrajectoryParams()
+    traj = build_trajectory(contours, in_order(2), kin, plane, params, model.home_q)
+    rep = validate(traj, kin, model.limits, contours, in_order(2), plane, params)
+    assert rep.passed, rep.failures[:5]
+    assert rep.max_deviation_mm < 0.1
+    # one configuration throughout: no joint jumps between samples
+    assert np.abs(np.diff(traj.q, axis=0)).max() < 0.05
+
+
+def test_sample_logo_on_the_paper_arm_validates() -> None:
+    from pathlib import Path
+
+    from planning.contours import contours_from_picture
+    from planning.ordering import OrderingProblem, solve
+    from planning.placement import Placement
+
+    logo = Path(__file__).resolve().parents[1] / "config" / "samples" / "logo.png"
+    contours, _ = contours_from_picture(logo, Placement(width_mm=200))
+    model = load_robot("paper-arm")
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    start = plane.to_plane(kin.fk(model.home_q[None])[:, :3, 3])[0, :2]
+    tour = solve(OrderingProblem(contours, start, True), "greedy", seed=0)
+    params = TrajectoryParams()
+    traj = build_trajectory(contours, tour, kin, plane, params, model.home_q)
+    rep = validate(traj, kin, model.limits, contours, tour, plane, params)
+    assert rep.passed, rep.failure_counts
+    assert rep.max_deviation_mm < 0.1
+    assert len([s for s in traj.segments if s.kind == "draw"]) == len(contours)

@@ -1,0 +1,95 @@
+"""Cartesian spline (method step 4) and the arc-length parameterisation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planning.trajectory.cartesian import ContourPath, PolylineDistance, corner_indices
+from planning.validation import point_polyline_distance
+
+
+def circle(r: float = 10.0, n: int = 400) -> np.ndarray:
+    th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    pts = np.column_stack([r * np.cos(th), r * np.sin(th)])
+    return np.vstack([pts, pts[:1]])
+
+
+def pixel_square(side_px: int = 60, px: float = 0.2) -> np.ndarray:
+    """Boundary pixel centres of a square, in drawing order, closed (first point repeated)."""
+    s = np.arange(side_px)
+    edges = [np.column_stack([s, np.zeros_like(s)]), np.column_stack([np.full_like(s, side_px), s]),
+             np.column_stack([side_px - s, np.full_like(s, side_px)]), np.column_stack([np.zeros_like(s), side_px - s])]
+    pts = np.vstack(edges).astype(float) * px
+    return np.vstack([pts, pts[:1]])
+
+
+def pixel_circle(r_mm: float = 8.0, px: float = 0.2) -> np.ndarray:
+    """A staircase: the circle's points snapped to a pixel grid (duplicates removed)."""
+    pts = np.round(circle(r_mm, 2000)[:-1] / px) * px
+    keep = np.r_[True, np.any(np.diff(pts, axis=0) != 0, axis=1)]
+    pts = pts[keep]
+    return np.vstack([pts, pts[:1]])
+
+
+def make(points: np.ndarray, **kw) -> ContourPath:
+    opts = dict(smoothing_mm=0.3, spacing_mm=0.3, corner_scale_mm=0.6, corner_angle_deg=40.0, deviation_budget_mm=0.08)
+    opts.update(kw)
+    return ContourPath(points, True, **opts)
+
+
+def test_spline_derivatives_match_finite_differences() -> None:
+    path = make(circle())
+    u = np.linspace(1.0, path.chord[-1] - 1.0, 500)
+    h = 1e-4
+    p_plus, p_minus, p0 = path.at_parameter(u + h), path.at_parameter(u - h), path.at_parameter(u)
+    np.testing.assert_allclose(path.at_parameter(u, 1), (p_plus - p_minus) / (2 * h), atol=1e-6)
+    np.testing.assert_allclose(path.at_parameter(u, 2), (p_plus - 2 * p0 + p_minus) / h**2, atol=1e-3)
+
+
+def test_spline_passes_through_knots_and_is_natural() -> None:
+    path = make(circle())
+    np.testing.assert_allclose(path.at_parameter(path.chord), path.knots, atol=1e-9)
+    np.testing.assert_allclose(path.at_parameter(path.chord[[0, -1]], 2), 0.0, atol=1e-9)
+
+
+def test_arc_length_reparameterisation_has_unit_speed() -> None:
+    path = make(circle(10.0))
+    assert path.length_mm == pytest.approx(2 * np.pi * 10.0, rel=2e-3)
+    s = np.linspace(0.0, path.length_mm, 20001)
+    step = np.linalg.norm(np.diff(path.position(s), axis=0), axis=1) / np.diff(s)
+    np.testing.assert_allclose(step, 1.0, atol=2e-4)
+    np.testing.assert_allclose(path.position(np.array([0.0, path.length_mm])), circle()[[0, -1]], atol=1e-9)
+
+
+def test_pixel_staircase_is_smoothed_within_the_budget() -> None:
+    pts = pixel_circle()
+    path = make(pts)
+    x = path.position(np.linspace(0.0, path.length_mm, 5000))
+    assert point_polyline_distance(x, pts).max() <= 0.08 + 1e-3
+    # much smoother than a spline through every pixel: curvature stays near 1/R
+    raw = make(pts, smoothing_mm=0.0, spacing_mm=0.01)
+    def max_curv(p: ContourPath) -> float:
+        u = np.linspace(0.5, p.chord[-1] - 0.5, 20000)
+        d1, d2 = p.at_parameter(u, 1), p.at_parameter(u, 2)
+        return float(np.max(np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.linalg.norm(d1, axis=1) ** 3))
+    assert max_curv(path) < 0.3 * max_curv(raw)
+    assert path.smoothing_mm > 0
+
+
+def test_corners_are_kept_exactly() -> None:
+    pts = pixel_square()
+    corners = corner_indices(pts[:-1], True, 0.6, 40.0)
+    np.testing.assert_allclose(np.sort(pts[corners], axis=0), np.sort(np.array([[0, 0], [12, 0], [12, 12], [0, 12]], float), axis=0))
+    path = make(pts)
+    for c in pts[corners]:
+        assert np.min(np.linalg.norm(path.knots - c, axis=1)) < 1e-12
+    x = path.position(np.linspace(0.0, path.length_mm, 8000))
+    assert point_polyline_distance(x, pts).max() <= 0.08 + 1e-3
+
+
+def test_fast_polyline_distance_matches_brute_force() -> None:
+    rng = np.random.default_rng(1)
+    poly = pixel_square()
+    near = poly[rng.integers(0, len(poly), 400)] + rng.normal(0, 0.05, (400, 2))
+    np.testing.assert_allclose(PolylineDistance(poly)(near), point_polyline_distance(near, poly), atol=1e-12)

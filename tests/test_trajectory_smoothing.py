@@ -1,0 +1,48 @@
+"""The clamped quintic B-spline (method step 6) and the Table 4 metric."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planning.trajectory.differences import nonuniform_derivatives, uniform_differences
+from planning.trajectory.joint_smoothing import clamped_quintic, smoothness_table
+
+
+def test_clamped_quintic_interpolates_with_zero_end_velocity_and_acceleration() -> None:
+    rng = np.random.default_rng(0)
+    u = np.cumsum(rng.uniform(0.1, 0.3, 60))
+    q = np.cumsum(rng.normal(0, 0.05, (60, 6)), axis=0)
+    spline = clamped_quintic(u, q)
+    assert spline.k == 5
+    np.testing.assert_allclose(spline(u), q, atol=1e-9)
+    for end in (u[0], u[-1]):
+        np.testing.assert_allclose(spline(np.array([end]), 1), 0.0, atol=1e-9)
+        np.testing.assert_allclose(spline(np.array([end]), 2), 0.0, atol=1e-9)
+
+
+def test_finite_differences_against_a_known_polynomial() -> None:
+    t = np.arange(50) * 0.008
+    q = np.column_stack([t**3, 2 * t**2])
+    v, a, j = uniform_differences(q, 0.008)
+    np.testing.assert_allclose(j[:, 0], 6.0, rtol=1e-6)
+    np.testing.assert_allclose(a[:, 1], 4.0, rtol=1e-6)
+    tn = np.sort(np.r_[0.0, np.random.default_rng(1).uniform(0, 1, 200), 1.0])
+    vn, an, _ = nonuniform_derivatives(tn, np.column_stack([tn**2]))
+    np.testing.assert_allclose(vn[1:-1, 0], 2 * tn[1:-1], atol=1e-9)
+    np.testing.assert_allclose(an[3:-3, 0], 2.0, atol=1e-6)
+
+
+def test_table4_rows_match_an_independent_computation() -> None:
+    rng = np.random.default_rng(2)
+    t_raw = np.sort(rng.uniform(0, 2, 300))
+    q_raw = np.column_stack([np.sin(t_raw) + rng.normal(0, 1e-4, 300), np.zeros(300)])
+    smooth = np.column_stack([np.sin(np.arange(251) * 0.008), np.zeros(251)])
+    (row1, row2) = smoothness_table([(t_raw, q_raw)], [smooth], 0.008)
+    ra = np.gradient(np.gradient(q_raw[:, 0], t_raw), t_raw)
+    sa = np.diff(smooth[:, 0], 2) / 0.008**2
+    assert row1.raw_accel_std == pytest.approx(ra.std())
+    assert row1.smooth_accel_std == pytest.approx(sa.std())
+    assert row1.accel_improvement_pct == pytest.approx(100 * (ra.std() - sa.std()) / ra.std())
+    assert row1.moving and row1.accel_improvement_pct > 90  # noisy raw vs clean samples
+    assert not row2.moving and row2.jerk_improvement_pct == 0.0
