@@ -124,6 +124,9 @@ def print_table(r: dict[str, Any]) -> None:
     print("limit usage  " + "  ".join(f"{k} {max(x):.3f}" for k, x in v["limit_usage"].items()))
     print("joint  moving  acc std raw -> smooth (impr %)   jerk std raw -> smooth (impr %)")
     for s in r["smoothness"]:
+        if not s["moving"]:
+            print(f"q{s['joint']}     False   (does not move while drawing)")
+            continue
         print(f"q{s['joint']}     {str(s['moving']):<6}  {s['raw_accel_std']:.4g} -> {s['smooth_accel_std']:.4g} "
               f"({s['accel_improvement_pct']:.1f})      {s['raw_jerk_std']:.4g} -> {s['smooth_jerk_std']:.4g} "
               f"({s['jerk_improvement_pct']:.1f})")

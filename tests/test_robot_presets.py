@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,7 +28,8 @@ def test_jaka_limits_from_the_protocol_reference():
     zu3, zu12 = load_robot("jaka-zu3"), load_robot("jaka-zu12")
     np.testing.assert_allclose(np.degrees(zu3.limits.q_min), [-360, -85, -175, -85, -360, -360])
     np.testing.assert_allclose(np.degrees(zu3.limits.q_max), [360, 265, 175, 265, 360, 360])
-    np.testing.assert_allclose(zu3.limits.v_max, [3.14] * 3 + [3.84] * 3)
+    # the published 3.84 rad/s of the Zu3 wrist is clamped to the servo-mode cap (180 deg/s)
+    np.testing.assert_allclose(zu3.limits.v_max, [3.14] * 3 + [math.pi] * 3)
     np.testing.assert_allclose(zu12.limits.v_max, [2.09] * 3 + [3.14] * 3)
     np.testing.assert_allclose(zu12.limits.a_max, math.radians(720))
     assert zu3.dh[1, 0] == 248.0 and zu3.dh[3, 1] == 115.0 and zu3.dh[5, 1] == 106.5  # vendor URDF values
@@ -69,6 +71,18 @@ def test_default_work_plane_fully_reachable(name):
     home_tcp = kin.fk(m.home_q)
     assert np.dot(home_tcp[:3, 2], -wp.normal) > math.cos(math.radians(5))
     assert abs(wp.to_plane(home_tcp[:3, 3])[0, 2] - 50.0) < 15.0
+
+
+def test_servo_velocity_cap(tmp_path):
+    assert all(load_robot(n).limits.v_max.max() <= math.pi for n in PRESETS)
+    assert load_robot("paper-arm").limits.v_max.tolist() == [math.pi] * 6  # wrist published 2 pi
+    text = (Path(__file__).resolve().parents[1] / "config" / "robots" / "jaka-zu3.toml").read_text()
+    own = tmp_path / "zu3-fast-driver.toml"
+    own.write_text(text.replace("[limits]\n", "[limits]\nservo_velocity_cap_rad_s = 10.0\n"))
+    np.testing.assert_allclose(load_robot(str(own)).limits.v_max, [3.14] * 3 + [3.84] * 3)
+    own.write_text(text.replace("[limits]\n", "[limits]\nservo_velocity_cap_rad_s = 0\n"))
+    with pytest.raises(RobotModelError, match="servo_velocity_cap"):
+        load_robot(str(own))
 
 
 def test_unknown_robot_and_bad_files(tmp_path):

@@ -29,6 +29,8 @@ POSITION_TOL_MM = 1e-3
 ORIENTATION_TOL_RAD = 1e-6
 DEFAULT_MAX_STEP_RAD = np.pi / 4
 TWO_PI = 2.0 * np.pi
+_RANK_STRIDE = 32
+"""Closed form: the branch is chosen on every this-many-th pose of a path, then solved alone."""
 
 
 @dataclass(frozen=True)
@@ -153,15 +155,31 @@ class Kinematics:
         return self._check(poses, q, configuration, max_step_rad)
 
     def _closed_form_path(self, poses: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, str]:
-        lim = self._limits
-        q_all = _shift_to_seed(_unwrap(self._closed.solve(poses)), seed, lim.q_min, lim.q_max)  # (N, B, 6)
-        valid = np.all(np.isfinite(q_all), axis=2) & lim.contains(q_all)  # (N, B)
+        """Follow the branch preferred on a subsample (every ``_RANK_STRIDE``-th pose and the
+        last), solved alone on the whole path; if it is not valid everywhere, rank all 8 branches
+        on the whole path instead. Both give the same choice when the preferred branch is valid
+        everywhere (it is then also the best of the branches valid on the whole path)."""
+        if len(poses) > 2 * _RANK_STRIDE:
+            sub = np.r_[np.arange(0, len(poses) - 1, _RANK_STRIDE), len(poses) - 1]
+            branch = int(self._rank_branches(self._shifted(self._closed.solve(poses[sub]), seed), seed)[0])
+            q = self._shifted(self._closed.solve(poses, branch), seed)[:, 0]
+            if self._limits.contains(q).all():
+                return q, branch_label(branch)
+        q_all = self._shifted(self._closed.solve(poses), seed)
+        branch = int(self._rank_branches(q_all, seed)[0])
+        return q_all[:, branch], branch_label(branch)
+
+    def _shifted(self, q: np.ndarray, seed: np.ndarray) -> np.ndarray:
+        """Branch solutions (N, B, 6) unwrapped along the path and shifted by 2 pi k to the seed."""
+        return _shift_to_seed(_unwrap(q), seed, self._limits.q_min, self._limits.q_max)
+
+    def _rank_branches(self, q_all: np.ndarray, seed: np.ndarray) -> np.ndarray:
+        """Branch indices best first, from shifted solutions ``q_all`` (N, B, 6): valid on every
+        pose, then the most valid poses, then nearest the seed at the first pose."""
+        valid = np.all(np.isfinite(q_all), axis=2) & self._limits.contains(q_all)  # (N, B)
         dist = np.linalg.norm(q_all[0] - seed, axis=1)
         dist = np.where(np.isfinite(dist), dist, np.inf)
-        # Prefer branches valid on the whole path, then the most valid samples, then nearest.
-        order = np.lexsort((dist, -valid.sum(axis=0), ~valid.all(axis=0)))
-        branch = int(order[0])
-        return q_all[:, branch], branch_label(branch)
+        return np.lexsort((dist, -valid.sum(axis=0), ~valid.all(axis=0)))
 
     def _check(self, poses: np.ndarray, q: np.ndarray, configuration: str, max_step_rad: float | None) -> IKResult:
         finite = np.all(np.isfinite(q), axis=1)

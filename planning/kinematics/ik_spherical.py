@@ -71,18 +71,23 @@ class SphericalWristIK:
         self._z5_in_flange = _rx(alpha[5]).T[:, 2]
         self._rx6_t = _rx(alpha[5]).T
 
-    def solve(self, poses: np.ndarray) -> np.ndarray:
-        """poses (N, 4, 4) base->TCP, mm -> q (N, 8, 6) rad, NaN where a branch has no solution.
+    def solve(self, poses: np.ndarray, branch: int | None = None) -> np.ndarray:
+        """poses (N, 4, 4) base->TCP, mm -> q (N, 8, 6) rad (or (N, 1, 6) for one ``branch``
+        index 0..7), NaN where a branch has no solution.
 
         Angles are wrapped to (-pi, pi] in theta and then shifted by -theta_offset; callers
-        unwrap and shift by 2 pi as needed.
+        unwrap and shift by 2 pi as needed. Solving one branch costs about a quarter of all 8.
         """
+        both = np.array([0, 1])
+        shoulder, elbow, wrist = (both,) * 3 if branch is None else (
+            np.array([(branch >> 2) & 1]), np.array([(branch >> 1) & 1]), np.array([branch & 1]))
         a, d, _, _ = self._dh.T
         sa = self._s_alpha
         flange = np.asarray(poses, dtype=np.float64) @ self._tool_inv
         rot = flange[:, :3, :3]
         w = flange[:, :3, 3] - d[5] * (rot @ self._z5_in_flange)
         n = w.shape[0]
+        ns, ne, nw = len(shoulder), len(elbow), len(wrist)
 
         # Joint 1: r sin(theta1 - phi) = lateral * sin(alpha1), two roots (front / back).
         r = np.hypot(w[:, 0], w[:, 1])
@@ -91,7 +96,7 @@ class SphericalWristIK:
             s = self._lateral * sa[0] / r
         s = np.where(np.abs(s) <= 1 + _REACH_EPS, np.clip(s, -1, 1), np.nan)
         beta = np.arcsin(s)
-        th1 = np.stack([phi + beta, phi + np.pi - beta], axis=1)  # (N, 2)
+        th1 = phi[:, None] + np.where(shoulder == 0, beta[:, None], np.pi - beta[:, None])  # (N, S)
 
         # Joints 2-3: planar two-link problem in frame 1.
         c1, s1 = np.cos(th1), np.sin(th1)
@@ -100,11 +105,11 @@ class SphericalWristIK:
         l2, l3 = a[1], self._forearm
         cpsi = (x**2 + y**2 - l2**2 - l3**2) / (2 * l2 * l3)
         cpsi = np.where(np.abs(cpsi) <= 1 + _REACH_EPS, np.clip(cpsi, -1, 1), np.nan)
-        psi = np.arccos(cpsi)[:, :, None] * np.array([1.0, -1.0])  # (N, 2, 2)
+        psi = np.arccos(cpsi)[:, :, None] * (1.0 - 2.0 * elbow)  # (N, S, E)
         th3 = psi - self._gamma
         th2 = np.arctan2(y, x)[:, :, None] - np.arctan2(l3 * np.sin(psi), l2 + l3 * np.cos(psi))
 
-        q = np.empty((n, 2, 2, 2, 6))
+        q = np.empty((n, ns, ne, nw, 6))
         q[..., 0] = th1[:, :, None, None]
         q[..., 1] = th2[:, :, :, None]
         q[..., 2] = th3[:, :, :, None]
@@ -112,11 +117,11 @@ class SphericalWristIK:
 
         # Wrist: M = R03^T R06 Rx(alpha6)^T = Rz(t4) Rx(a4) Rz(t5) Rx(a5) Rz(t6).
         r03 = chain_frames(self._dh, q[:, :, :, 0, :3].reshape(-1, 3), upto=3)[:, 3, :3, :3]
-        r03 = r03.reshape(n, 2, 2, 3, 3)
+        r03 = r03.reshape(n, ns, ne, 3, 3)
         m = np.swapaxes(r03, -1, -2) @ (rot @ self._rx6_t)[:, None, None]
         s4a, s5a = sa[3], sa[4]
         c5 = np.clip(-m[..., 2, 2] * s4a * s5a, -1.0, 1.0)
-        sign = np.array([1.0, -1.0])  # wrist bit 0: sin(theta5) >= 0
+        sign = 1.0 - 2.0 * wrist  # wrist bit 0: sin(theta5) >= 0
         th5 = np.arccos(c5)[..., None] * sign
         k = s5a * sign
         th4 = np.arctan2(m[..., 1, 2, None] * k, m[..., 0, 2, None] * k)
@@ -125,4 +130,4 @@ class SphericalWristIK:
         q[..., 3] = th4 - self._offset[3]
         q[..., 4] = th5 - self._offset[4]
         q[..., 5] = th6 - self._offset[5]
-        return q.reshape(n, N_BRANCHES, 6)
+        return q.reshape(n, ns * ne * nw, 6)

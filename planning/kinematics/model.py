@@ -14,6 +14,7 @@ A robot is described by a TOML file (``config/robots/<name>.toml`` for presets):
     velocity_rad_s = [...]
     acceleration_rad_s2 = [...]
     jerk_rad_s3 = [...]
+    servo_velocity_cap_rad_s = 3.14159   # optional, default pi (see below)
     [tool]
     offset_mm = [x, y, z]           # flange -> TCP translation, mm
     rpy_rad = [r, p, y]             # optional flange -> TCP rotation (roll-pitch-yaw, rad)
@@ -24,6 +25,13 @@ A robot is described by a TOML file (``config/robots/<name>.toml`` for presets):
 
 Standard D-H: link transform A_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i), theta_i = q_i +
 theta_offset_i, base->flange = A_1 ... A_6.
+
+Servo velocity cap: the JAKA servo mode (``servo_j``, the only way a plan is streamed) refuses
+joint speeds above 180 deg/s (jaka-tcp-protocol.md, "Servo streaming"), whatever the arm's own
+joint speed limit. The loaded ``JointLimits.v_max`` is therefore min(published limit,
+``[limits] servo_velocity_cap_rad_s``), default pi rad/s, so that planning and validation use
+the stricter value and a plan never fails at streaming time for speed. A driver with a higher
+cap may raise it per robot file.
 """
 
 from __future__ import annotations
@@ -45,6 +53,8 @@ log = logging.getLogger(__name__)
 
 N_JOINTS = 6
 _ROBOTS_DIR = "robots"
+SERVO_VELOCITY_CAP_RAD_S = np.pi
+"""Default joint speed cap of the servo stream, rad/s (JAKA servo mode: 180 deg/s)."""
 
 
 def _vec6(values, what: str) -> np.ndarray:
@@ -216,7 +226,13 @@ def _model_from_toml(data: dict, path: Path) -> RobotModel:
         q_min, q_max, v_max = urdf_joint_limits(urdf_path, tool_frame)
     else:
         raise RobotModelError(f"robot file {path}: [kinematics] needs dh or urdf")
-    limits = JointLimits(q_min, q_max, v_max, lim["acceleration_rad_s2"], lim["jerk_rad_s3"])
+    cap = float(lim.get("servo_velocity_cap_rad_s", SERVO_VELOCITY_CAP_RAD_S))
+    if not np.isfinite(cap) or cap <= 0:
+        raise RobotModelError(f"robot file {path}: servo_velocity_cap_rad_s must be a number > 0, got {cap!r}")
+    v_published = np.asarray(v_max, dtype=np.float64)
+    if np.any(v_published > cap):
+        log.debug("%s: joint speed limits capped at the servo cap %.4f rad/s", path.stem, cap)
+    limits = JointLimits(q_min, q_max, np.minimum(v_published, cap), lim["acceleration_rad_s2"], lim["jerk_rad_s3"])
     wp = data["work_plane"]
     model = RobotModel(
         name=str(data.get("name", path.stem)),

@@ -121,7 +121,7 @@ def build_trajectory(
         infos.append(SegmentInfo(KIND_DRAW, ci, n, n + len(q_draw) - 1, (n - 1) * dt, (n - 1 + len(q_draw)) * dt,
                                  speed_mm_s=float(fitted.caps.max()), speed_factor=fitted.speed_factor))
         n += len(q_draw)
-        raw.append((fitted.sampled.raw_times(prepared.s_raw, params.period_s), prepared.q_raw))
+        raw.append(drawer.raw_motion(pts, prepared, fitted.sampled))
         smoothed.append(fitted.sampled.q)
         q_prev, xy_prev = prepared.q_raw[-1], pts[-1]
     add_move(KIND_RETURN, q_prev, home_q, xy_prev, None)

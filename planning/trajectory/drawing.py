@@ -77,12 +77,6 @@ class SampledContour:
         """Drawing time, s (whole periods)."""
         return self.law.duration_s
 
-    def raw_times(self, s_raw: np.ndarray, period_s: float) -> np.ndarray:
-        """Times (s) at which the law reaches the raw IK samples at ``s_raw`` (Table 4's "raw")."""
-        t = self.law.times_at(s_raw, period_s)
-        t[-1] = self.law.duration_s
-        return t
-
 
 def raw_arc_lengths(length_mm: float, spacing_mm: float) -> np.ndarray:
     """Arc lengths (mm) of the raw IK samples: every ``spacing_mm`` or less, ten times denser
@@ -131,6 +125,30 @@ class ContourDrawer:
         edges, caps = window_caps(s_raw, v_limit, path.length_mm, p.window_mm, p.draw_speed_mm_s)
         g1, g2 = (window_maxima(s_raw, d, edges) for d in derivs[:2])
         return PreparedContour(path, s_raw, res.q, joint_path, edges, caps, g1, g2)
+
+    def raw_motion(self, drawn_points: np.ndarray, prepared: PreparedContour, sampled: SampledContour) -> tuple[np.ndarray, np.ndarray]:
+        """Table 4's "raw" joint motion: IK of the contour's own points (n, 2) mm (as extracted,
+        in drawing order, before any Cartesian smoothing), each at the time the contour's law
+        reaches its arc length along the polyline (scaled to the spline's length).
+
+        Returns:
+            times (M,) s, strictly increasing from 0 to the law's duration, and joint angles
+            (M, 6) rad (consecutive repeated points dropped).
+        """
+        pts = np.asarray(drawn_points, dtype=np.float64)
+        step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        keep = np.r_[True, step > 1e-9]
+        pts = pts[keep]
+        s_poly = np.r_[0.0, np.cumsum(step[keep[1:]])]
+        t = sampled.law.times_at(s_poly * (prepared.path.length_mm / s_poly[-1]), self.params.period_s)
+        t[0], t[-1] = 0.0, sampled.duration_s
+        rising = np.r_[True, np.diff(t) > 0]
+        poses = self.plane.tool_poses(pts[rising], self.params.draw_height_mm)
+        res = self.kin.ik_path(poses, prepared.q_raw[0])
+        bad = res.first_failure()
+        if bad is not None:
+            raise UnreachableError(bad, poses[bad, :3, 3], "contour point has no IK solution in the chosen configuration")
+        return t[rising], res.q
 
     def nominal_duration(self, prepared: PreparedContour) -> float:
         """Rest-to-rest time over the contour at the requested speed and the job's tangential

@@ -8,13 +8,21 @@ normalised, so it is the time law's own coordinate). The drawing samples are q(s
 path (this spline) and the time law s(t) stay separate, and since q'(s) = q''(s) = 0 at the ends,
 the joint velocity q' sdot and acceleration q'' sdot^2 + q' sddot are zero there whatever the law.
 
-The Table 4 metric (paper): per joint, the standard deviation over all drawing samples of the
-joint acceleration and jerk, raw vs smoothed, and the improvement (x - x_hat) / x in %.
-- raw: the IK samples at their own (non-uniform) times, derivatives by ``np.gradient`` with the
-  sample times as coordinates, applied three times (see :mod:`.differences`);
-- smoothed: the final 8 ms samples of the spline, derivatives by the same uniform finite
-  differences the validator uses (what the arm receives), not the spline's analytic ones.
-Pooled over every contour (each contour's arrays concatenated before the std).
+The Table 4 metric (paper: std of joint acceleration and jerk, "raw IK samples" vs "after the
+quintic B-spline", improvement (x - x_hat) / x in %), as it matters to a user: how much smoother
+the arm moves than it would if it simply followed the picture's points.
+- raw: IK of each contour's own points (the picture's boundary points as extracted, in drawing
+  order, before any Cartesian smoothing or spline), each point at the time the contour's final
+  time law reaches its arc length along the polyline (scaled to the spline's length), so the
+  raw motion follows the same time law; derivatives by finite differences at those
+  (non-uniform) times: ``np.gradient`` with the times as coordinates, applied three times
+  (:mod:`.differences`);
+- smoothed: the final 8 ms samples of the same contour (what the arm receives), derivatives by
+  the uniform finite differences the validator uses, not the spline's analytic ones.
+Per joint, pooled over every contour (each contour's arrays concatenated before the std):
+raw std, smoothed std and improvement for acceleration (rad/s^2) and jerk (rad/s^3). A joint
+whose drawing motion spans less than ``MOVING_RANGE_RAD`` on every contour is reported as not
+moving (``moving`` false, improvement 0), like the paper's joint 5.
 """
 
 from __future__ import annotations
@@ -66,7 +74,8 @@ def smoothness_table(
     """Table 4 over all contours.
 
     Args:
-        raw: per contour, (times (N,) s, raw IK samples (N, d) rad).
+        raw: per contour, (times (N,) s, raw IK samples (N, d) rad): the IK of the contour's
+            own points at their times (see module docstring).
         smoothed: per contour, final samples (M, d) rad every ``period_s``.
     """
     raw_d = [nonuniform_derivatives(t, q) for t, q in raw]
@@ -79,8 +88,9 @@ def smoothness_table(
     rows = []
     for k in range(ra.shape[1]):
         r_a, s_a, r_j, s_j = (float(x[:, k].std()) for x in (ra, sa, rj, sj))
+        moving = bool(span[k] >= MOVING_RANGE_RAD)
         rows.append(SmoothnessRow(
-            k + 1, bool(span[k] >= MOVING_RANGE_RAD),
-            r_a, s_a, _improvement(r_a, s_a), r_j, s_j, _improvement(r_j, s_j),
+            k + 1, moving, r_a, s_a, _improvement(r_a, s_a) if moving else 0.0,
+            r_j, s_j, _improvement(r_j, s_j) if moving else 0.0,
         ))
     return tuple(rows)

@@ -21,7 +21,9 @@ class TrajectoryParams:
         draw_jerk_mm_s3: limit on the tangential jerk of the drawing time law, mm/s^3.
         draw_height_mm: tool contact height above the work plane while drawing, mm.
         clearance_mm: height above the plane the tool keeps while travelling between contours
-            (only the lift and lower legs are below it), mm.
+            (only the lift and lower legs are below it), mm. 5 mm by default: a pen lifted 5 mm
+            clears the paper, wet ink and paper cockle (<= ~2 mm) with margin, and each move's
+            lift and lower cost grows with sqrt(clearance); a job that needs more asks for it.
         smoothing_mm: largest Gaussian width along the contour used to undo pixel
             quantisation before the spline (halved until the spline keeps the deviation
             budget), mm. See :mod:`.cartesian`.
@@ -43,9 +45,11 @@ class TrajectoryParams:
             slowed to; below it the plan is rejected with :class:`~planning.errors.TrajectoryError`.
         max_fit_iterations: most slow-down iterations per contour.
         lift_speed_mm_s, lift_accel_mm_s2, lift_jerk_mm_s3: Cartesian limits of the lift and
-            lower legs (straight along the plane normal), mm/s, mm/s^2, mm/s^3.
-        blend_factors: fractions of ``lift_speed_mm_s`` tried as the speed at the top of the
-            lift and lower legs, where the joint-space travel takes over without stopping; the
+            lower legs (straight along the plane normal), mm/s, mm/s^2, mm/s^3. Upper bounds
+            only: each leg also keeps a share of every joint limit (:mod:`.transitions`), which
+            is what binds on the presets, so these are set high enough not to bind first.
+        blend_factors: fractions of the highest speed a lift / lower leg can reach within its
+            length (under the ``lift_*`` and joint limits) tried as the speed at its top, where the joint-space travel takes over without stopping; the
             fastest that keeps the tool above the clearance wins (0 = stop at the lifted points).
         clearance_step_mm: if no blend keeps a travel above the clearance, the lifted points are
             raised by this much and the transit is planned again, mm.
@@ -58,7 +62,7 @@ class TrajectoryParams:
     draw_accel_mm_s2: float = 500.0
     draw_jerk_mm_s3: float = 5000.0
     draw_height_mm: float = 0.0
-    clearance_mm: float = 20.0
+    clearance_mm: float = 5.0
     smoothing_mm: float = 0.3
     knot_spacing_mm: float = 0.3
     corner_scale_mm: float = 0.6
@@ -71,9 +75,9 @@ class TrajectoryParams:
     min_speed_factor: float = 0.005
     max_fit_iterations: int = 20
     lift_speed_mm_s: float = 100.0
-    lift_accel_mm_s2: float = 1000.0
-    lift_jerk_mm_s3: float = 10000.0
-    blend_factors: tuple[float, ...] = (1.0, 0.6, 0.3, 0.0)
+    lift_accel_mm_s2: float = 5000.0
+    lift_jerk_mm_s3: float = 100000.0
+    blend_factors: tuple[float, ...] = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
     clearance_step_mm: float = 5.0
     max_extra_lift_mm: float = 60.0
     height_tol_mm: float = 1e-3

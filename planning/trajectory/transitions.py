@@ -12,7 +12,8 @@ Also the approach from home (travel, lower) and the return to home (lift, travel
   leg (q, qdot = q'(h) v_top, qddot = q''(h) v_top^2) to the joint state at the top of the lower
   leg, so the motion does not stop at the lifted points when v_top > 0 (intermediate waypoints
   are not available offline).
-- Candidates: v_top = ``blend`` x ``lift_speed_mm_s`` for each blend factor. A candidate is
+- Candidates: v_top = ``blend`` x the highest speed each leg can reach within its length under
+  its limits, for each blend factor. A candidate is
   accepted only if FK of its samples keeps the tool at or above the clearance outside the legs
   and never below the contact height (:mod:`.clearance`); the fastest accepted wins. If none is,
   the tops are raised by ``clearance_step_mm`` and all are tried again, up to
@@ -33,7 +34,7 @@ from planning.kinematics import JointLimits, Kinematics
 from planning.trajectory.clearance import clearance_violations
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import plan_segment
-from planning.trajectory.timing import sample_times
+from planning.trajectory.timing import reachable_speed, sample_times
 from planning.workplane import WorkPlane
 
 log = logging.getLogger(__name__)
@@ -41,7 +42,7 @@ log = logging.getLogger(__name__)
 _HEADROOM = 1.0 - 1e-6
 """Joint segments are planned at this fraction of the limits: ruckig runs at its limits exactly,
 and the validator's finite differences must not see rounding above them."""
-_LEG_MARGIN = 0.85
+_LEG_MARGIN = 0.7
 """Share of each joint's acceleration and jerk limit a straight lift / lower leg may use."""
 _LEG_GRID_MM = 0.5
 """Height step of the IK grid a leg's joint path q(h) interpolates, mm."""
@@ -54,7 +55,7 @@ class Transit:
     Attributes:
         q: (n, 6) samples after the start state, every period, rad; the last is the target.
         duration_s: n periods, s.
-        blend: the blend factor chosen (v_top / lift speed).
+        blend: the blend factor chosen (v_top / the highest speed the leg can reach).
         extra_lift_mm: lift added above the clearance to keep the travel above it, mm.
     """
 
@@ -94,15 +95,17 @@ class LegLine:
         h = np.linspace(self.bottom_mm, top_mm, n + 1)
         self.path = make_interp_spline(h, planner.ik_above(self.xy, h, q_bottom), k=5)
         gain = np.abs(self.path(h, 1)).max(axis=0) + 1e-12
-        self.v = min(p.lift_speed_mm_s, float(np.min(lim.v_max / gain)))
+        self.v = min(p.lift_speed_mm_s, float(np.min(_LEG_MARGIN * lim.v_max / gain)))
         self.a = min(p.lift_accel_mm_s2, float(np.min(_LEG_MARGIN * lim.a_max / gain)))
         self.j = min(p.lift_jerk_mm_s3, float(np.min(_LEG_MARGIN * lim.j_max / gain)))
+        self.v_reach = reachable_speed(0.0, top_mm - self.bottom_mm, self.a, self.j, self.v)
         self.period_s = p.period_s
 
-    def leg(self, v_top: float) -> Leg:
-        """Leg from rest at the bottom to the top, arriving at ``v_top`` mm/s (>= 0, capped)."""
+    def leg(self, blend: float) -> Leg:
+        """Leg from rest at the bottom to the top, arriving at ``blend`` (0..1) x the highest
+        speed the leg can reach within its length (``v_reach``, mm/s)."""
         one = np.ones(1)
-        v_top = min(v_top, self.v)
+        v_top = blend * self.v_reach
         seg = plan_segment(self.bottom_mm * one, self.top_mm * one, self.v * one, self.a * one, self.j * one,
                            self.period_s, None, v_top * one)
         h = np.clip(seg.evaluate(sample_times(seg.duration_s, self.period_s))[0][:, 0], self.bottom_mm, self.top_mm)
@@ -134,17 +137,16 @@ class TransitPlanner:
     ) -> np.ndarray:
         """Samples (after the start state) of one candidate move, rad."""
         p, lim = self.params, self.limits
-        v_top = blend * p.lift_speed_mm_s
         parts = []
         a_state = (q_from, None, None)
         if up_line is not None:
-            up = up_line.leg(v_top)
+            up = up_line.leg(blend)
             parts.append(up.q[1:])
             a_state = (up.q[-1], up.top_velocity, up.top_acceleration)
         b_state = (q_to, None, None)
         down = None
         if down_line is not None:
-            down = down_line.leg(v_top)
+            down = down_line.leg(blend)
             # Time reverse of a lift leg: velocity changes sign, acceleration does not.
             b_state = (down.q[-1], -down.top_velocity, down.top_acceleration)
         travel = plan_segment(a_state[0], b_state[0], lim.v_max * _HEADROOM, lim.a_max * _HEADROOM,
