@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cell.cmd_demo",
     "cell.cmd_daemon",
     "cell.cmd_client",
+    "cell.cmd_router",
     "cell.cmd_watch",
 )
 

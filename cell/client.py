@@ -37,15 +37,29 @@ class CellClient:
     """A Zenoh session talking to one cell (context manager; always close it).
 
     :param keys: the cell's keys.
-    :param connect: endpoints to connect to (the daemon's).
+    :param connect: endpoints to connect to (the daemon's), for the default client session.
     :param timeout_s: query timeout, s.
+    :param config: a whole session config instead (e.g. an operator's TLS and credentials, see
+        docs/security.md); ``connect`` is then ignored. A refused client-mode session raises
+        ``zenoh.ZError`` here.
     """
 
-    def __init__(self, keys: CellKeys, connect: list[str], timeout_s: float = 10.0) -> None:
+    def __init__(
+        self,
+        keys: CellKeys,
+        connect: list[str],
+        timeout_s: float = 10.0,
+        config: zenoh.Config | None = None,
+    ) -> None:
         self.keys = keys
         self.timeout_s = timeout_s
-        self._session = zenoh.open(client_config(connect))
+        self._session = zenoh.open(config if config is not None else client_config(connect))
         self._subscribers: list[zenoh.Subscriber] = []
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The underlying Zenoh session (e.g. for ``session.info`` checks)."""
+        return self._session
 
     def close(self) -> None:
         """Undeclare the subscribers, close the session."""

@@ -31,8 +31,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``demo`` sub-command."""
     parser = subparsers.add_parser("demo", help="run the daemon with the simulated arm and draw the bundled logo")
     parser.add_argument("--picture", default=str(SAMPLE_LOGO), help="picture to draw (default: the bundled logo)")
-    parser.add_argument("--width-mm", type=float, default=60.0, help="picture width on the plane, mm")
-    parser.add_argument("--speed", type=float, default=50.0, help="drawing speed, mm/s")
+    parser.add_argument("--width-mm", type=float, default=None, help="picture width on the plane, mm (default: the cell's)")
+    parser.add_argument("--speed", type=float, default=None, help="drawing speed, mm/s (default: the cell's)")
     parser.add_argument("--dry-run", action="store_true", help="plan only, do not stream")
     parser.add_argument("--listen", default=None, help="daemon endpoint (default: the shipped zenoh.json5's)")
     parser.set_defaults(func=run)
@@ -86,13 +86,15 @@ def _summary(info: dict[str, Any], submitted_at: float) -> str:
 def run(args: argparse.Namespace) -> int:
     """Run the demo; exit code 0 if the job ended done."""
     picture = Path(args.picture)
-    job = {
+    job: dict[str, Any] = {
         "picture": {"format": "jpeg" if picture.suffix.lower() in (".jpg", ".jpeg") else "png",
                     "data_base64": base64.b64encode(picture.read_bytes()).decode()},
-        "placement": {"width_mm": args.width_mm},
-        "drawing_speed_mm_s": args.speed,
         "dry_run": args.dry_run,
     }
+    if args.width_mm is not None:
+        job["placement"] = {"width_mm": args.width_mm}
+    if args.speed is not None:
+        job["drawing_speed_mm_s"] = args.speed
     with tempfile.TemporaryDirectory(prefix="tracecell-demo-") as tmp:
         daemon, config = _start_daemon(Path(tmp), args.listen, args.verbose)
         try:

@@ -32,8 +32,8 @@ class PlannedJob:
 
     Attributes:
         job_id: the job planned.
-        report: the plan.json document (:meth:`PlanResult.to_dict`), plus ``validation`` and
-            ``trajectory`` summaries.
+        report: the plan.json document (:meth:`PlanResult.to_dict`, with its ``validation``
+            report and ``trajectory`` summary).
         passed: the validation verdict; only a passed plan is ever streamed.
         setpoints: (N, 6) joint setpoints, rad.
         period_s: setpoint period, s.
@@ -86,14 +86,11 @@ def _plan_one(job_id: str, spec_json: dict[str, Any], defaults_json: dict[str, A
         report = getattr(exc, "report", None)
         details = report.to_dict() if report is not None and hasattr(report, "to_dict") else None
         return PlanFailure(job_id, exc.code, str(exc), details)
-    traj, validation = result.trajectory, result.validation
-    report = result.to_dict()
-    report["validation"] = validation.to_dict()
-    report["trajectory"] = traj.summary()
+    traj = result.trajectory
     return PlannedJob(
         job_id=job_id,
-        report=report,
-        passed=bool(validation.passed),
+        report=result.to_dict(),
+        passed=bool(result.validation.passed),
         setpoints=np.ascontiguousarray(traj.q, dtype=np.float64),
         period_s=float(traj.period_s),
         labels=np.asarray(traj.segment, dtype=str),

@@ -10,6 +10,7 @@ validation verdict is returned, not raised (:meth:`PlanResult.require_valid` rai
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import logging
 import os
@@ -255,9 +256,7 @@ def write_plan(result: PlanResult, out_dir: str | os.PathLike[str], plots: bool 
 def write_plots(result: PlanResult, out: Path) -> list[Path]:
     """The paper's figures as PNG in ``out``: joint motion (Fig. 11), tool path, order and
     convergence (Figs. 8-9). Returns the files written; none without matplotlib."""
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("matplotlib") is None:
         log.info("matplotlib is not installed: no plots written")
         return []
     from planning.plots.ordering import plot_convergence, plot_order

@@ -1,7 +1,7 @@
 """Helpers for the secure set-up tests (docs/security.md): a cell folder with TLS material made by
 scripts/make_cell_certs.sh, users.txt and copies of the shipped secure Zenoh configs; the site
-router as a real process (``python tests/support_security.py CONFIG ENDPOINT``: Zenoh in router
-mode, its refusals in its log); the daemon as a client of it; client sessions of a given user.
+router as a real process (``tracecell router --config ... --listen ...``: Zenoh in router mode,
+its refusals in its log); the daemon as a client of it; client sessions of a given user.
 Everything on 127.0.0.1, multicast off; every session and process is closed by its owner.
 """
 
@@ -15,7 +15,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -23,7 +22,6 @@ import zenoh
 
 from cell.client import CellClient
 from cell.keys import CellKeys
-from cell.zenoh_api import load_config
 from drivers.sim import SimulatedArm
 from support_daemon import KEYS, ROOT, Daemon
 
@@ -81,20 +79,10 @@ def client_config(
     return config
 
 
-class SecureClient(CellClient):
-    """A :class:`CellClient` on a session opened with ``config`` (cell/client.py only takes
-    endpoints). Raises ``zenoh.ZError`` when a client-mode session is refused."""
-
-    def __init__(self, keys: CellKeys, config: zenoh.Config, timeout_s: float = 10.0) -> None:
-        self.keys = keys
-        self.timeout_s = timeout_s
-        self._session = zenoh.open(config)
-        self._subscribers: list[zenoh.Subscriber] = []
-
-    @property
-    def session(self) -> zenoh.Session:
-        """The underlying session (for ``session.info`` checks)."""
-        return self._session
+def SecureClient(keys: CellKeys, config: zenoh.Config, timeout_s: float = 10.0) -> CellClient:
+    """A :class:`CellClient` on a session opened with ``config``; raises ``zenoh.ZError`` when a
+    client-mode session is refused."""
+    return CellClient(keys, [], timeout_s, config=config)
 
 
 class Router:
@@ -113,7 +101,8 @@ class Router:
         env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{ROOT / 'tests'}", "RUST_LOG": ROUTER_LOG}
         with self.log.open("ab") as log:
             self.process = subprocess.Popen(
-                [sys.executable, __file__, str(self.folder / "zenoh-router-secure.json5"), self.endpoint],
+                [sys.executable, "-m", "cell.cli", "router", "--config",
+                 str(self.folder / "zenoh-router-secure.json5"), "--listen", self.endpoint],
                 cwd=self.folder, env=env, stdout=log, stderr=subprocess.STDOUT,
             )
         deadline = time.monotonic() + timeout_s
@@ -156,21 +145,3 @@ class SecureDaemon(Daemon):
     def client(self, timeout_s: float = 10.0) -> CellClient:
         """An operator session on the cell (close it: use ``with``)."""
         return SecureClient(KEYS, self._operator(), timeout_s)
-
-
-def _run_router(config_path: Path, endpoint: str) -> int:
-    """Serve as the site router until SIGTERM/SIGINT."""
-    zenoh.init_log_from_env_or("warn")
-    config = load_config(config_path.resolve())
-    config.insert_json5("listen/endpoints", json.dumps([endpoint]))
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
-    with zenoh.open(config):
-        while not stop.wait(0.2):
-            pass
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(_run_router(Path(sys.argv[1]), sys.argv[2]))
