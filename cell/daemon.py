@@ -29,7 +29,7 @@ from cell.keys import CellKeys
 from cell.planner_worker import PlannerWorker
 from cell.scheduler import Scheduler
 from cell.settings import CellSettings, SettingsError, load_settings
-from cell.store import JobStore
+from cell.store import JobRecord, JobStore
 from cell.zenoh_api import CellApi, Handlers, daemon_config
 from drivers.jaka import JakaConfig, JakaDriver
 from drivers.sim import SimulatedArm
@@ -94,7 +94,9 @@ class Daemon:
             host=host, command_port=command_port, status_port=status_port, status_timeout_s=s.driver.status_timeout_s
         )
         board = JobBoard(store, self, self.keys)
-        self.intake = Intake(board, s.jobs.max_payload_bytes, s.jobs.max_queued)
+        self.intake = Intake(
+            board, s.jobs.max_payload_bytes, s.jobs.max_queued, s.planning.max_contours, s.planning.max_points
+        )
         planner = PlannerWorker(self.verbose)
         planner.start()
         self.scheduler: Scheduler
@@ -193,6 +195,8 @@ class Daemon:
         self.settings = new
         self.intake.max_payload_bytes = new.jobs.max_payload_bytes
         self.intake.max_queued = new.jobs.max_queued
+        self.intake.max_contours = new.planning.max_contours
+        self.intake.max_points = new.planning.max_points
         log.info("SIGHUP: configuration reloaded%s",
                  f"; a restart is needed for: {', '.join(pending)}" if pending else "")
 
@@ -222,19 +226,24 @@ class Daemon:
 
     # -- request handlers (Zenoh threads) ------------------------------------------------------------
 
-    def _submit(self, payload: bytes) -> dict[str, Any]:
+    def _take(self, payload: bytes, via: str) -> JobRecord | Refusal:
+        """Hand a submission to the intake; log a refusal (the refusals the daemon itself sees:
+        Zenoh's access control drops unauthorised requests before they reach it)."""
         outcome = self.intake.submit(payload)
         if isinstance(outcome, Refusal):
-            return outcome.to_reply()
-        self.scheduler.wake()
-        return reply_for(outcome)
-
-    def _enqueue(self, payload: bytes) -> None:
-        outcome = self.intake.submit(payload)
-        if isinstance(outcome, Refusal):
-            self.publish(self.keys.rejected, {**outcome.to_reply(), "at": time.time()})
+            log.warning("submission on %s refused: %s: %s", via, outcome.code.value, outcome.message)
         else:
             self.scheduler.wake()
+        return outcome
+
+    def _submit(self, payload: bytes) -> dict[str, Any]:
+        outcome = self._take(payload, "jobs/submit")
+        return outcome.to_reply() if isinstance(outcome, Refusal) else reply_for(outcome)
+
+    def _enqueue(self, payload: bytes) -> None:
+        outcome = self._take(payload, "jobs/enqueue")
+        if isinstance(outcome, Refusal):
+            self.publish(self.keys.rejected, {**outcome.to_reply(), "at": time.time()})
 
     def _info(self, job_id: str) -> dict[str, Any]:
         record = self.store.get(job_id)

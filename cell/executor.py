@@ -8,7 +8,8 @@ Outcomes: every setpoint accepted -> ``done``; cancel -> the driver decelerates 
 ``cancelled``; a daemon stop -> same controlled stop -> ``interrupted``; a driver fault
 (connection lost, robot error, protective stop, ...) -> ``failed`` with the stop reason as the
 error code and the driver's message; the driver is then reset and the next job waits until the
-arm is ready again.
+arm is ready again. Each job first confirms the arm (prepare again), so an arm lost while idle
+holds the job in ``ready`` rather than failing it.
 """
 
 from __future__ import annotations
@@ -271,6 +272,9 @@ class Executor:
     def _execute(self, slot: _Slot) -> None:
         plan = slot.plan
         job_id = plan.job_id
+        # confirm the arm right before each job (an idle connection may have died unnoticed):
+        # an arm that is gone or faulted keeps the job ready instead of failing it
+        self._prepared = False
         if not self._ensure_ready(slot.cancel) or slot.cancel.is_set():
             self._finish_unstarted(slot)
             return

@@ -6,13 +6,17 @@ Rules (documented in docs/zenoh-api.md):
   becomes a stored job in state ``failed`` with error ``payload_too_large`` / ``invalid_json`` /
   ``invalid_job`` (``details``: pydantic's error list). Its id is the client's if the payload
   carried a valid, unused ``id``, else a fresh one. So every submission is accounted for.
+- A contours job over ``planning.max_contours`` / ``planning.max_points`` becomes a failed job
+  with ``too_many_contours`` / ``too_many_points`` (its request is not stored), before planning.
 - Refused without storing (reply / ``jobs/rejected`` publication only): ``duplicate_id`` (the id
-  belongs to another job), ``queue_full``, ``shutting_down``.
+  belongs to another job), ``queue_full``, ``shutting_down``, ``storage_error`` (the database
+  cannot be written: disk full, read-only).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import re
 from dataclasses import dataclass
 from typing import Any
@@ -20,8 +24,10 @@ from typing import Any
 from pydantic import ValidationError
 
 from cell.board import JobBoard
-from cell.jobs import JOB_ID_PATTERN, ErrorCode, JobSpec, JobState, new_job_id
-from cell.store import DuplicateJobError, JobRecord
+from cell.jobs import JOB_ID_PATTERN, ContourPicture, ErrorCode, JobSpec, JobState, new_job_id
+from cell.store import DuplicateJobError, JobRecord, StorageError
+
+log = logging.getLogger(__name__)
 
 _ID = re.compile(JOB_ID_PATTERN)
 
@@ -62,16 +68,36 @@ class Intake:
     :param board: where jobs are stored and announced.
     :param max_payload_bytes: larger payloads are refused before parsing, bytes.
     :param max_queued: most jobs waiting (queued) at once.
+    :param max_contours: most contours in a contours job (``too_many_contours``).
+    :param max_points: most points over all contours of a contours job (``too_many_points``).
     """
 
-    def __init__(self, board: JobBoard, max_payload_bytes: int, max_queued: int) -> None:
+    def __init__(
+        self, board: JobBoard, max_payload_bytes: int, max_queued: int, max_contours: int, max_points: int
+    ) -> None:
         self.board = board
         self.max_payload_bytes = max_payload_bytes
         self.max_queued = max_queued
+        self.max_contours = max_contours
+        self.max_points = max_points
         self.accepting = True
 
     def submit(self, payload: bytes) -> JobRecord | Refusal:
-        """Store the job (queued or failed) and announce it, or refuse it."""
+        """Store the job (queued or failed) and announce it, or refuse it.
+
+        A store that cannot be written (disk full, read-only) refuses with ``storage_error``.
+        """
+        try:
+            return self._submit(payload)
+        except StorageError as exc:
+            log.error("submission refused: %s", exc)
+            try:
+                job_id = _candidate_id(json.loads(payload))
+            except (UnicodeDecodeError, json.JSONDecodeError):
+                job_id = None
+            return Refusal(ErrorCode.STORAGE_ERROR, f"the job database cannot be written: {exc}", job_id)
+
+    def _submit(self, payload: bytes) -> JobRecord | Refusal:
         if not self.accepting:
             return Refusal(ErrorCode.SHUTTING_DOWN, "the daemon is shutting down; submit again later")
         if len(payload) > self.max_payload_bytes:
@@ -89,6 +115,10 @@ class Intake:
         except ValidationError as exc:
             details = exc.errors(include_url=False, include_input=False, include_context=False)
             return self._failed(job_id, doc if isinstance(doc, dict) else None, ErrorCode.INVALID_JOB, "the job is invalid", details)
+        if isinstance(spec.picture, ContourPicture):
+            too_big = spec.picture.size_error(self.max_contours, self.max_points)
+            if too_big is not None:
+                return self._failed(job_id, None, *too_big)
         if self.board.store.count(JobState.QUEUED) >= self.max_queued:
             return Refusal(ErrorCode.QUEUE_FULL, f"{self.max_queued} jobs are already queued", spec.id)
         request = spec.model_dump(mode="json", exclude_none=True)

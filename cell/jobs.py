@@ -51,9 +51,12 @@ class ErrorCode(str, enum.Enum):
     PAYLOAD_TOO_LARGE = "payload_too_large"
     INVALID_JSON = "invalid_json"
     INVALID_JOB = "invalid_job"
+    TOO_MANY_CONTOURS = "too_many_contours"
+    TOO_MANY_POINTS = "too_many_points"
     DUPLICATE_ID = "duplicate_id"
     QUEUE_FULL = "queue_full"
     SHUTTING_DOWN = "shutting_down"
+    STORAGE_ERROR = "storage_error"
     UNKNOWN_JOB = "unknown_job"
     NOT_CANCELLABLE = "not_cancellable"
     PLANNER_CRASHED = "planner_crashed"
@@ -112,6 +115,15 @@ class ContourPicture(BaseModel):
             spec = item if isinstance(item, ContourSpec) else ContourSpec(points=item)
             out.append({"points": [list(p) for p in spec.points], "closed": spec.closed})
         return out
+
+    def size_error(self, max_contours: int, max_points: int) -> tuple[ErrorCode, str] | None:
+        """The limit these contours break (code, message), or None: checked before planning."""
+        if len(self.contours) > max_contours:
+            return ErrorCode.TOO_MANY_CONTOURS, f"{len(self.contours):,} contours exceed the limit of {max_contours:,}"
+        n_points = sum(len(c.points if isinstance(c, ContourSpec) else c) for c in self.contours)
+        if n_points > max_points:
+            return ErrorCode.TOO_MANY_POINTS, f"{n_points:,} contour points exceed the limit of {max_points:,}"
+        return None
 
 
 class PlacementSpec(BaseModel):

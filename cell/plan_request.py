@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from cell.jobs import JobSpec, RasterPicture
 from cell.settings import PlanningSection
+from planning.contours import ExtractionOptions
 from planning.pipeline import PlanRequest
 from planning.placement import Placement
 from planning.trajectory import TrajectoryParams
@@ -28,6 +29,9 @@ def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str) -> PlanRe
         seed=defaults.seed if spec.seed is None else spec.seed,
         start_mm=spec.start_mm,
         return_to_start=defaults.return_to_start if spec.return_to_start is None else spec.return_to_start,
+        extraction=ExtractionOptions(
+            max_pixels=defaults.max_pixels, max_contours=defaults.max_contours, max_points=defaults.max_points
+        ),
     )
     if isinstance(spec.picture, RasterPicture):
         p = spec.placement

@@ -63,6 +63,9 @@ class PlanningSection(_Section):
     return_to_start: bool = True
     period_s: float = Field(default=0.008, gt=0)
     timeout_s: float = Field(default=300.0, gt=0)
+    max_pixels: int = Field(default=40_000_000, gt=0, description="largest picture, width x height, px")
+    max_contours: int = Field(default=5000, gt=0, description="most contours (or polylines) in a job")
+    max_points: int = Field(default=500_000, gt=0, description="most contour points over a whole job")
 
     @field_validator("method")
     @classmethod

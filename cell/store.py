@@ -8,6 +8,11 @@ Restart rules (:meth:`JobStore.recover`): a job that was ``running`` becomes ``i
 (the arm is never resumed mid-motion by itself); a job that was ``planning`` or ``ready`` goes
 back to ``queued`` (plans are deterministic and are not persisted, so it is planned again);
 queued jobs stay queued, in their order.
+
+Storage faults: a database that cannot be opened or fails SQLite's ``quick_check`` (corrupt, not
+a database, unreadable or read-only folder) raises :class:`StorageError` at open and the file is
+left as it is (the daemon refuses to start; a person decides). A write that fails (disk full,
+read-only) is rolled back and raises :class:`StorageError`; the store stays usable.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ import json
 import sqlite3
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -74,6 +81,10 @@ class TransitionError(StoreError):
     """The job's current state does not allow the requested change (e.g. it was cancelled)."""
 
 
+class StorageError(StoreError):
+    """The database cannot be opened or written (corrupt, disk full, read-only); nothing changed."""
+
+
 def _dumps(value: Any) -> str | None:
     return None if value is None else json.dumps(value, separators=(",", ":"))
 
@@ -129,14 +140,50 @@ class JobStore:
 
     def __init__(self, state_dir: str | Path) -> None:
         path = Path(state_dir)
-        path.mkdir(parents=True, exist_ok=True)
         self.path = path / DB_FILE
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")
-        self._db.execute("PRAGMA foreign_keys=ON")
-        self._db.executescript(_SCHEMA)
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+        except (OSError, sqlite3.Error) as exc:
+            raise StorageError(f"cannot open the job database {self.path}: {exc}") from exc
+        try:
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=NORMAL")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            (check,) = self._db.execute("PRAGMA quick_check(1)").fetchone()
+            if check != "ok":
+                raise sqlite3.DatabaseError(f"quick_check: {check}")
+            self._db.executescript(_SCHEMA)
+        except sqlite3.Error as exc:
+            self._db.close()
+            raise StorageError(
+                f"the job database {self.path} is unusable ({exc}); it was left as it is: "
+                "move it aside to start with an empty queue"
+            ) from exc
+
+    @contextmanager
+    def _write(self) -> Iterator[None]:
+        """One write transaction (hold the lock): committed, or rolled back on any error.
+
+        Raises:
+            StorageError: SQLite could not write (disk full, read-only, I/O error).
+        """
+        try:
+            self._db.execute("BEGIN IMMEDIATE")
+        except sqlite3.Error as exc:
+            raise StorageError(f"cannot write the job database: {exc}") from exc
+        try:
+            yield
+            self._db.execute("COMMIT")
+        except BaseException as exc:
+            try:
+                self._db.execute("ROLLBACK")
+            except sqlite3.Error:
+                pass  # SQLite already rolled back (e.g. SQLITE_FULL)
+            if isinstance(exc, sqlite3.Error) and not isinstance(exc, sqlite3.IntegrityError):
+                raise StorageError(f"cannot write the job database: {exc}") from exc
+            raise
 
     def close(self) -> None:
         """Close the database (further calls fail)."""
@@ -157,23 +204,22 @@ class JobStore:
 
         Raises:
             DuplicateJobError: ``job_id`` is taken.
+            StorageError: the database cannot be written.
         """
         now = time.time()
         with self._lock:
             try:
-                self._db.execute("BEGIN IMMEDIATE")
-                self._db.execute(
-                    "INSERT INTO jobs (id, priority, dry_run, state, request, submitted_at, updated_at, error)"
-                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                    (job_id, priority, int(dry_run), state.value, _dumps(request), now, now, _dumps(error)),
-                )
-                self._db.execute(
-                    "INSERT INTO events (job_id, state, at, detail) VALUES (?, ?, ?, ?)",
-                    (job_id, state.value, now, _dumps(error)),
-                )
-                self._db.execute("COMMIT")
+                with self._write():
+                    self._db.execute(
+                        "INSERT INTO jobs (id, priority, dry_run, state, request, submitted_at, updated_at, error)"
+                        " VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                        (job_id, priority, int(dry_run), state.value, _dumps(request), now, now, _dumps(error)),
+                    )
+                    self._db.execute(
+                        "INSERT INTO events (job_id, state, at, detail) VALUES (?, ?, ?, ?)",
+                        (job_id, state.value, now, _dumps(error)),
+                    )
             except sqlite3.IntegrityError:
-                self._db.execute("ROLLBACK")
                 raise DuplicateJobError(f"a job with id {job_id!r} already exists") from None
             return self._get(job_id)  # type: ignore[return-value]
 
@@ -191,32 +237,28 @@ class JobStore:
         Raises:
             UnknownJobError: no such job.
             TransitionError: the current state does not allow ``state``.
+            StorageError: the database cannot be written.
         """
         now = time.time()
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                current = self._get(job_id)
-                if current is None:
-                    raise UnknownJobError(f"no job {job_id!r}")
-                if state not in ALLOWED.get(current.state, frozenset()):
-                    raise TransitionError(f"job {job_id!r} is {current.state.value}, cannot become {state.value}")
-                sets = ["state = ?", "updated_at = ?"]
-                args: list[Any] = [state.value, now]
-                for column, value in (("error", error), ("plan", plan), ("execution", execution)):
-                    if value is not None:
-                        sets.append(f"{column} = ?")
-                        args.append(_dumps(value))
-                self._db.execute(f"UPDATE jobs SET {', '.join(sets)} WHERE id = ?", (*args, job_id))
-                self._db.execute(
-                    "INSERT INTO events (job_id, state, at, detail) VALUES (?, ?, ?, ?)",
-                    (job_id, state.value, now, _dumps(error)),
-                )
-                self._db.execute("COMMIT")
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
-            return self._get(job_id)  # type: ignore[return-value]
+        with self._lock, self._write():
+            current = self._get(job_id)
+            if current is None:
+                raise UnknownJobError(f"no job {job_id!r}")
+            if state not in ALLOWED.get(current.state, frozenset()):
+                raise TransitionError(f"job {job_id!r} is {current.state.value}, cannot become {state.value}")
+            sets = ["state = ?", "updated_at = ?"]
+            args: list[Any] = [state.value, now]
+            for column, value in (("error", error), ("plan", plan), ("execution", execution)):
+                if value is not None:
+                    sets.append(f"{column} = ?")
+                    args.append(_dumps(value))
+            self._db.execute(f"UPDATE jobs SET {', '.join(sets)} WHERE id = ?", (*args, job_id))
+            self._db.execute(
+                "INSERT INTO events (job_id, state, at, detail) VALUES (?, ?, ?, ?)",
+                (job_id, state.value, now, _dumps(error)),
+            )
+            record = self._get(job_id)
+        return record  # type: ignore[return-value]
 
     def get(self, job_id: str) -> JobRecord | None:
         """The job, or None."""

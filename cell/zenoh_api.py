@@ -22,9 +22,29 @@ from cell.keys import CellKeys
 log = logging.getLogger(__name__)
 
 
-def daemon_config(path: Path, listen: list[str], connect: list[str]) -> zenoh.Config:
-    """The daemon's session config: the JSON5 file, with non-empty endpoint lists replacing its own."""
+# Config keys holding file paths: relative ones are resolved against the config file's folder.
+_PATH_KEYS = (
+    *(f"transport/link/tls/{k}" for k in ("root_ca_certificate", "listen_private_key", "listen_certificate",
+                                         "connect_private_key", "connect_certificate")),
+    "transport/auth/usrpwd/dictionary_file",
+)
+
+
+def load_config(path: Path) -> zenoh.Config:
+    """A Zenoh JSON5 config file, its relative certificate, key and credentials paths made
+    relative to the file's folder (zenoh itself would resolve them against the working directory)."""
     config = zenoh.Config.from_file(str(path))
+    for key in _PATH_KEYS:
+        value = json.loads(config.get_json(key))
+        if value and not Path(value).is_absolute():
+            config.insert_json5(key, json.dumps(str(path.parent / value)))
+    return config
+
+
+def daemon_config(path: Path, listen: list[str], connect: list[str]) -> zenoh.Config:
+    """The daemon's session config: the JSON5 file (:func:`load_config`), with non-empty endpoint
+    lists replacing its own."""
+    config = load_config(path)
     if listen:
         config.insert_json5("listen/endpoints", json.dumps(listen))
     if connect:
@@ -105,7 +125,8 @@ class CellApi:
         self._heartbeat = s.declare_publisher(k.status)
         self._joints = s.declare_publisher(k.joints)
         self._token = s.liveliness().declare_token(k.alive)
-        log.info("zenoh API up under %s/ (session %s)", k.root, self._session.zid())
+        log.info("zenoh API up under %s/ (session %s, routers %s)", k.root, self._session.zid(),
+                 [str(z) for z in self._session.info.routers_zid()] or "none")
 
     def _queryable(self, handle: Callable[[zenoh.Query], dict[str, Any]]) -> Callable[[zenoh.Query], None]:
         def on_query(query: zenoh.Query) -> None:

@@ -8,163 +8,33 @@ Small contours are used so that plans are quick and streams last a few seconds.
 from __future__ import annotations
 
 import base64
-import dataclasses
 import json
 import os
-import signal
-import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import zenoh
 
-from cell.client import CellClient, CellClientError
-from cell.jobs import JobSpec
-from cell.keys import CellKeys
-from cell.plan_request import plan_request
-from cell.settings import PlanningSection
 from cell.store import JobStore
-from cell.cmd_fake_robot import load_limits
-from drivers.sim import SimulatedArm
-from planning.kinematics.model import load_robot
-from planning.pipeline import PlanResult, plan
-
-ROOT = Path(__file__).resolve().parents[1]
-ROBOT = "paper-arm"
-KEYS = CellKeys("tracecell/cell1")
-# a 16 mm square, drawn at 40 mm/s: a stream of a few seconds
-SQUARE = [[-8.0, -8.0], [8.0, -8.0], [8.0, 8.0], [-8.0, 8.0]]
-SLOW_MM_S = 5.0  # the same square at this speed: a stream of ~15 s
-
-needs_trajectory = pytest.mark.skipif(
-    "trajectory" not in {f.name for f in dataclasses.fields(PlanResult)},
-    reason="planning.pipeline does not produce trajectories yet",
+from support_daemon import (  # noqa: F401  (arm, daemons: fixtures)
+    KEYS,
+    ROOT,
+    SLOW_MM_S,
+    SQUARE,
+    arm,
+    at_rest,
+    daemons,
+    job,
+    planned,
+    wait_state,
 )
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def job(contours: list[list[float]] = SQUARE, **fields: Any) -> dict[str, Any]:
-    return {"picture": {"contours": [contours]}, "drawing_speed_mm_s": 40.0, **fields}
-
-
-class Daemon:
-    """``python -m cell.cli daemon`` with its own cell.toml, state folder and Zenoh port."""
-
-    def __init__(self, tmp: Path, arm: SimulatedArm | None = None, extra: str = "") -> None:
-        self.tmp = tmp
-        self.port = free_port()
-        self.endpoint = f"tcp/127.0.0.1:{self.port}"
-        driver = (
-            f'[driver]\nkind = "jaka"\ncommand_port = {arm.command_port}\nstatus_port = {arm.status_port}\n'
-            "reconnect_period_s = 0.3\nstatus_timeout_s = 1.0\n"
-            if arm is not None
-            else "[driver]\nreconnect_period_s = 0.3\nstatus_timeout_s = 1.0\n[sim]\npower_on_delay_s = 0.0\n"
-        )
-        self.config = tmp / "cell.toml"
-        self.config.write_text(
-            f'[cell]\nstate_dir = "{tmp / "state"}"\nrobot = "{ROBOT}"\n'
-            f'[zenoh]\nconfig = "{ROOT / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
-            "heartbeat_period_s = 0.2\n" + driver + extra
-        )
-        self.process: subprocess.Popen[bytes] | None = None
-        self.log = tmp / "daemon.log"
-
-    def start(self) -> Daemon:
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
-        with self.log.open("ab") as log:
-            self.process = subprocess.Popen(
-                [sys.executable, "-m", "cell.cli", "daemon", "--config", str(self.config)],
-                cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
-            )
-        deadline = time.monotonic() + 30
-        with self.client(timeout_s=1.0) as c:
-            while True:
-                try:
-                    c.list(1)
-                    return self
-                except CellClientError:
-                    assert self.process.poll() is None, self.log.read_text()
-                    assert time.monotonic() < deadline, "daemon did not come up"
-
-    def client(self, timeout_s: float = 10.0) -> CellClient:
-        return CellClient(KEYS, [self.endpoint], timeout_s)
-
-    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 30.0) -> int:
-        assert self.process is not None
-        if self.process.poll() is None:
-            self.process.send_signal(sig)
-        return self.process.wait(timeout_s)
-
-    def alive(self) -> bool:
-        return self.process is not None and self.process.poll() is None
-
-
-@pytest.fixture()
-def arm():
-    limits = load_limits(ROBOT)
-    sim = SimulatedArm(limits, initial_joints_rad=load_robot(ROBOT).home_q, record=True).start()
-    yield sim
-    sim.close()
-
-
-@pytest.fixture()
-def daemons(tmp_path):
-    started: list[Daemon] = []
-
-    def make(arm: SimulatedArm | None = None, extra: str = "", sub: str = "") -> Daemon:
-        folder = tmp_path / sub if sub else tmp_path
-        folder.mkdir(exist_ok=True)
-        d = Daemon(folder, arm, extra).start()
-        started.append(d)
-        return d
-
-    yield make
-    for d in started:
-        if d.alive():
-            assert d.stop() == 0, d.log.read_text()
-
-
-def planned(doc: dict[str, Any]) -> PlanResult:
-    """The plan the daemon makes for ``doc`` (planning is deterministic)."""
-    return plan(plan_request(JobSpec.model_validate(doc), PlanningSection(), ROBOT))
-
-
-def wait_state(client: CellClient, job_id: str, states: set[str], timeout_s: float = 30.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        info = client.info(job_id)
-        if info.get("state") in states:
-            return info
-        time.sleep(0.02)
-    raise AssertionError(f"job {job_id} never reached {states}: {client.info(job_id).get('state')}")
-
-
-def at_rest(arm: SimulatedArm, within_s: float = 2.0) -> bool:
-    """The arm stops moving (two reads 0.2 s apart agree) within ``within_s``: the simulated
-    controller may still be executing the last few buffered setpoints of a stop profile."""
-    deadline = time.monotonic() + within_s
-    while time.monotonic() < deadline:
-        a = arm.joints_rad.copy()
-        time.sleep(0.2)
-        if np.allclose(a, arm.joints_rad, atol=1e-9):
-            return True
-    return False
 
 
 # -- tests ---------------------------------------------------------------------------------------
 
 
-@needs_trajectory
 def test_submit_to_done_streams_exactly_the_validated_plan(daemons, arm):
     d = daemons(arm)
     doc = job(id="square-1")
@@ -187,7 +57,6 @@ def test_submit_to_done_streams_exactly_the_validated_plan(daemons, arm):
     assert info["plan"]["validation"]["passed"] and info["execution"]["sent"] == len(expected.trajectory.q)
 
 
-@needs_trajectory
 def test_bad_jobs_fail_with_their_error_and_the_next_job_completes(daemons):
     d = daemons()
     noise = base64.b64encode(os.urandom(300)).decode()
@@ -206,7 +75,6 @@ def test_bad_jobs_fail_with_their_error_and_the_next_job_completes(daemons):
     assert d.alive()
 
 
-@needs_trajectory
 def test_cancel_while_planning_drops_the_plan(daemons, arm):
     d = daemons(arm)
     logo = base64.b64encode((ROOT / "config" / "samples" / "logo.png").read_bytes()).decode()
@@ -220,7 +88,6 @@ def test_cancel_while_planning_drops_the_plan(daemons, arm):
     assert len(arm.recorded_setpoints()) == len(planned(job(id="after")).trajectory.q)
 
 
-@needs_trajectory
 def test_cancel_while_running_decelerates_the_arm_to_rest(daemons, arm):
     d = daemons(arm)
     doc = job(id="long", drawing_speed_mm_s=SLOW_MM_S)
@@ -241,7 +108,6 @@ def test_cancel_while_running_decelerates_the_arm_to_rest(daemons, arm):
     assert info_execution == {} or info_execution["reason"] == "cancelled"
 
 
-@needs_trajectory
 def test_arm_dropping_the_connection_fails_the_job_and_the_next_runs_after_it_is_back(daemons, arm):
     d = daemons(arm)
     arm.faults.drop_after_setpoints = 150
@@ -254,7 +120,6 @@ def test_arm_dropping_the_connection_fails_the_job_and_the_next_runs_after_it_is
         assert c.follow("next", timeout_s=60)["state"] == "done"
 
 
-@needs_trajectory
 def test_kill_9_with_jobs_queued_and_one_running_then_restart(daemons, arm, tmp_path):
     d = daemons(arm, sub="first")
     with d.client() as c:
@@ -279,7 +144,6 @@ def test_kill_9_with_jobs_queued_and_one_running_then_restart(daemons, arm, tmp_
             assert c.follow(f"queued-{i}", timeout_s=90)["state"] == "done"
 
 
-@needs_trajectory
 def test_200_jobs_submitted_fast_are_all_accounted_for(daemons):
     d = daemons(extra="[jobs]\nmax_queued = 120\n")
     n = 200

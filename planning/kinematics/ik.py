@@ -1,7 +1,8 @@
 """The IK front: one arm configuration for a whole path, continuous angles, every solution checked.
 
 ``Kinematics.ik_path`` solves all poses of a path in ONE configuration, the one nearest the seed:
-closed form (vectorised) for spherical-wrist D-H arms, warm-started numeric IK otherwise. Joint
+closed form (vectorised, 8 branches) for spherical-wrist D-H arms (ik_spherical.py) and for
+UR-type D-H arms such as the JAKA Zu (ik_ur.py), warm-started numeric IK otherwise. Joint
 angles are continuous (each joint unwrapped to the previous sample, then the whole path shifted
 by a multiple of 2 pi to lie nearest the seed inside the position limits). Every solution is
 checked by FK: a pose is ``ok`` when its TCP position error <= ``POSITION_TOL_MM`` (1e-3 mm),
@@ -13,6 +14,7 @@ than that since the previous sample (a configuration flip or a jump through a si
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +23,7 @@ from planning.errors import UnreachableError
 from planning.kinematics.fk import ForwardKinematics
 from planning.kinematics.ik_numeric import NumericIK
 from planning.kinematics.ik_spherical import SphericalWristIK, branch_label, is_spherical_wrist
+from planning.kinematics.ik_ur import URTypeIK, is_ur_type
 from planning.kinematics.model import RobotModel
 
 log = logging.getLogger(__name__)
@@ -31,6 +34,9 @@ DEFAULT_MAX_STEP_RAD = np.pi / 4
 TWO_PI = 2.0 * np.pi
 _RANK_STRIDE = 32
 """Closed form: the branch is chosen on every this-many-th pose of a path, then solved alone."""
+
+ClosedFormSolver = Callable[[np.ndarray, "int | None", np.ndarray], np.ndarray]
+"""(poses (N, 4, 4) mm, branch index 0..7 or None for all 8, seed (6,) rad) -> (N, B, 6) rad."""
 
 
 @dataclass(frozen=True)
@@ -43,8 +49,9 @@ class IKResult:
             limits, and (if requested) no joint step above ``max_step_rad``.
         position_error_mm: (N,) |p_fk - p_target|, mm (inf where no solution exists).
         orientation_error_rad: (N,) rotation angle between FK and target orientation, rad.
-        configuration: the arm configuration followed, e.g. "shoulder=front elbow=pos
-            wrist=pos" (closed form, see ik_spherical.py) or "numeric from seed" (numeric IK).
+        configuration: the arm configuration followed: for closed forms the branch's
+            "shoulder=front|back elbow=pos|neg wrist=pos|neg" (the signs defined in
+            ik_spherical.py / ik_ur.py for each family), "numeric from seed" for numeric IK.
     """
 
     q: np.ndarray
@@ -87,6 +94,16 @@ def _shift_to_seed(q: np.ndarray, q_seed: np.ndarray, q_min: np.ndarray, q_max: 
     return q + TWO_PI * k
 
 
+def _closed_form_solver(model: RobotModel) -> tuple[ClosedFormSolver | None, str]:
+    """The closed-form solver of a D-H arm's family (None if it has none) and its name."""
+    if is_spherical_wrist(model.dh):
+        spherical = SphericalWristIK(model.dh, model.tool_offset_mm)
+        return (lambda poses, branch, seed: spherical.solve(poses, branch)), "spherical-wrist closed-form"
+    if is_ur_type(model.dh):
+        return URTypeIK(model.dh, model.tool_offset_mm).solve, "UR-type closed-form"
+    return None, "numeric"
+
+
 class Kinematics:
     """FK, Jacobians and path IK of one arm (mm, rad). Not thread-safe (holds Pinocchio data)."""
 
@@ -94,13 +111,13 @@ class Kinematics:
         self.model = model
         self._fk = ForwardKinematics(model)
         self._limits = model.limits
-        self._closed = SphericalWristIK(model.dh, model.tool_offset_mm) if is_spherical_wrist(model.dh) else None
-        self._numeric = None if self._closed else NumericIK(self._fk)
-        log.debug("kinematics for %s: %s IK", model.name, "closed-form" if self._closed else "numeric")
+        self._closed, solver = _closed_form_solver(model)
+        self._numeric = None if self._closed is not None else NumericIK(self._fk)
+        log.debug("kinematics for %s: %s IK", model.name, solver)
 
     @property
     def closed_form(self) -> bool:
-        """True if IK is solved in closed form (spherical wrist), False if numerically."""
+        """True if IK is solved in closed form (spherical-wrist or UR-type arm), False if numerically."""
         return self._closed is not None
 
     def fk(self, q: np.ndarray) -> np.ndarray:
@@ -161,11 +178,11 @@ class Kinematics:
         everywhere (it is then also the best of the branches valid on the whole path)."""
         if len(poses) > 2 * _RANK_STRIDE:
             sub = np.r_[np.arange(0, len(poses) - 1, _RANK_STRIDE), len(poses) - 1]
-            branch = int(self._rank_branches(self._shifted(self._closed.solve(poses[sub]), seed), seed)[0])
-            q = self._shifted(self._closed.solve(poses, branch), seed)[:, 0]
+            branch = int(self._rank_branches(self._shifted(self._closed(poses[sub], None, seed), seed), seed)[0])
+            q = self._shifted(self._closed(poses, branch, seed), seed)[:, 0]
             if self._limits.contains(q).all():
                 return q, branch_label(branch)
-        q_all = self._shifted(self._closed.solve(poses), seed)
+        q_all = self._shifted(self._closed(poses, None, seed), seed)
         branch = int(self._rank_branches(q_all, seed)[0])
         return q_all[:, branch], branch_label(branch)
 
