@@ -30,7 +30,7 @@ def _rotz(t: np.ndarray) -> np.ndarray:
 
 def test_solver_choice(paper, zu7):
     assert paper.closed_form and is_spherical_wrist(paper.model.dh)
-    assert not zu7.closed_form and not is_spherical_wrist(zu7.model.dh)
+    assert zu7.closed_form and not is_spherical_wrist(zu7.model.dh)  # UR-type closed form
 
 
 def test_closed_form_finds_the_generating_solution_among_its_branches(paper):
@@ -153,8 +153,11 @@ def test_solution_outside_position_limits_is_not_ok(name):
     model = load_robot(name)
     lim = model.limits
     q_min = lim.q_min.copy()
-    q_min[0] = model.home_q[0] + 0.05  # home pose's J1 angle is now below the limit
-    tight = Kinematics(replace(model, limits=replace(lim, q_min=q_min), home_q=model.home_q + [0.1, 0, 0, 0, 0, 0]))
+    q_max = lim.q_max.copy()
+    q_min[0] = model.home_q[0] + 0.05  # home pose's J1 angle is now below the limit,
+    q_max[0] = model.home_q[0] + 0.2  # and so is every other branch's J1 (and J1 +- 2 pi)
+    tight = Kinematics(replace(model, limits=replace(lim, q_min=q_min, q_max=q_max),
+                               home_q=model.home_q + [0.1, 0, 0, 0, 0, 0]))
     poses = Kinematics(model).fk(model.home_q[None])
     res = tight.ik_path(poses, model.home_q)
     assert not res.ok[0]
