@@ -1,0 +1,216 @@
+"""Helpers for tests (and benches) that run the real daemon: ``python -m cell.cli daemon`` as a
+process with its own cell.toml, state folder and Zenoh port (peer mode on loopback, no
+multicast), a simulated arm over real TCP (in the calling process, so its recorded setpoints can
+be checked, or inside the daemon), and clients that are always closed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cell.client import CellClient, CellClientError
+from cell.cmd_fake_robot import load_limits
+from cell.jobs import JobSpec
+from cell.keys import CellKeys
+from cell.plan_request import plan_request
+from cell.settings import PlanningSection
+from drivers.sim import SimFaults, SimulatedArm
+from planning.kinematics.model import load_robot
+from planning.pipeline import PlanResult, plan
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOT = "paper-arm"
+KEYS = CellKeys("tracecell/cell1")
+# a 16 mm square, drawn at 40 mm/s: a stream of a few seconds
+SQUARE = [[-8.0, -8.0], [8.0, -8.0], [8.0, 8.0], [-8.0, 8.0]]
+SLOW_MM_S = 5.0  # the same square at this speed: a stream of ~15 s
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 right now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def job(contours: list[list[float]] = SQUARE, **fields: Any) -> dict[str, Any]:
+    """A contours job drawing ``contours`` (one closed polyline, mm) at 40 mm/s, plus ``fields``."""
+    return {"picture": {"contours": [contours]}, "drawing_speed_mm_s": 40.0, **fields}
+
+
+def make_arm(command_port: int = 0, status_port: int = 0, faults: SimFaults | None = None) -> SimulatedArm:
+    """A started simulated arm at the robot's home position, recording what it accepts."""
+    return SimulatedArm(
+        load_limits(ROBOT), command_port=command_port, status_port=status_port,
+        initial_joints_rad=load_robot(ROBOT).home_q, faults=faults, record=True,
+    ).start()
+
+
+def power_cycle(arm: SimulatedArm, faults: SimFaults | None = None) -> SimulatedArm:
+    """Close ``arm`` and start a fresh one on the same ports (what an operator's power cycle of a
+    faulted controller looks like to the daemon: the connection drops, a healthy arm comes back)."""
+    arm.close()
+    return make_arm(arm.command_port, arm.status_port, faults)
+
+
+class Daemon:
+    """``python -m cell.cli daemon`` with its own cell.toml, state folder and Zenoh port.
+
+    :param tmp: folder for cell.toml, the log and (unless ``state_dir``) the state folder.
+    :param arm: a simulated arm to connect to as ``driver.kind = "jaka"``; None: the daemon's own.
+    :param extra: more cell.toml text (whole sections).
+    :param state_dir: the state folder (default ``tmp/state``).
+    :param driver_extra: more ``[driver]`` lines.
+    """
+
+    def __init__(
+        self,
+        tmp: Path,
+        arm: SimulatedArm | None = None,
+        extra: str = "",
+        state_dir: Path | None = None,
+        driver_extra: str = "",
+    ) -> None:
+        self.tmp = tmp
+        self.state_dir = state_dir or tmp / "state"
+        self.port = free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        driver = (
+            f'[driver]\nkind = "jaka"\ncommand_port = {arm.command_port}\nstatus_port = {arm.status_port}\n'
+            f"reconnect_period_s = 0.3\nstatus_timeout_s = 1.0\n{driver_extra}"
+            if arm is not None
+            else f"[driver]\nreconnect_period_s = 0.3\nstatus_timeout_s = 1.0\n{driver_extra}[sim]\npower_on_delay_s = 0.0\n"
+        )
+        self.config = tmp / "cell.toml"
+        self.config.write_text(
+            f'[cell]\nstate_dir = "{self.state_dir}"\nrobot = "{ROBOT}"\n'
+            f'[zenoh]\nconfig = "{ROOT / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
+            "heartbeat_period_s = 0.2\n" + driver + extra
+        )
+        self.process: subprocess.Popen[bytes] | None = None
+        self.log = tmp / "daemon.log"
+
+    def spawn(self) -> subprocess.Popen[bytes]:
+        """Start the process without waiting for its API."""
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        with self.log.open("ab") as log:
+            self.process = subprocess.Popen(
+                [sys.executable, "-m", "cell.cli", "daemon", "--config", str(self.config)],
+                cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+            )
+        return self.process
+
+    def start(self, timeout_s: float = 30.0) -> Daemon:
+        """Start the process and wait until its API answers."""
+        process = self.spawn()
+        deadline = time.monotonic() + timeout_s
+        with self.client(timeout_s=1.0) as c:
+            while True:
+                try:
+                    c.list(1)
+                    return self
+                except CellClientError:
+                    assert process.poll() is None, self.log.read_text()
+                    assert time.monotonic() < deadline, "daemon did not come up"
+
+    def client(self, timeout_s: float = 10.0) -> CellClient:
+        """A client session on this daemon (close it: use ``with``)."""
+        return CellClient(KEYS, [self.endpoint], timeout_s)
+
+    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 30.0) -> int:
+        """Signal the process and wait for its exit code."""
+        assert self.process is not None
+        if self.process.poll() is None:
+            self.process.send_signal(sig)
+        return self.process.wait(timeout_s)
+
+    def kill(self) -> None:
+        """kill -9, and reap it."""
+        assert self.process is not None
+        self.process.kill()
+        self.process.wait(10)
+
+    def alive(self) -> bool:
+        """The process runs."""
+        return self.process is not None and self.process.poll() is None
+
+
+@pytest.fixture()
+def arm() -> Iterator[SimulatedArm]:
+    """A simulated arm in the test process (recording)."""
+    sim = make_arm()
+    yield sim
+    sim.close()
+
+
+DaemonFactory = Callable[..., Daemon]
+
+
+def daemon_factory(tmp_path: Path) -> tuple[DaemonFactory, list[Daemon]]:
+    """``make(arm=None, extra="", sub="", state_dir=None)`` starting daemons, and the list of them."""
+    started: list[Daemon] = []
+
+    def make(arm: SimulatedArm | None = None, extra: str = "", sub: str = "", state_dir: Path | None = None) -> Daemon:
+        folder = tmp_path / sub if sub else tmp_path
+        folder.mkdir(exist_ok=True)
+        d = Daemon(folder, arm, extra, state_dir).start()
+        started.append(d)
+        return d
+
+    return make, started
+
+
+def stop_all(started: list[Daemon]) -> None:
+    """SIGTERM every daemon still running; each must exit 0."""
+    for d in started:
+        if d.alive():
+            assert d.stop() == 0, d.log.read_text()
+
+
+@pytest.fixture()
+def daemons(tmp_path: Path) -> Iterator[DaemonFactory]:
+    """Start daemons with :func:`daemon_factory`; all are stopped (exit 0) at teardown."""
+    make, started = daemon_factory(tmp_path)
+    try:
+        yield make
+    finally:
+        stop_all(started)
+
+
+def planned(doc: dict[str, Any]) -> PlanResult:
+    """The plan the daemon makes for ``doc`` (planning is deterministic)."""
+    return plan(plan_request(JobSpec.model_validate(doc), PlanningSection(), ROBOT))
+
+
+def wait_state(client: CellClient, job_id: str, states: set[str], timeout_s: float = 30.0) -> dict[str, Any]:
+    """Poll the job's info until its state is one of ``states``; its info."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        info = client.info(job_id)
+        if info.get("state") in states:
+            return info
+        time.sleep(0.02)
+    raise AssertionError(f"job {job_id} never reached {states}: {client.info(job_id).get('state')}")
+
+
+def at_rest(arm: SimulatedArm, within_s: float = 2.0) -> bool:
+    """The arm stops moving (two reads 0.2 s apart agree) within ``within_s``: the simulated
+    controller may still be executing the last few buffered setpoints of a stop profile."""
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        a = arm.joints_rad.copy()
+        time.sleep(0.2)
+        if np.allclose(a, arm.joints_rad, atol=1e-9):
+            return True
+    return False

@@ -1,0 +1,120 @@
+"""The last check before a setpoint leaves the PC (drivers/guard.py), in the daemon's own path.
+
+The driver-level cases are in tests/test_driver_conformance.py. Here a validated plan is tampered
+with *after* the planner's validator passed it and handed to the daemon's executor exactly as the
+scheduler does (real store, board, JAKA driver, simulated arm over TCP): the out-of-limit setpoint
+never reaches the arm, the job fails ``limit_violation``, the arm comes to rest, and the next,
+untampered job runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cell.board import JobBoard
+from cell.cmd_fake_robot import load_limits
+from cell.executor import Executor
+from cell.jobs import JobState
+from cell.planner_worker import PlannedJob
+from cell.settings import DriverSection
+from cell.store import JobStore
+from drivers.jaka import JakaConfig, JakaDriver
+from drivers.sim import SimulatedArm
+from support_daemon import KEYS, ROBOT, arm, at_rest, job, planned  # noqa: F401  (arm: fixture)
+
+LIMITS = load_limits(ROBOT)
+N_SETPOINTS = 250  # the first 2 s of a real plan: enough to stream, quick to run
+
+
+@functools.cache
+def _plan() -> tuple[np.ndarray, float]:
+    """The first setpoints of a validated plan (rad) and its period (s)."""
+    result = planned(job())
+    assert result.validation.passed
+    q = np.array(result.trajectory.q[:N_SETPOINTS], dtype=float)
+    q.setflags(write=False)
+    return q, result.trajectory.period_s
+
+
+class _Published:
+    """The board's publisher: keeps what would go on Zenoh."""
+
+    def __init__(self) -> None:
+        self.docs: list[tuple[str, dict[str, Any]]] = []
+
+    def publish(self, key: str, doc: dict[str, Any]) -> None:
+        self.docs.append((key, doc))
+
+
+@pytest.fixture()
+def executor(tmp_path: Path, arm: SimulatedArm) -> Iterator[tuple[Executor, JobStore]]:
+    """The daemon's executor on a real store and driver, connected to the simulated arm."""
+    store = JobStore(tmp_path)
+    board = JobBoard(store, _Published(), KEYS)
+    idle = threading.Event()
+    driver = JakaDriver(LIMITS, JakaConfig(command_port=arm.command_port, status_port=arm.status_port))
+    settings = DriverSection(reconnect_period_s=0.2)
+    ex = Executor(driver, LIMITS, lambda: settings, board, idle.set)
+    ex.start()
+    try:
+        yield ex, store
+    finally:
+        ex.close()
+        store.close()
+
+
+def _run(ex: Executor, store: JobStore, job_id: str, setpoints: np.ndarray, period_s: float) -> dict[str, Any]:
+    """Store a job as ready, hand its plan over as the scheduler does, wait for the end."""
+    store.insert(job_id, job(id=job_id))
+    store.transition(job_id, JobState.PLANNING)
+    store.transition(job_id, JobState.READY)
+    plan = PlannedJob(job_id, {}, True, setpoints, period_s, np.full(len(setpoints), "draw:0"), 0.0)
+    assert ex.offer(plan)
+    deadline = time.monotonic() + 30
+    while not (record := store.get(job_id)).state.final:
+        assert time.monotonic() < deadline, record.state
+        time.sleep(0.05)
+    return dataclasses.asdict(record)
+
+
+@pytest.mark.parametrize("kind", ["position_max", "velocity", "not_finite"])
+def test_a_tampered_setpoint_never_reaches_the_arm(executor, arm, kind: str) -> None:
+    ex, store = executor
+    valid, period_s = _plan()
+    q = valid.copy()
+    k = len(q) // 2
+    bad = q[k].copy()
+    if kind == "position_max":
+        bad[1] = LIMITS.position_max_rad[1] + 0.05
+    elif kind == "velocity":  # inside the position range, but a step far beyond one period's reach
+        bad[0] = float(np.clip(q[k - 1, 0] + 0.2, LIMITS.position_min_rad[0], LIMITS.position_max_rad[0]))
+    else:
+        bad[2] = float("nan")
+    q[k] = bad
+    record = _run(ex, store, "tampered", q, period_s)
+
+    assert record["state"] is JobState.FAILED
+    assert record["error"]["error"] == "limit_violation", record["error"]
+    assert kind in record["error"]["message"]
+    recorded = arm.recorded_joints_rad()
+    assert len(recorded) >= k  # everything before the bad setpoint went out (then the stop)
+    np.testing.assert_allclose(recorded[:k], q[:k], atol=1e-7)
+    assert not any(np.allclose(row, bad, atol=1e-7, equal_nan=False) for row in recorded)
+    assert np.all(recorded >= LIMITS.position_min_rad) and np.all(recorded <= LIMITS.position_max_rad)
+    steps = np.abs(np.diff(recorded, axis=0))
+    assert np.all(steps <= LIMITS.servo_velocity_rad_s * period_s + 1e-6)
+    assert at_rest(arm)
+
+    n_before = arm.accepted_setpoints
+    again = _run(ex, store, "untampered", valid, period_s)
+    assert again["state"] is JobState.DONE, again["error"]
+    assert arm.accepted_setpoints > n_before
