@@ -12,7 +12,7 @@ import base64
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from cell.client import CellClient, CellClientError, daemon_endpoints
 from cell.jobs import job_schema
@@ -65,13 +65,38 @@ def progress_line(doc: dict[str, Any]) -> str:
     return f"[{'#' * done}{'.' * (_BAR - done)}] {progress['fraction']:4.0%}{contour}, ETA {progress['eta_s']:5.1f} s"
 
 
+class ProgressPrinter:
+    """Shows a job's publications on ``stream``: on a terminal one line redrawn in place; else
+    (a log, CI) a new line only when the state changes or progress passes another 10 %."""
+
+    def __init__(self, prefix: str = "", stream: TextIO = sys.stderr) -> None:
+        self.prefix = prefix
+        self.stream = stream
+        self.redraw = stream.isatty()
+        self._last: tuple[str, int] | None = None
+
+    def __call__(self, doc: dict[str, Any]) -> None:
+        """Show one status publication."""
+        if self.redraw:
+            print(f"\r{self.prefix}{progress_line(doc):<70}", end="", file=self.stream, flush=True)
+            return
+        progress = doc.get("progress") or {}
+        mark = (str(doc.get("state")), int(progress.get("fraction", 0.0) * 10))
+        if mark != self._last:
+            self._last = mark
+            print(f"{self.prefix}{progress_line(doc)}", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """End the redrawn line."""
+        if self.redraw:
+            print(file=self.stream)
+
+
 def follow_job(client: CellClient, job_id: str, timeout_s: float) -> int:
     """Follow a job with a progress line on stderr; print the final document; exit code."""
-    def show(doc: dict[str, Any]) -> None:
-        print(f"\r{job_id[:12]} {progress_line(doc):<70}", end="", file=sys.stderr, flush=True)
-
+    show = ProgressPrinter(f"{job_id[:12]} ")
     final = client.follow(job_id, show, timeout_s)
-    print(file=sys.stderr)
+    show.close()
     print(json.dumps({k: final.get(k) for k in ("id", "state", "error", "execution") if final.get(k) is not None}, indent=1))
     return 0 if final.get("state") == "done" else 1
 

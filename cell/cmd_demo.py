@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from cell.client import CellClient, CellClientError, daemon_endpoints
-from cell.cmd_client import progress_line
+from cell.cmd_client import ProgressPrinter
 from cell.keys import CellKeys
 from cell.settings import DEFAULT_CONFIG, load_settings
 from config import config_path
@@ -64,6 +64,7 @@ def _summary(info: dict[str, Any], submitted_at: float) -> str:
     plan = info.get("plan") or {}
     metrics = plan.get("metrics", {})
     traj = plan.get("trajectory", {})
+    validation = plan.get("validation", {})
     execution = info.get("execution") or {}
     lines = [
         f"job         {info['id']}: {info['state']}" + (f" ({info['error']['error']}: {info['error'].get('message')})" if info.get("error") else ""),
@@ -72,8 +73,12 @@ def _summary(info: dict[str, Any], submitted_at: float) -> str:
         f"planned in {metrics.get('planning_time_s', 0):.2f} s",
     ]
     if traj:
-        lines.append(f"trajectory  {traj.get('samples')} setpoints every {traj.get('period_s')} s, cycle {traj.get('cycle_time_s', 0):.1f} s "
-                     f"(draw {traj.get('draw_time_s', 0):.1f} s), validation {'passed' if plan.get('validation', {}).get('passed') else 'FAILED'}")
+        lines.append(
+            f"trajectory  {plan.get('robot', {}).get('name')}: {traj.get('samples')} setpoints every {traj.get('period_s')} s, "
+            f"cycle {metrics.get('cycle_time_s', 0):.1f} s (drawing {metrics.get('draw_time_s', 0):.1f} s, "
+            f"moves {metrics.get('transit_time_s', 0):.1f} s), validation {'passed' if validation.get('passed') else 'FAILED'}, "
+            f"max deviation {validation.get('max_deviation_mm', float('nan')):.3f} mm"
+        )
     if execution:
         lines.append(
             f"execution   {execution['reason']}: {execution['sent']} setpoints sent, first at +{execution['started_at'] - submitted_at:.2f} s "
@@ -107,8 +112,9 @@ def run(args: argparse.Namespace) -> int:
                     print(json.dumps(reply, indent=1), file=sys.stderr)
                     return 1
                 print(f"submitted {picture.name} as job {reply['id']}")
-                client.follow(reply["id"], lambda d: print(f"\r{progress_line(d):<70}", end="", flush=True))
-                print()
+                show = ProgressPrinter(stream=sys.stdout)
+                client.follow(reply["id"], show)
+                show.close()
                 info = client.info(reply["id"])
             print(_summary(info, submitted_at))
             return 0 if info["state"] == "done" else 1

@@ -29,7 +29,7 @@ class CellSection(_Section):
 
     id: str = Field(default="cell1", pattern=r"^[A-Za-z0-9_-]{1,64}$")
     state_dir: Path | None = None
-    robot: str = "paper-arm"
+    robot: str = "jaka-zu7"
 
 
 class ZenohSection(_Section):
@@ -58,7 +58,7 @@ class PlanningSection(_Section):
     method: str = "aco"
     seed: int = Field(default=0, ge=0)
     drawing_speed_mm_s: float = Field(default=50.0, gt=0)
-    clearance_mm: float = Field(default=20.0, ge=0)
+    clearance_mm: float = Field(default=5.0, ge=0)
     draw_height_mm: float = 0.0
     return_to_start: bool = True
     period_s: float = Field(default=0.008, gt=0)
