@@ -95,6 +95,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "slowed_contours": len(traj.slowed),
         "validation": rep.to_dict(),
         "smoothness": [r.to_dict() for r in traj.smoothness],
+        "smoothness_spline_samples": [r.to_dict() for r in traj.smoothness_spline_samples],
     }
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -122,14 +123,17 @@ def print_table(r: dict[str, Any]) -> None:
     print(f"validation   passed={v['passed']} failures={v['failure_counts']} max deviation {v['max_deviation_mm']:.4f} mm, "
           f"min manipulability {v['min_manipulability']:.4f}")
     print("limit usage  " + "  ".join(f"{k} {max(x):.3f}" for k, x in v["limit_usage"].items()))
-    print("joint  moving  acc std raw -> smooth (impr %)   jerk std raw -> smooth (impr %)")
-    for s in r["smoothness"]:
-        if not s["moving"]:
-            print(f"q{s['joint']}     False   (does not move while drawing)")
-            continue
-        print(f"q{s['joint']}     {str(s['moving']):<6}  {s['raw_accel_std']:.4g} -> {s['smooth_accel_std']:.4g} "
-              f"({s['accel_improvement_pct']:.1f})      {s['raw_jerk_std']:.4g} -> {s['smooth_jerk_std']:.4g} "
-              f"({s['jerk_improvement_pct']:.1f})")
+    for key, what in (("smoothness", "raw = IK of the contour's own points"),
+                      ("smoothness_spline_samples", "paper protocol: raw = IK of the Cartesian spline samples")):
+        print(f"Table 4 ({what}; both sides by divided differences at their own times)")
+        print("joint  acc std raw -> smooth (impr %)   jerk std raw -> smooth (impr %)")
+        for s in r[key]:
+            if not s["moving"]:
+                print(f"q{s['joint']}     (does not move while drawing)")
+                continue
+            print(f"q{s['joint']}     {s['raw_accel_std']:.4g} -> {s['smooth_accel_std']:.4g} "
+                  f"({s['accel_improvement_pct']:.1f})      {s['raw_jerk_std']:.4g} -> {s['smooth_jerk_std']:.4g} "
+                  f"({s['jerk_improvement_pct']:.1f})")
 
 
 def main() -> None:

@@ -77,15 +77,27 @@ def test_pixel_staircase_is_smoothed_within_the_budget() -> None:
     assert path.smoothing_mm > 0
 
 
-def test_corners_are_kept_exactly() -> None:
+def test_corners_are_found_and_rounded_within_the_budget() -> None:
     pts = pixel_square()
     corners = corner_indices(pts[:-1], True, 0.6, 40.0)
     np.testing.assert_allclose(np.sort(pts[corners], axis=0), np.sort(np.array([[0, 0], [12, 0], [12, 12], [0, 12]], float), axis=0))
     path = make(pts)
-    for c in pts[corners]:
-        assert np.min(np.linalg.norm(path.knots - c, axis=1)) < 1e-12
     x = path.position(np.linspace(0.0, path.length_mm, 8000))
     assert point_polyline_distance(x, pts).max() <= 0.08 + 1e-3
+    curvature_radius = []
+    for c in pts[corners]:
+        if np.allclose(c, pts[0]):  # the entry (first = last point) stays exact
+            assert np.min(np.linalg.norm(path.knots - c, axis=1)) < 1e-12
+            continue
+        gap = np.min(np.linalg.norm(x - c, axis=1))
+        assert 0.01 < gap < 0.08 / np.sin(np.pi / 4) + 1e-3  # cut, but no further than the budget allows
+        u = np.linspace(0.0, path.chord[-1], 20000)
+        near = np.linalg.norm(path.at_parameter(u) - c, axis=1) < 0.5
+        d1, d2 = path.at_parameter(u[near], 1), path.at_parameter(u[near], 2)
+        curv = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.linalg.norm(d1, axis=1) ** 3
+        curvature_radius.append(1.0 / curv.max())
+    assert min(curvature_radius) > 0.05  # a real blend, not a kink the tool must stop at
+
 
 
 def test_fast_polyline_distance_matches_brute_force() -> None:

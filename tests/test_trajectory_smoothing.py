@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planning.trajectory.differences import nonuniform_derivatives, uniform_differences
+from planning.trajectory.differences import divided_differences, uniform_differences
 from planning.trajectory.joint_smoothing import clamped_quintic, smoothness_table
 
 
@@ -28,9 +28,25 @@ def test_finite_differences_against_a_known_polynomial() -> None:
     np.testing.assert_allclose(j[:, 0], 6.0, rtol=1e-6)
     np.testing.assert_allclose(a[:, 1], 4.0, rtol=1e-6)
     tn = np.sort(np.r_[0.0, np.random.default_rng(1).uniform(0, 1, 200), 1.0])
-    vn, an, _ = nonuniform_derivatives(tn, np.column_stack([tn**2]))
-    np.testing.assert_allclose(vn[1:-1, 0], 2 * tn[1:-1], atol=1e-9)
-    np.testing.assert_allclose(an[3:-3, 0], 2.0, atol=1e-6)
+    vn, an, jn = divided_differences(tn, np.column_stack([tn**3, tn**2]))
+    np.testing.assert_allclose(jn[:, 0], 6.0, rtol=1e-6)  # exact on a cubic at any times
+    np.testing.assert_allclose(an[:, 1], 2.0, rtol=1e-9)
+    np.testing.assert_allclose(vn[:, 1], tn[1:] + tn[:-1], rtol=1e-9)
+
+
+def test_divided_differences_equal_the_uniform_ones_on_the_servo_grid() -> None:
+    q = np.random.default_rng(3).normal(size=(40, 6))
+    for d, u in zip(divided_differences(np.arange(40) * 0.008, q), uniform_differences(q, 0.008)):
+        np.testing.assert_allclose(d, u, rtol=1e-9, atol=1e-6)
+
+
+def test_divided_differences_see_a_sample_to_sample_zig_zag() -> None:
+    # a staircase-like alternation: central differences (np.gradient) cancel it, the estimator must not
+    t = np.arange(30) * 0.004
+    q = (0.001 * (-1.0) ** np.arange(30))[:, None]
+    _, a, j = divided_differences(t, q)
+    np.testing.assert_allclose(np.abs(a), 4 * 0.001 / 0.004**2)
+    np.testing.assert_allclose(np.abs(j), 8 * 0.001 / 0.004**3)
 
 
 def test_table4_rows_match_an_independent_computation() -> None:
@@ -39,7 +55,9 @@ def test_table4_rows_match_an_independent_computation() -> None:
     q_raw = np.column_stack([np.sin(t_raw) + rng.normal(0, 1e-4, 300), np.zeros(300)])
     smooth = np.column_stack([np.sin(np.arange(251) * 0.008), np.zeros(251)])
     (row1, row2) = smoothness_table([(t_raw, q_raw)], [smooth], 0.008)
-    ra = np.gradient(np.gradient(q_raw[:, 0], t_raw), t_raw)
+    x = q_raw[:, 0]
+    # second divided difference x 2, written out
+    ra = 2 * ((x[2:] - x[1:-1]) / (t_raw[2:] - t_raw[1:-1]) - (x[1:-1] - x[:-2]) / (t_raw[1:-1] - t_raw[:-2])) / (t_raw[2:] - t_raw[:-2])
     sa = np.diff(smooth[:, 0], 2) / 0.008**2
     assert row1.raw_accel_std == pytest.approx(ra.std())
     assert row1.smooth_accel_std == pytest.approx(sa.std())

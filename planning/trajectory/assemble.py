@@ -99,6 +99,7 @@ def build_trajectory(
     parts: list[np.ndarray] = [home_q[None, :]]
     infos: list[SegmentInfo] = []
     raw: list[tuple[np.ndarray, np.ndarray]] = []
+    spline_raw: list[tuple[np.ndarray, np.ndarray]] = []
     smoothed: list[np.ndarray] = []
     n = 1  # samples so far
 
@@ -121,7 +122,8 @@ def build_trajectory(
         infos.append(SegmentInfo(KIND_DRAW, ci, n, n + len(q_draw) - 1, (n - 1) * dt, (n - 1 + len(q_draw)) * dt,
                                  speed_mm_s=float(fitted.caps.max()), speed_factor=fitted.speed_factor))
         n += len(q_draw)
-        raw.append(drawer.raw_motion(pts, prepared, fitted.sampled))
+        raw.append(drawer.raw_motion(prepared, fitted.sampled))
+        spline_raw.append(drawer.spline_motion(prepared, fitted.sampled))
         smoothed.append(fitted.sampled.q)
         q_prev, xy_prev = prepared.q_raw[-1], pts[-1]
     add_move(KIND_RETURN, q_prev, home_q, xy_prev, None)
@@ -133,7 +135,9 @@ def build_trajectory(
         labels[info.start: info.end + 1] = info.label
     traj = Trajectory(
         t=np.arange(len(q)) * dt, q=q, segment=labels.astype(str), period_s=dt, segments=tuple(infos),
-        smoothness=smoothness_table(raw, smoothed, dt), requested_speed_mm_s=params.draw_speed_mm_s,
+        smoothness=smoothness_table(raw, smoothed, dt),
+        smoothness_spline_samples=smoothness_table(spline_raw, smoothed, dt),
+        requested_speed_mm_s=params.draw_speed_mm_s,
     )
     log.info("trajectory: %d samples, cycle %.2f s (draw %.2f s, moves %.2f s), %d contour(s) slowed",
              len(q), traj.cycle_time_s, traj.draw_time_s, traj.transit_time_s, len(traj.slowed))

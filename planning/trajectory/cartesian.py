@@ -9,15 +9,22 @@ Knots. A picture contour is a chain of pixel centres: a staircase whose every st
 A spline through all of them wiggles at pixel frequency, and every wiggle is joint jerk. So:
 
 1. Corners: a turn of more than ``corner_angle_deg`` between the chords to the points
-   ``corner_scale_mm`` before and after a point (a local maximum) marks a real corner;
-   corners stay knots, exactly.
+   ``corner_scale_mm`` before and after a point (a local maximum) marks a real corner. The
+   runs between corners are smoothed apart (step 2), and each corner is rounded by a quadratic
+   Bezier blend: the runs are cut back by T from the corner and joined by the Bezier with the
+   corner as control point, whose largest distance from the two legs (at its middle) is
+   T sin(turn) / 4 = the blend's share of the budget (``_BLEND_SHARE`` x ``deviation_budget_mm``
+   x width / ``smoothing_mm``), T at most ``_BLEND_MAX_FRACTION`` of either run and
+   ``corner_scale_mm``. An exact corner would make the tool all but stop there; the blend lets it
+   turn at a finite speed.
 2. Between corners (or round a corner-free closed contour) the points are smoothed with a
    Gaussian along the chain (width ``smoothing_mm``; the run's ends pinned by point reflection,
    so straight runs stay straight and corners stay put) to undo the pixel quantisation, then
    resampled every ``knot_spacing_mm`` of arc length.
 3. The spline through those knots must stay within ``deviation_budget_mm`` of the ORIGINAL
-   polyline (checked on a dense sampling); if it does not, the smoothing width is halved and
-   the knots rebuilt, down to no smoothing at all; the width with the smallest deviation wins.
+   polyline (checked on a dense sampling); if it does not, the smoothing width (and with it the
+   corner blends) is halved and the knots rebuilt, down to no smoothing and exact corners; the
+   width with the smallest deviation wins.
 """
 
 from __future__ import annotations
@@ -32,7 +39,11 @@ _TABLE_SUBDIVISIONS = 8
 _CHECK_STEP_MM = 0.05
 """Spacing of the dense spline samples checked against the deviation budget, mm."""
 _MIN_SMOOTHING_MM = 0.02
-"""Below this Gaussian width the points are used unsmoothed, mm."""
+"""Below this Gaussian width the points are used unsmoothed (and corners kept exactly), mm."""
+_BLEND_SHARE = 0.8
+"""Share of the deviation budget a corner blend may use at the full smoothing width."""
+_BLEND_MAX_FRACTION = 0.4
+"""Largest cut-back of a corner blend as a fraction of either adjacent run's length."""
 
 
 def _dedupe(points: np.ndarray) -> np.ndarray:
@@ -40,16 +51,10 @@ def _dedupe(points: np.ndarray) -> np.ndarray:
     return points[keep]
 
 
-def corner_indices(points: np.ndarray, closed: bool, scale_mm: float, angle_deg: float) -> np.ndarray:
-    """Indices (sorted) of the points of ``points`` (n, 2) mm that are real corners.
-
-    The turn at a point is the angle between the chords to the points ``scale_mm`` of arc length
-    before and after it, so pixel jaggies (shorter than the scale) do not count; a corner is a
-    local maximum of the turn above ``angle_deg`` (one per ``scale_mm`` at most).
-    """
+def turn_angles(points: np.ndarray, closed: bool, scale_mm: float) -> np.ndarray:
+    """(n,) turn (degrees, 0..180) at each point of ``points`` (n, 2) mm between the chords to the
+    points ``scale_mm`` of arc length before and after it (0 within ``scale_mm`` of an open end)."""
     n = len(points)
-    if n < 3:
-        return np.zeros(0, dtype=np.intp)
     ring = np.vstack([points, points[:1]]) if closed else points
     d = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(ring, axis=0), axis=1))]
     total = d[-1]
@@ -63,10 +68,42 @@ def corner_indices(points: np.ndarray, closed: bool, scale_mm: float, angle_deg:
                                         (before * after).sum(axis=1))))
     if not closed:
         turn[(at < scale_mm) | (at > total - scale_mm)] = 0.0
+    return turn
+
+
+def corner_indices(points: np.ndarray, closed: bool, scale_mm: float, angle_deg: float) -> np.ndarray:
+    """Indices (sorted) of the points of ``points`` (n, 2) mm that are real corners.
+
+    The turn at a point is :func:`turn_angles` at ``scale_mm``, so pixel jaggies (shorter than the
+    scale) do not count; a corner is a local maximum of the turn above ``angle_deg`` (one per
+    ``scale_mm`` at most).
+    """
+    n = len(points)
+    if n < 3:
+        return np.zeros(0, dtype=np.intp)
+    turn = turn_angles(points, closed, scale_mm)
+    total = float(np.sum(np.linalg.norm(np.diff(np.vstack([points, points[:1]]) if closed else points, axis=0), axis=1)))
     window = max(int(round(scale_mm / max(total / n, 1e-9))), 1)
     padded = np.r_[turn[-window:], turn, turn[:window]] if closed else np.r_[np.zeros(window), turn, np.zeros(window)]
     local_max = turn >= np.max(np.lib.stride_tricks.sliding_window_view(padded, 2 * window + 1), axis=1)
     return np.flatnonzero(local_max & (turn > angle_deg))
+
+
+def _cut(run: np.ndarray, head_mm: float, tail_mm: float) -> np.ndarray:
+    """The part of polyline ``run`` from ``head_mm`` after its start to ``tail_mm`` before its end."""
+    d = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(run, axis=0), axis=1))]
+    lo, hi = head_mm, d[-1] - tail_mm
+    inner = run[(d > lo) & (d < hi)]
+    ends = [np.column_stack([np.interp([x], d, run[:, 0]), np.interp([x], d, run[:, 1])]) for x in (lo, hi)]
+    return np.vstack([ends[0], inner, ends[1]])
+
+
+def _bezier(a: np.ndarray, corner: np.ndarray, b: np.ndarray, spacing_mm: float) -> np.ndarray:
+    """Interior points (ends excluded) of the quadratic Bezier a -> b with control ``corner``,
+    about every ``spacing_mm``."""
+    n = max(int(np.ceil((np.linalg.norm(corner - a) + np.linalg.norm(b - corner)) / spacing_mm)), 2)
+    u = np.linspace(0.0, 1.0, n + 1)[1:-1, None]
+    return (1 - u) ** 2 * a + 2 * u * (1 - u) * corner + u**2 * b
 
 
 def _resample(run: np.ndarray, spacing_mm: float) -> np.ndarray:
@@ -89,7 +126,7 @@ def _smooth_run(run: np.ndarray, sigma_pts: float) -> np.ndarray:
 
 
 def spline_knots(points: np.ndarray, closed: bool, smoothing_mm: float, spacing_mm: float,
-                 corners: np.ndarray) -> np.ndarray:
+                 corners: np.ndarray, corner_turn_deg: np.ndarray, blend_mm: float, blend_reach_mm: float) -> np.ndarray:
     """Knots for one smoothing width (steps 1-2 of the module docstring).
 
     Args:
@@ -97,7 +134,11 @@ def spline_knots(points: np.ndarray, closed: bool, smoothing_mm: float, spacing_
         closed: whether it does.
         smoothing_mm: Gaussian width along the chain, mm (< ``_MIN_SMOOTHING_MM``: none).
         spacing_mm: knot spacing along each run, mm.
-        corners: indices into ``points`` kept exactly (from :func:`corner_indices`).
+        corners: indices into ``points`` of the corners (from :func:`corner_indices`).
+        corner_turn_deg: (len(corners),) turn at each corner, degrees.
+        blend_mm: largest distance of a corner blend from the two legs, mm (0: exact corners;
+            the contour's first and last point are always kept exactly).
+        blend_reach_mm: longest cut-back of a blend along either leg, mm.
 
     Returns:
         (m, 2) mm; starts at ``points[0]`` and ends at ``points[-1]``.
@@ -112,10 +153,21 @@ def spline_knots(points: np.ndarray, closed: bool, smoothing_mm: float, spacing_
         # keep the entry point exact: the contour starts and ends there
         ring = np.vstack([points[:1], ring[1:], points[:1]])
         return _resample(ring, spacing_mm)
-    cuts = np.unique(np.r_[0, corners, len(points) - 1])
-    runs = [points[a:b + 1] for a, b in zip(cuts[:-1], cuts[1:])]
-    pieces = [_resample(_smooth_run(r, sigma) if sigma > 0 else r, spacing_mm) for r in runs]
-    return np.vstack([pieces[0]] + [p[1:] for p in pieces[1:]])
+    inner = (corners > 0) & (corners < len(points) - 1)
+    corners, turns = corners[inner], np.radians(corner_turn_deg[inner])
+    cuts = np.r_[0, corners, len(points) - 1]
+    runs = [_smooth_run(points[a:b + 1], sigma) if sigma > 0 else points[a:b + 1] for a, b in zip(cuts[:-1], cuts[1:])]
+    length = np.array([np.sum(np.linalg.norm(np.diff(r, axis=0), axis=1)) for r in runs])
+    # cut-back T of each corner's blend: T sin(turn) / 4 = blend_mm, within both runs and the reach
+    reach = np.minimum(_BLEND_MAX_FRACTION * np.minimum(length[:-1], length[1:]), blend_reach_mm)
+    cut_back = np.minimum(4.0 * blend_mm / np.maximum(np.sin(turns), 1e-9), reach) if blend_mm > 0 else np.zeros(len(corners))
+    trimmed = [_cut(r, h, t) for r, h, t in zip(runs, np.r_[0.0, cut_back], np.r_[cut_back, 0.0])]
+    out = [_resample(trimmed[0], spacing_mm)]
+    for k, c in enumerate(corners):
+        if cut_back[k] > 0:
+            out.append(_bezier(trimmed[k][-1], points[c], trimmed[k + 1][0], spacing_mm))
+        out.append(_resample(trimmed[k + 1], spacing_mm)[0 if cut_back[k] > 0 else 1:])
+    return np.vstack(out)
 
 
 class PolylineDistance:
@@ -167,12 +219,16 @@ class ContourPath:
         """Fit the spline to ``drawn_points`` ((n, 2) mm, drawing order; closed ones end on
         their first point). See the module docstring for the keyword parameters."""
         pts = _dedupe(np.asarray(drawn_points, dtype=np.float64))
-        corners = corner_indices(pts[:-1] if closed else pts, closed, corner_scale_mm, corner_angle_deg)
+        chain = pts[:-1] if closed else pts
+        corners = corner_indices(chain, closed, corner_scale_mm, corner_angle_deg)
+        turns = turn_angles(chain, closed, corner_scale_mm)[corners] if corners.size else np.zeros(0)
         distance = PolylineDistance(pts)
         best: tuple[float, float, np.ndarray] | None = None  # (deviation, width, knots)
         width = smoothing_mm
         while True:
-            knots = spline_knots(pts, closed, width, spacing_mm, corners)
+            share = width / smoothing_mm if width >= _MIN_SMOOTHING_MM else 0.0
+            knots = spline_knots(pts, closed, width, spacing_mm, corners, turns,
+                                 _BLEND_SHARE * deviation_budget_mm * share, corner_scale_mm)
             self._fit(knots)
             u = np.linspace(0.0, self.chord[-1], int(self.chord[-1] / _CHECK_STEP_MM) + 2)
             dev = float(distance(self._spline(u)).max())

@@ -2,9 +2,13 @@
 
 Uniform samples (the servo stream): v_k = (q_{k+1} - q_k) / dt, a = second difference / dt^2,
 j = third difference / dt^3 (``np.diff``): exactly what the arm is asked to do from one cycle to
-the next. Non-uniform samples (raw IK samples at their own times): ``np.gradient`` with the
-sample times as coordinates (second-order central differences, one-sided at the ends), applied
-three times in a row.
+the next. Samples at arbitrary increasing times (the Table 4 metric, :mod:`.joint_smoothing`):
+divided differences of order k = 1, 2, 3 at the samples' own times, times k!, i.e. the k-th
+derivative of the polynomial through k + 1 consecutive samples. On a uniform grid they equal the
+uniform differences above exactly, so raw and smoothed motion can be measured with one estimator.
+(Not ``np.gradient`` applied three times: its central differences skip every other sample, so the
+alternation a pixel staircase produces, a sample-to-sample zig-zag, is cancelled rather than
+measured, and its three passes span 7 samples: a smoothing filter, not a derivative of the data.)
 """
 
 from __future__ import annotations
@@ -18,11 +22,16 @@ def uniform_differences(q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarra
     return tuple(np.diff(q, n=n, axis=0) / dt**n for n in (1, 2, 3))  # type: ignore[return-value]
 
 
-def nonuniform_derivatives(t: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Velocity, acceleration, jerk (each (N, d)) of samples ``q`` (N, d) at increasing times ``t`` (s)."""
-    v = np.gradient(q, t, axis=0)
-    a = np.gradient(v, t, axis=0)
-    return v, a, np.gradient(a, t, axis=0)
+def divided_differences(t: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Velocity (N-1, d), acceleration (N-2, d), jerk (N-3, d) of samples ``q`` (N, d) at strictly
+    increasing times ``t`` (N,) s: k! x the k-th divided difference over samples i .. i + k."""
+    t = np.asarray(t, dtype=np.float64)
+    out = []
+    d = np.asarray(q, dtype=np.float64)
+    for k in (1, 2, 3):
+        d = k * np.diff(d, axis=0) / (t[k:] - t[:-k])[:, None]
+        out.append(d)
+    return tuple(out)  # type: ignore[return-value]
 
 
 def limit_ratios(q: np.ndarray, dt: float, v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray) -> np.ndarray:

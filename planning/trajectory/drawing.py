@@ -2,7 +2,8 @@
 
 - Cartesian: natural cubic spline through the contour (:mod:`.cartesian`), placed by arc length.
 - Raw IK samples every ``ik_spacing_mm`` of arc length (denser at both ends), IK once per
-  contour in the configuration carried on from the previous contour.
+  contour in the configuration carried on from the previous contour; the same IK call also
+  solves the contour's own points (Table 4's raw motion), walked backwards after the samples.
 - Joint path: the clamped quintic q(s) through them (:mod:`.joint_smoothing`).
 - Time law s(t) (:mod:`.timing`): the requested speed, capped window by window where the
   speed-limit curve of :mod:`.speed_limits` (corners) asks for less, with per-window tangential
@@ -40,6 +41,9 @@ class PreparedContour:
         s_raw: (N,) arc lengths of the raw IK samples, 0 .. length, mm.
         q_raw: (N, 6) IK at those points (tool at the contact height), rad.
         joint_path: the clamped quintic q(s) through them (rad; s in mm).
+        s_points, q_points: the contour's own points (consecutive repeats dropped): their arc
+            length along the polyline scaled to the spline's length (M,) mm, and their IK (M, 6)
+            rad (Table 4's raw motion, see :meth:`ContourDrawer.raw_motion`).
         edges, caps: the law's windows (W + 1,) mm and their speed caps (W,) mm/s from the
             speed-limit curve.
         g1, g2: (W, 6) per-window max |q'| and |q''| (rad/mm, rad/mm^2), which bound the
@@ -50,6 +54,8 @@ class PreparedContour:
     s_raw: np.ndarray
     q_raw: np.ndarray
     joint_path: BSpline
+    s_points: np.ndarray
+    q_points: np.ndarray
     edges: np.ndarray
     caps: np.ndarray
     g1: np.ndarray
@@ -111,44 +117,55 @@ class ContourDrawer:
             deviation_budget_mm=p.deviation_budget_mm,
         )
         s_raw = raw_arc_lengths(path.length_mm, p.ik_spacing_mm)
-        poses = self.plane.tool_poses(path.position(s_raw), p.draw_height_mm)
-        res = self.kin.ik_path(poses, q_seed)
-        bad = res.first_failure()
-        if bad is not None:
-            raise UnreachableError(bad, poses[bad, :3, 3], "drawing sample has no IK solution in the chosen configuration")
-        joint_path = clamped_quintic(s_raw, res.q)
-        # The clamped ends (q' = q'' = 0 in s) are a parameterisation artefact that the law's
-        # rest start hides (s ~ t^3 there): the constraints come from the same samples'
-        # unclamped (not-a-knot) quintic; limits_fit checks what the clamped path really does.
-        derivs = path_derivatives(s_raw, make_interp_spline(s_raw, res.q, k=5), p.period_s * p.draw_speed_mm_s)
-        v_limit = path_speed_limit(derivs, self.limits, p.curve_margin)
-        edges, caps = window_caps(s_raw, v_limit, path.length_mm, p.window_mm, p.draw_speed_mm_s)
-        g1, g2 = (window_maxima(s_raw, d, edges) for d in derivs[:2])
-        return PreparedContour(path, s_raw, res.q, joint_path, edges, caps, g1, g2)
-
-    def raw_motion(self, drawn_points: np.ndarray, prepared: PreparedContour, sampled: SampledContour) -> tuple[np.ndarray, np.ndarray]:
-        """Table 4's "raw" joint motion: IK of the contour's own points (n, 2) mm (as extracted,
-        in drawing order, before any Cartesian smoothing), each at the time the contour's law
-        reaches its arc length along the polyline (scaled to the spline's length).
-
-        Returns:
-            times (M,) s, strictly increasing from 0 to the law's duration, and joint angles
-            (M, 6) rad (consecutive repeated points dropped).
-        """
         pts = np.asarray(drawn_points, dtype=np.float64)
         step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         keep = np.r_[True, step > 1e-9]
-        pts = pts[keep]
-        s_poly = np.r_[0.0, np.cumsum(step[keep[1:]])]
-        t = sampled.law.times_at(s_poly * (prepared.path.length_mm / s_poly[-1]), self.params.period_s)
-        t[0], t[-1] = 0.0, sampled.duration_s
-        rising = np.r_[True, np.diff(t) > 0]
-        poses = self.plane.tool_poses(pts[rising], self.params.draw_height_mm)
-        res = self.kin.ik_path(poses, prepared.q_raw[0])
+        s_points = np.r_[0.0, np.cumsum(step[keep[1:]])]
+        s_points *= path.length_mm / s_points[-1]
+        # One IK path: the spline samples, then the contour's own points backwards (the spline
+        # ends where the points end, so the path is continuous and in one configuration).
+        poses = self.plane.tool_poses(np.vstack([path.position(s_raw), pts[keep][::-1]]), p.draw_height_mm)
+        res = self.kin.ik_path(poses, q_seed)
         bad = res.first_failure()
         if bad is not None:
-            raise UnreachableError(bad, poses[bad, :3, 3], "contour point has no IK solution in the chosen configuration")
-        return t[rising], res.q
+            what = "drawing sample" if bad < len(s_raw) else "contour point"
+            raise UnreachableError(bad, poses[bad, :3, 3], f"{what} has no IK solution in the chosen configuration")
+        q_raw, q_points = res.q[: len(s_raw)], res.q[len(s_raw):][::-1]
+        joint_path = clamped_quintic(s_raw, q_raw)
+        # The clamped ends (q' = q'' = 0 in s) are a parameterisation artefact that the law's
+        # rest start hides (s ~ t^3 there): the constraints come from the same samples'
+        # unclamped (not-a-knot) quintic; limits_fit checks what the clamped path really does.
+        derivs = path_derivatives(s_raw, make_interp_spline(s_raw, q_raw, k=5), p.period_s * p.draw_speed_mm_s)
+        v_limit = path_speed_limit(derivs, self.limits, p.curve_margin)
+        edges, caps = window_caps(s_raw, v_limit, path.length_mm, p.window_mm, p.draw_speed_mm_s)
+        g1, g2 = (window_maxima(s_raw, d, edges) for d in derivs[:2])
+        return PreparedContour(path, s_raw, q_raw, joint_path, s_points, q_points, edges, caps, g1, g2)
+
+    def raw_motion(self, prepared: PreparedContour, sampled: SampledContour) -> tuple[np.ndarray, np.ndarray]:
+        """Table 4's "raw" joint motion: IK of the contour's own points (as extracted, in drawing
+        order, before any Cartesian smoothing), each at the time the contour's law reaches its
+        arc length along the polyline (scaled to the spline's length).
+
+        Returns:
+            times (M,) s, strictly increasing from 0 to the law's duration, and joint angles
+            (M, 6) rad.
+        """
+        t, rising = self._rising_times(prepared.s_points, sampled)
+        return t, prepared.q_points[rising]
+
+    def spline_motion(self, prepared: PreparedContour, sampled: SampledContour) -> tuple[np.ndarray, np.ndarray]:
+        """The paper's "raw IK samples": the IK of the Cartesian spline samples (``q_raw`` at
+        ``s_raw``), each at the time the contour's law reaches it; times (M,) s, angles (M, 6) rad."""
+        t, rising = self._rising_times(prepared.s_raw, sampled)
+        return t, prepared.q_raw[rising]
+
+    def _rising_times(self, s: np.ndarray, sampled: SampledContour) -> tuple[np.ndarray, np.ndarray]:
+        """Times (s) at which the law reaches arc lengths ``s`` (mm, non-decreasing, 0 .. length),
+        ends pinned to 0 and the duration, and the mask of the strictly rising ones."""
+        t = sampled.law.times_at(s, self.params.period_s)
+        t[0], t[-1] = 0.0, sampled.duration_s
+        rising = np.r_[True, np.diff(t) > 0]
+        return t[rising], rising
 
     def nominal_duration(self, prepared: PreparedContour) -> float:
         """Rest-to-rest time over the contour at the requested speed and the job's tangential

@@ -14,15 +14,21 @@ the arm moves than it would if it simply followed the picture's points.
 - raw: IK of each contour's own points (the picture's boundary points as extracted, in drawing
   order, before any Cartesian smoothing or spline), each point at the time the contour's final
   time law reaches its arc length along the polyline (scaled to the spline's length), so the
-  raw motion follows the same time law; derivatives by finite differences at those
-  (non-uniform) times: ``np.gradient`` with the times as coordinates, applied three times
-  (:mod:`.differences`);
-- smoothed: the final 8 ms samples of the same contour (what the arm receives), derivatives by
-  the uniform finite differences the validator uses, not the spline's analytic ones.
+  raw motion follows the same time law;
+- smoothed: the final 8 ms samples of the same contour (what the arm receives).
+Both sides use ONE derivative estimator, at the samples' own times: k! x the k-th divided
+difference of k + 1 consecutive samples (:func:`~planning.trajectory.differences.divided_differences`;
+on the 8 ms grid it is exactly the validator's uniform difference). A wider stencil on one side
+only (``np.gradient`` three times spans 7 samples and cancels a sample-to-sample zig-zag) would
+measure the estimator rather than the motion.
 Per joint, pooled over every contour (each contour's arrays concatenated before the std):
 raw std, smoothed std and improvement for acceleration (rad/s^2) and jerk (rad/s^3). A joint
 whose drawing motion spans less than ``MOVING_RANGE_RAD`` on every contour is reported as not
 moving (``moving`` false, improvement 0), like the paper's joint 5.
+
+The same table with the paper's own "raw" (IK of the Cartesian spline samples fed to the quintic,
+every ``ik_spacing_mm``, at the times the law reaches them) is reported alongside, labelled as
+the spline-sample variant: it measures what the quintic adds over the Cartesian spline alone.
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
 
-from planning.trajectory.differences import nonuniform_derivatives, uniform_differences
+from planning.trajectory.differences import divided_differences
 
 MOVING_RANGE_RAD = 1e-3
 """A joint whose drawing motion spans less than this counts as not moving (paper's joint 5)."""
@@ -74,16 +80,13 @@ def smoothness_table(
     """Table 4 over all contours.
 
     Args:
-        raw: per contour, (times (N,) s, raw IK samples (N, d) rad): the IK of the contour's
-            own points at their times (see module docstring).
-        smoothed: per contour, final samples (M, d) rad every ``period_s``.
+        raw: per contour, (times (N,) s strictly increasing, raw IK samples (N, d) rad): the IK of
+            the contour's own points at their times (see module docstring).
+        smoothed: per contour, final samples (M, d) rad every ``period_s`` s from t = 0.
     """
-    raw_d = [nonuniform_derivatives(t, q) for t, q in raw]
-    smooth_d = [uniform_differences(q, period_s) for q in smoothed]
-    ra = np.vstack([d[1] for d in raw_d])
-    rj = np.vstack([d[2] for d in raw_d])
-    sa = np.vstack([d[1] for d in smooth_d])
-    sj = np.vstack([d[2] for d in smooth_d])
+    raw_d = [divided_differences(t, q) for t, q in raw]
+    smooth_d = [divided_differences(np.arange(len(q)) * period_s, q) for q in smoothed]
+    ra, rj, sa, sj = (np.vstack([d[k] for d in ds]) for ds in (raw_d, smooth_d) for k in (1, 2))
     span = np.max([np.ptp(q, axis=0) for _, q in raw], axis=0)
     rows = []
     for k in range(ra.shape[1]):

@@ -139,7 +139,8 @@ def plan_segment(
     profiles = traj.profiles[0]
     if any(p.brake.duration > 0 for p in profiles):
         raise TrajectoryError("segment starts outside the limits (ruckig needed a brake phase)")
-    phase_start = np.array([np.r_[0.0, np.cumsum(p.t)] for p in profiles])
-    state = np.array([np.column_stack([p.p, p.v, p.a]) for p in profiles])
-    jerk = np.array([list(p.j) for p in profiles])
-    return Segment(float(traj.duration), start, arrays[0], phase_start, state, jerk)
+    fields = [(p.t, p.p, p.v, p.a, p.j) for p in profiles]
+    durations, pos, vel, acc, jerk = (np.array(x, dtype=np.float64) for x in zip(*fields))
+    phase_start = np.zeros((dofs, durations.shape[1] + 1))
+    np.cumsum(durations, axis=1, out=phase_start[:, 1:])
+    return Segment(float(traj.duration), start, arrays[0], phase_start, np.stack([pos, vel, acc], axis=2), jerk)

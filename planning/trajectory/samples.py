@@ -73,7 +73,10 @@ class Trajectory:
             carries the first part's label.
         period_s: sample period, s.
         segments: the labelled parts in time order.
-        smoothness: Table 4 rows per joint (see :mod:`planning.trajectory.joint_smoothing`).
+        smoothness: Table 4 rows per joint (see :mod:`planning.trajectory.joint_smoothing`):
+            raw = IK of the contours' own points.
+        smoothness_spline_samples: the same rows with the paper's raw = IK of the Cartesian
+            spline samples.
         requested_speed_mm_s: the job's drawing speed, mm/s.
     """
 
@@ -83,6 +86,7 @@ class Trajectory:
     period_s: float
     segments: tuple[SegmentInfo, ...]
     smoothness: tuple[SmoothnessRow, ...]
+    smoothness_spline_samples: tuple[SmoothnessRow, ...]
     requested_speed_mm_s: float
 
     @property
@@ -129,5 +133,6 @@ class Trajectory:
                 {"contour": s.contour, "speed_mm_s": s.speed_mm_s, "speed_factor": s.speed_factor} for s in self.slowed
             ],
             "smoothness": [r.to_dict() for r in self.smoothness],
+            "smoothness_spline_samples": [r.to_dict() for r in self.smoothness_spline_samples],
             "segments": [s.to_dict() for s in self.segments],
         }
