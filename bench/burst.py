@@ -13,7 +13,6 @@ Run from the repository root:
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import tempfile
 import threading
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.report import report
 from tests.support_daemon import Daemon, job
 
 log = logging.getLogger("bench.burst")
@@ -107,13 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     clients, jobs, max_queued = (10, 10, 60) if args.quick else (args.clients, args.jobs, args.max_queued)
     figures = run(clients, jobs, max_queued)
-    width = max(map(len, figures))
-    for key, value in figures.items():
-        print(f"{key:<{width}}  {value}")
-    out = args.json or ROOT / "bench" / "results" / f"burst{'-quick' if args.quick else ''}.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(figures, indent=2) + "\n")
-    log.info("wrote %s", out)
+    report(figures, args.json or ROOT / "bench" / "results" / f"burst{'-quick' if args.quick else ''}.json")
     return 0 if figures["accepted_stored_once"] and figures["daemon_exit_code"] == 0 else 1
 
 

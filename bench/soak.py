@@ -12,7 +12,6 @@ Run from the repository root:
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import tempfile
 import threading
@@ -23,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.report import report
 from tests.support_daemon import KEYS, Daemon, job
 
 log = logging.getLogger("bench.soak")
@@ -151,13 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     seconds = 30.0 if args.quick else args.seconds
     figures = run(seconds, heartbeat_s=0.2)
-    width = max(map(len, figures))
-    for key, value in figures.items():
-        print(f"{key:<{width}}  {value}")
-    out = args.json or ROOT / "bench" / "results" / f"soak{'-quick' if args.quick else ''}.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(figures, indent=2) + "\n")
-    log.info("wrote %s", out)
+    report(figures, args.json or ROOT / "bench" / "results" / f"soak{'-quick' if args.quick else ''}.json")
     ok = figures["accounted_once"] and not figures["failures_by_cause"] and figures["daemon_exit_code"] == 0
     return 0 if ok else 1
 

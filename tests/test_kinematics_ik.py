@@ -8,6 +8,7 @@ import pytest
 from planning.errors import UnreachableError
 from planning.kinematics import IKResult, Kinematics, load_robot
 from planning.kinematics.ik_spherical import SphericalWristIK, is_spherical_wrist
+from support_kinematics import rotz
 
 
 @pytest.fixture(scope="module")
@@ -19,13 +20,6 @@ def paper():
 def zu7():
     return Kinematics(load_robot("jaka-zu7"))
 
-
-def _rotz(t: np.ndarray) -> np.ndarray:
-    c, s = np.cos(t), np.sin(t)
-    r = np.zeros(t.shape + (4, 4))
-    r[..., 0, 0], r[..., 0, 1], r[..., 1, 0], r[..., 1, 1] = c, -s, s, c
-    r[..., 2, 2] = r[..., 3, 3] = 1.0
-    return r
 
 
 def test_solver_choice(paper, zu7):
@@ -124,7 +118,7 @@ def test_unwrapping_across_pi_on_a_two_turn_joint(paper):
     wp = paper.model.default_work_plane
     base = wp.tool_poses(np.zeros((1, 2)), 10.0)[0]
     angles = np.linspace(0.0, 1.6 * np.pi, 400)
-    poses = base @ _rotz(angles)
+    poses = base @ rotz(angles)
     res = paper.ik_path(poses, paper.model.home_q)
     assert res.all_ok
     q6 = res.q[:, 5]

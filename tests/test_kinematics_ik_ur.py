@@ -14,6 +14,7 @@ from planning.kinematics.fk import ForwardKinematics
 from planning.kinematics.ik_numeric import NumericIK
 from planning.kinematics.ik_spherical import N_BRANCHES, branch_label, is_spherical_wrist
 from planning.kinematics.ik_ur import URTypeIK, is_ur_type
+from support_kinematics import rotz
 
 JAKA = ["jaka-zu3", "jaka-zu5", "jaka-zu7", "jaka-zu12"]
 
@@ -21,13 +22,6 @@ JAKA = ["jaka-zu3", "jaka-zu5", "jaka-zu7", "jaka-zu12"]
 def _wrap(x: np.ndarray) -> np.ndarray:
     return np.angle(np.exp(1j * x))
 
-
-def _rotz(t: np.ndarray) -> np.ndarray:
-    c, s = np.cos(t), np.sin(t)
-    r = np.zeros(t.shape + (4, 4))
-    r[..., 0, 0], r[..., 0, 1], r[..., 1, 0], r[..., 1, 1] = c, -s, s, c
-    r[..., 2, 2] = r[..., 3, 3] = 1.0
-    return r
 
 
 def _assert_branches(kin: Kinematics, q: np.ndarray, tol_q: float = 1e-8) -> None:
@@ -85,7 +79,7 @@ def test_sign_conventions_and_a_tool_offset():
     tilted tool: derived from the D-H products, so all of them solve."""
     model = load_robot("jaka-zu7")
     tool = np.eye(4)
-    tool[:3, :3] = _rotz(np.array(0.3))[:3, :3] @ np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])
+    tool[:3, :3] = rotz(np.array(0.3))[:3, :3] @ np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])
     tool[:3, 3] = [10.0, -5.0, 120.0]
     for signs in itertools.product([1.0, -1.0], repeat=5):
         dh = model.dh.copy()
@@ -170,7 +164,7 @@ def test_wrist_singularity_holds_q6():
     assert res.ok[0] and np.abs(_wrap(res.q[0] - q_sing)).max() < 1e-9
 
     # Spinning the tool about its axis while singular: only q4 - q6 matters; q6 stays held.
-    spin = pose @ _rotz(np.linspace(0.0, 1.0, 200))
+    spin = pose @ rotz(np.linspace(0.0, 1.0, 200))
     res = kin.ik_path(spin, q_sing)
     assert res.all_ok and np.isfinite(res.q).all()
     assert np.abs(res.q[:, 5] - q_sing[5]).max() < 1e-9
