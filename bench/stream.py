@@ -6,9 +6,14 @@ measured as it would be on the cell PC. Reports send-interval p50 / p99 / max an
 (> 4 ms past the deadline) as a table and as JSON.
 
 Run from the repository root:
-    python -m bench.stream [--seconds 60 | --quick] [--rt-priority 50] [--baseline] [--json out.json]
+    python -m bench.stream [--seconds 60 | --quick] [--variant NAME] [--rt-priority 50] [--baseline] [--json out.json]
+    python -m bench.stream --compare legacy,default --repeat 3 [--seconds 60]
 ``--baseline`` first runs a bare absolute-deadline sleep loop for as long under the same load: the
 scheduling floor of the machine, to tell the driver's lateness from the platform's.
+``--variant`` picks the driver's timing settings: ``default`` is JakaConfig's, ``legacy`` has every
+timing aid off, and ``AIDS`` joined by ``+`` add those aids to ``legacy`` (e.g. ``fifo+gc``).
+``--compare`` runs the listed variants one after the other, each in a fresh process, ``--repeat``
+rounds interleaved (so a change of machine load hits all of them), and prints one line per run.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +44,37 @@ ROOT = Path(__file__).resolve().parent.parent
 PERIOD_S = 0.008
 TARGET_P99_S = 0.009
 LATE_LIMIT_S = 0.004
+
+#: Timing settings of the driver with every aid off.
+_LEGACY: dict[str, object] = {"realtime_priority": None, "freeze_gc": False}
+#: The timing aids a ``--variant`` can add to ``legacy`` (JakaConfig overrides).
+AIDS: dict[str, dict[str, object]] = {
+    "fifo": {"realtime_priority": 50},
+    "gc": {"freeze_gc": True},
+}
+
+
+def variant_timing(variant: str) -> dict[str, object]:
+    """JakaConfig timing overrides of a variant: ``default`` (none), ``legacy`` or aids joined by ``+``."""
+    if variant == "default":
+        return {}
+    timing = dict(_LEGACY)
+    for aid in variant.split("+"):
+        if aid != "legacy" and aid not in AIDS:
+            raise argparse.ArgumentTypeError(f"unknown variant part {aid!r}: use default, legacy or {'+'.join(AIDS)}")
+        timing.update(AIDS.get(aid, {}))
+    return timing
+
+
+def _variant(text: str) -> str:
+    """argparse type of ``--variant``: the name, validated."""
+    variant_timing(text)
+    return text
+
+
+def _variants(text: str) -> list[str]:
+    """argparse type of ``--compare``: comma-separated variant names, validated."""
+    return [_variant(v) for v in text.split(",")]
 
 
 def cpu_load() -> None:
@@ -116,9 +153,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, help="also write the figures to this file")
     parser.add_argument("--no-load", action="store_true", help="skip the CPU-load process")
     parser.add_argument(
-        "--rt-priority", type=int,
-        help="SCHED_FIFO priority of the driver's threads (the simulated arm gets 10 less)",
+        "--variant", type=_variant, default="default",
+        help="driver timing: default (JakaConfig's), legacy (all aids off) or aids joined by + (e.g. fifo+gc)"
     )
+    parser.add_argument(
+        "--rt-priority", type=int,
+        help="SCHED_FIFO priority of the driver's threads, overriding the variant's (the simulated arm gets 10 less)",
+    )
+    parser.add_argument(
+        "--compare", type=_variants, help="comma-separated variants to run interleaved, each in its own process"
+    )
+    parser.add_argument("--repeat", type=int, default=1, help="rounds of --compare (default 1)")
     parser.add_argument(
         "--baseline", action="store_true",
         help="first measure a bare sleep loop for as long, under the same load (the platform's floor)",
@@ -129,6 +174,8 @@ def main(argv: list[str] | None = None) -> int:
         cpu_load()
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     seconds = 5.0 if args.quick else args.seconds
+    if args.compare:
+        return compare(args.compare, args.repeat, seconds, args.no_load)
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     loader = None if args.no_load else subprocess.Popen(
         [sys.executable, "-m", "bench.stream", "--cpu-load"], cwd=ROOT, env=env
@@ -142,20 +189,61 @@ def main(argv: list[str] | None = None) -> int:
             loader.wait()
 
 
+def compare(variants: list[str], repeat: int, seconds: float, no_load: bool) -> int:
+    """Run each variant ``repeat`` times, interleaved, each in a fresh bench process; print a table.
+
+    Returns 0 if every stream completed.
+    """
+    print(
+        f"{'round':>5} {'variant':<14} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'late max ms':>11} "
+        f"{'late>4ms':>8} {'cpu %':>6} {'loadavg':>11}",
+        flush=True,
+    )
+    status = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "figures.json"
+        for round_ in range(1, repeat + 1):
+            for variant in variants:
+                cmd = [sys.executable, "-m", "bench.stream", "--variant", variant, "--seconds", str(seconds),
+                       "--json", str(out), *(["--no-load"] if no_load else [])]
+                out.unlink(missing_ok=True)
+                status |= subprocess.run(cmd, cwd=ROOT, stdout=subprocess.DEVNULL).returncode
+                if not out.exists():
+                    print(f"{round_:>5} {variant:<14} bench process failed", flush=True)
+                    status = 1
+                    continue
+                f = json.loads(out.read_text())
+                print(
+                    f"{round_:>5} {variant:<14} {f['interval_p50_ms']:>7.3f} {f['interval_p99_ms']:>7.3f} "
+                    f"{f['interval_max_ms']:>7.3f} {f['lateness_max_ms']:>11.3f} {f['late_cycles_over_4ms']:>8} "
+                    f"{f['process_cpu_percent']:>6.1f} {f['loadavg_1min_before']:>5.2f}-{f['loadavg_1min_after']:<5.2f}",
+                    flush=True,
+                )
+    return status
+
+
 def _run(args: argparse.Namespace, seconds: float, loaded: bool, log_path: Path) -> int:
     """Start the simulated arm, stream, print the figures; returns the exit code."""
     load_before = os.getloadavg()
-    baseline = sleep_loop_baseline(seconds, args.rt_priority) if args.baseline else None
-    sim_priority = None if args.rt_priority is None else max(1, args.rt_priority - 10)
+    timing = variant_timing(args.variant)
+    if args.rt_priority is not None:
+        timing["realtime_priority"] = args.rt_priority
+    config = JakaConfig(**timing)  # type: ignore[arg-type]
+    priority = config.realtime_priority
+    baseline = sleep_loop_baseline(seconds, priority) if args.baseline else None
+    sim_priority = None if priority is None else max(1, priority - 10)
     robot, command_port, status_port = start_fake_robot(args.model, log_path, sim_priority)
     try:
         limits = load_limits(args.model)
-        with JakaDriver(limits, JakaConfig(command_port=command_port, status_port=status_port, realtime_priority=args.rt_priority)) as driver:
+        config = replace(config, command_port=command_port, status_port=status_port)
+        with JakaDriver(limits, config) as driver:
             driver.prepare()
             setpoints = motion(driver.state.joints_rad, seconds)
             started = time.monotonic()
+            cpu_started = time.process_time()
             result = driver.stream(setpoints)
             elapsed = time.monotonic() - started
+            cpu_s = time.process_time() - cpu_started
     finally:
         robot.send_signal(signal.SIGTERM)
         robot.wait(timeout=10)
@@ -171,8 +259,10 @@ def _run(args: argparse.Namespace, seconds: float, loaded: bool, log_path: Path)
         "interval_max_ms": s.interval_max_s * 1e3,
         "lateness_max_ms": s.lateness_max_s * 1e3,
         "late_cycles_over_4ms": s.late_cycles,
+        "process_cpu_percent": 100.0 * cpu_s / elapsed,
         "cpu_load_process": loaded,
-        "realtime_priority": args.rt_priority,
+        "variant": args.variant,
+        "timing": {k: getattr(config, k) for k in _LEGACY},
         "cores": os.cpu_count(),
         "loadavg_1min_before": load_before[0],
         "loadavg_1min_after": os.getloadavg()[0],
@@ -187,8 +277,10 @@ def _run(args: argparse.Namespace, seconds: float, loaded: bool, log_path: Path)
         ("interval max", f"{figures['interval_max_ms']:.3f} ms"),
         ("max lateness", f"{figures['lateness_max_ms']:.3f} ms (target <= 4.000)"),
         ("late cycles > 4 ms", f"{s.late_cycles}"),
-        ("scheduling", "normal" if args.rt_priority is None
-         else f"SCHED_FIFO {args.rt_priority} (driver), {sim_priority} (simulated arm)"),
+        ("scheduling", "normal" if priority is None
+         else f"SCHED_FIFO {priority} (driver), {sim_priority} (simulated arm)"),
+        ("timing", f"variant {args.variant}: gc {'frozen' if config.freeze_gc else 'on'} while streaming"),
+        ("driver process CPU", f"{figures['process_cpu_percent']:.1f} % of a core while streaming"),
         ("load", f"cpu-load process {'on' if loaded else 'off'}, {os.cpu_count()} cores, "
                  f"loadavg {load_before[0]:.2f} -> {figures['loadavg_1min_after']:.2f}"),
     ]

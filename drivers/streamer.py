@@ -8,6 +8,7 @@ link's own thread), so reply parsing never delays a send.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import queue
 import threading
@@ -24,7 +25,7 @@ from drivers.clock import PeriodicClock
 from drivers.errors import CommandTimeoutError, DriverError, LimitViolationError, ProducerLateError
 from drivers.guard import LimitViolation, SetpointGuard
 from drivers.limits import ArmLimits
-from drivers.realtime import set_thread_realtime
+from drivers.realtime import frozen_gc, set_thread_realtime
 from drivers.stop_profile import deceleration_setpoints, estimate_motion
 
 log = logging.getLogger(__name__)
@@ -239,12 +240,15 @@ def run_on_thread(
     body: Callable[[Callable[[StreamProgress], None], threading.Event], StreamResult],
     on_progress: Callable[[StreamProgress], None] | None,
     realtime_priority: int | None = None,
+    freeze_gc: bool = False,
 ) -> StreamResult:
     """Run ``body(post_progress, abort)`` on a dedicated thread; call ``on_progress`` here.
 
     ``abort`` is set if this (calling) thread is interrupted (e.g. KeyboardInterrupt), so the
     stream decelerates; the thread is always joined before returning or raising.
-    ``realtime_priority`` (1-99) runs that thread under SCHED_FIFO where permitted.
+    ``realtime_priority`` (1-99) runs that thread under SCHED_FIFO where permitted;
+    ``freeze_gc`` holds the process's cyclic garbage collector off while it runs (see
+    :func:`~drivers.realtime.frozen_gc`).
     """
     events: queue.SimpleQueue[object] = queue.SimpleQueue()
     abort = threading.Event()
@@ -263,17 +267,18 @@ def run_on_thread(
         finally:
             events.put(_DONE)
 
-    thread = threading.Thread(target=target, name="tracecell-stream")
-    thread.start()
-    try:
-        while (event := events.get()) is not _DONE:
-            try:
-                on_progress(event)  # type: ignore[misc]
-            except Exception:
-                log.exception("on_progress callback failed")
-    finally:
-        abort.set()
-        thread.join()
+    with frozen_gc() if freeze_gc else contextlib.nullcontext():
+        thread = threading.Thread(target=target, name="tracecell-stream")
+        thread.start()
+        try:
+            while (event := events.get()) is not _DONE:
+                try:
+                    on_progress(event)  # type: ignore[misc]
+                except Exception:
+                    log.exception("on_progress callback failed")
+        finally:
+            abort.set()
+            thread.join()
     if "error" in outcome:
         raise outcome["error"]  # type: ignore[misc]
     return outcome["result"]  # type: ignore[return-value]

@@ -62,8 +62,13 @@ class JakaConfig:
     :param status_timeout_s: a status stream silent this long is a fault.
     :param reply_timeout_s: a servo_j unanswered this long means the robot stopped answering.
     :param late_threshold_s: a send this late is counted as a late cycle.
-    :param realtime_priority: SCHED_FIFO priority (1-99) of the streaming and reader threads,
-        or None (normal scheduling). Needs CAP_SYS_NICE; without it a warning is logged.
+    :param realtime_priority: SCHED_FIFO priority (1-99) of the streaming and reader threads (the
+        readers too, so that none of them is preempted by ordinary work while holding the GIL the
+        sender needs), or None (normal scheduling). Needs root or CAP_SYS_NICE; without it the
+        threads keep normal scheduling and one warning is logged.
+    :param freeze_gc: hold the process's cyclic garbage collector off while streaming (a full
+        collection holds the GIL for milliseconds); cyclic garbage made meanwhile is collected
+        after the stream.
     """
 
     host: str = "127.0.0.1"
@@ -83,7 +88,8 @@ class JakaConfig:
     status_timeout_s: float = 0.25
     reply_timeout_s: float = 0.5
     late_threshold_s: float = 0.004
-    realtime_priority: int | None = None
+    realtime_priority: int | None = 50
+    freeze_gc: bool = True
 
 
 class JakaDriver(Driver):
@@ -191,7 +197,7 @@ class JakaDriver(Driver):
             def body(post: Callable[[StreamProgress], None], abort: threading.Event) -> StreamResult:
                 return streamer.run(setpoints, start, [*tokens, abort], post)
 
-            result = run_on_thread(body, on_progress, self.config.realtime_priority)
+            result = run_on_thread(body, on_progress, self.config.realtime_priority, self.config.freeze_gc)
             log.info(
                 "stream ended: %s, %d sent, last accepted %d, %d decel, %d late",
                 result.reason.value, result.sent, result.last_accepted_index, result.decel_sent, result.stats.late_cycles,
