@@ -4,6 +4,9 @@ For each job: bring the arm to ready (connect, power, enable, servo mode; retrie
 ``driver.reconnect_period_s`` while it is unavailable — the job stays ``ready`` meanwhile), move
 it to the plan's first setpoint if it is elsewhere (a jerk-limited joint move at
 ``driver.reposition_speed_fraction`` of the limits, e.g. after an interrupted job), then stream.
+Each stream starts from the arm *at rest* as seen in fresh status packets (see
+:meth:`Executor._wait_at_rest`): a status packet that predates preparing the arm, or an actual
+position still trailing the controller's commanded one, is never the start of a move.
 Outcomes: every setpoint accepted -> ``done``; cancel -> the driver decelerates to rest ->
 ``cancelled``; a daemon stop -> same controlled stop -> ``interrupted``; a driver fault
 (connection lost, robot error, protective stop, ...) -> ``failed`` with the stop reason as the
@@ -28,8 +31,8 @@ from cell.jobs import ErrorCode, JobState
 from cell.planner_worker import PlannedJob
 from cell.settings import DriverSection
 from cell.store import StoreError
-from drivers.base import Driver, StopReason, StreamProgress, StreamResult
-from drivers.errors import DriverError
+from drivers.base import Driver, RobotState, StopReason, StreamProgress, StreamResult
+from drivers.errors import DriverError, StatusSilentError
 from drivers.limits import ArmLimits
 from planning.errors import TrajectoryError
 from planning.trajectory.profiles import plan_segment
@@ -39,6 +42,9 @@ log = logging.getLogger(__name__)
 _IDLE_CHECK_S = 0.5
 _STALE_STATUS_S = 1.0
 _FRESH_STATUS_S = 0.3
+#: Longest wait for the arm to be seen at rest before a stream, s.
+_SETTLE_TIMEOUT_S = 5.0
+_SETTLE_POLL_S = 0.005
 
 
 @dataclass
@@ -289,6 +295,8 @@ class Executor:
             result, kind = self._reposition(plan, slot), "reposition"
             if result is None or result.reason is StopReason.COMPLETED:
                 kind = "plan"
+                if result is not None:
+                    self._wait_at_rest()  # the controller may still be executing the move's tail
                 result = self.driver.stream(
                     plan.setpoints,
                     plan.period_s,
@@ -329,7 +337,7 @@ class Executor:
 
     def _reposition(self, plan: PlannedJob, slot: _Slot) -> StreamResult | None:
         """Move the arm to the plan's first setpoint if it is not there (None: already there)."""
-        here = np.asarray(self.driver.state.joints_rad, dtype=float)
+        here = self._wait_at_rest()
         target = plan.setpoints[0]
         if np.max(np.abs(here - target)) <= self._settings().reposition_tolerance_rad:
             return None
@@ -346,3 +354,42 @@ class Executor:
         q, _, _ = segment.evaluate(np.arange(1, steps + 1) * plan.period_s)
         q[-1] = target
         return self.driver.stream(q, plan.period_s, cancel=slot.cancel)
+
+    def _wait_at_rest(self) -> np.ndarray:
+        """Where the arm is at rest, rad, from two status packets received after this call.
+
+        The latest status may predate :meth:`Driver.prepare` (which stops whatever the controller
+        still executes, e.g. the buffered tail of the previous stream) and an actual position
+        trails the commanded one while the arm moves, so neither is a safe start for a move: the
+        first setpoint is checked by the controller against where it really is. At rest means
+        both packets' actual positions agree and, where the controller reports its commanded
+        position, it agrees with the actual one, each within ``reposition_tolerance_rad``.
+        Returns the commanded position when reported (the controller's reference for the next
+        target), else the actual one. Raises StatusSilentError if no packet arrives for
+        ``_STALE_STATUS_S``, DriverError if the arm is not seen at rest within ``_SETTLE_TIMEOUT_S``.
+        """
+        tolerance = self._settings().reposition_tolerance_rad
+        since = time.monotonic()
+        deadline = since + _SETTLE_TIMEOUT_S
+        previous: RobotState | None = None
+        while True:
+            state = self.driver.state
+            if state.received_at > since and (previous is None or state.received_at > previous.received_at):
+                if previous is not None and _at_rest(previous, state, tolerance):
+                    reference = state.joints_rad if state.commanded_joints_rad is None else state.commanded_joints_rad
+                    return np.asarray(reference, dtype=float)
+                previous = state
+            now = time.monotonic()
+            if now - max(state.received_at, since) > _STALE_STATUS_S:
+                raise StatusSilentError(now - state.received_at)
+            if now > deadline:
+                raise DriverError(f"the arm was not seen at rest within {_SETTLE_TIMEOUT_S:.1f} s")
+            time.sleep(_SETTLE_POLL_S)
+
+
+def _at_rest(before: RobotState, after: RobotState, tolerance_rad: float) -> bool:
+    """Two successive states (rad) show the arm still: actual unchanged, commanded reached."""
+    if np.max(np.abs(after.joints_rad - before.joints_rad)) > tolerance_rad:
+        return False
+    commanded = after.commanded_joints_rad
+    return commanded is None or bool(np.max(np.abs(commanded - after.joints_rad)) <= tolerance_rad)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
 import socket
 import time
@@ -13,7 +14,7 @@ import pytest
 
 from drivers.framing import JsonStreamDecoder
 from drivers.limits import ArmLimits
-from drivers.sim import NOT_IN_SERVO_MSG, SimulatedArm, SimVariant
+from drivers.sim import NOT_IN_SERVO_MSG, SimFaults, SimulatedArm, SimVariant
 
 LIMITS = ArmLimits(
     position_min_rad=np.radians([-360, -85, -175, -85, -360, -360]),
@@ -135,6 +136,27 @@ def test_joint_move_is_integrated(arm: SimulatedArm, client: Client) -> None:
     np.testing.assert_allclose(arm.status_packet()["joint_actual_position"], goal, atol=1e-9)
 
 
+def test_status_lag_reports_an_old_actual_position_until_at_rest() -> None:
+    lag = 50  # cycles: 0.4 s
+    with SimulatedArm(LIMITS, initial_joints_rad=START, faults=SimFaults(status_lag_cycles=lag)) as sim:
+        c = Client(sim.command_port)
+        try:
+            power_up(c)
+            target = START + 0.01
+            assert c.call("servo_j", relFlag=0, jointPosition=np.degrees(target).tolist(), stepNum=1)["errorCode"] == "0"
+            deadline = time.monotonic() + 2.0
+            while np.abs(sim.joints_rad - target).max() > 1e-12 and time.monotonic() < deadline:
+                time.sleep(0.001)
+            packet = sim.status_packet()  # the arm is there; its report still is not
+            np.testing.assert_allclose(packet["joint_actual_position"], np.degrees(START), atol=1e-9)
+            np.testing.assert_allclose(c.call("get_joint_pos")["joint_pos"], np.degrees(START), atol=1e-9)
+            np.testing.assert_allclose(packet["joint_position"], np.degrees(target), atol=1e-9)
+            time.sleep(2 * lag * 0.008)
+            np.testing.assert_allclose(sim.status_packet()["joint_actual_position"], np.degrees(target), atol=1e-9)
+        finally:
+            c.close()
+
+
 def test_newline_terminated_and_pipelined_requests(client: Client) -> None:
     client.send(b'{"cmdName": "get_version"}\n{"cmdName": "is_in_servomove"}\n{"cmdName": "get_joint_pos"}')
     replies = client.read(3)
@@ -183,6 +205,28 @@ def test_newer_command_client_replaces_older(arm: SimulatedArm) -> None:
             new.close()
     finally:
         old.close()
+
+
+def test_only_a_connected_older_client_is_reported_replaced(arm: SimulatedArm, caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.INFO, logger="drivers.sim.server")
+    old = Client(arm.command_port)
+    assert old.call("get_version")["errorCode"] == "0"
+    old.close()  # a reconnect after a clean disconnect (the driver's reset) replaces nobody
+    deadline = time.monotonic() + 2.0
+    while "disconnected" not in caplog.text and time.monotonic() < deadline:
+        time.sleep(0.01)
+    again = Client(arm.command_port)
+    try:
+        assert again.call("get_version")["errorCode"] == "0"
+        assert "replaces the older one" not in caplog.text
+        racing = Client(arm.command_port)  # a second live connection does replace it
+        try:
+            assert racing.call("get_version")["errorCode"] == "0"
+        finally:
+            racing.close()
+    finally:
+        again.close()
+    assert "replaces the older one" in caplog.text
 
 
 def test_close_releases_the_ports() -> None:

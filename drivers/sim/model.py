@@ -28,6 +28,8 @@ NOT_IN_SERVO_MSG = "servoj command can only be excuted in servo move mode"
 VERSION = "tracecell-sim 1.0"
 #: Servo commands buffered at most (older substeps are dropped beyond it).
 _MAX_BUFFER = 1000
+#: Largest ``SimFaults.status_lag_cycles`` honoured, cycles.
+_MAX_STATUS_LAG = 250
 _NO_ERROR = "0x0"
 
 
@@ -104,6 +106,7 @@ class ArmModel:
         start = np.zeros(limits.n_joints) if initial_joints_rad is None else np.asarray(initial_joints_rad, float)
         self._actual = np.clip(start, limits.position_min_rad, limits.position_max_rad)
         self._target = self._actual.copy()  # last commanded position
+        self._past: deque[np.ndarray] = deque([self._actual], maxlen=_MAX_STATUS_LAG + 1)  # one per tick
         self._buffer: deque[np.ndarray] = deque(maxlen=_MAX_BUFFER)
         self._powered_at: float | None = None
         self._enabled = False
@@ -125,8 +128,8 @@ class ArmModel:
             "enable_robot": self._enable,
             "disable_robot": self._disable,
             "get_robot_state": self._get_robot_state,
-            "get_joint_pos": lambda _r: {"joint_pos": _deg(self._actual)},
-            "get_tcp_pos": lambda _r: {"tcp_pos": self._pose(self._actual)},
+            "get_joint_pos": lambda _r: {"joint_pos": _deg(self._reported_actual())},
+            "get_tcp_pos": lambda _r: {"tcp_pos": self._pose(self._reported_actual())},
             "get_data": lambda _r: self._status_fields(),
             "get_version": lambda _r: {"version": VERSION},
             "servo_move": self._servo_move,
@@ -196,6 +199,7 @@ class ArmModel:
         with self._lock:
             if self._buffer:
                 self._actual = self._buffer.popleft()
+            self._past.append(self._actual)
 
     def status_packet(self) -> dict[str, Any]:
         """The status fields (without ``len``), in the order real controllers send them."""
@@ -220,6 +224,11 @@ class ArmModel:
         if not self._enabled:
             raise Refusal("2", "robot is not enabled")
 
+    def _reported_actual(self) -> np.ndarray:
+        """The actual position as reported, rad: ``faults.status_lag_cycles`` ticks old."""
+        lag = min(self.faults.status_lag_cycles, len(self._past) - 1)
+        return self._past[-1 - lag] if lag > 0 else self._actual
+
     def _halt(self) -> None:
         self._buffer.clear()
         self._target = self._actual.copy()
@@ -240,11 +249,12 @@ class ArmModel:
     def _status_fields(self) -> dict[str, Any]:
         powered = self._powered
         task_state = 4 if powered and self._enabled else (2 if powered else 1)
+        actual = self._reported_actual()
         return {
             "errcode": self._errcode,
             "errmsg": self._errmsg,
-            "joint_actual_position": _deg(self._actual),
-            "actual_position": self._pose(self._actual),
+            "joint_actual_position": _deg(actual),
+            "actual_position": self._pose(actual),
             "joint_position": _deg(self._target),
             "position": self._pose(self._target),
             "task_state": task_state,

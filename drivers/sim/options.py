@@ -46,6 +46,10 @@ class SimFaults:
     :param status_stall_at_setpoint: stop publishing status after the N-th setpoint.
     :param status_stall_at_s: stop publishing status this long after ``start()``, s.
     :param refuse_power_on: ``power_on`` fails with errorCode "1".
+    :param status_lag_cycles: the reported actual position (status ``joint_actual_position`` and
+        ``actual_position``, ``get_joint_pos``, ``get_tcp_pos``) is this many controller cycles
+        old (at most 250), as from a slow measurement pipeline or a starved controller: while the
+        arm moves it trails the commanded ``joint_position``; at rest the two agree again.
     """
 
     drop_after_setpoints: int | None = None
@@ -56,3 +60,4 @@ class SimFaults:
     status_stall_at_setpoint: int | None = None
     status_stall_at_s: float | None = None
     refuse_power_on: bool = False
+    status_lag_cycles: int = 0

@@ -47,6 +47,11 @@ class _CommandSession:
         self._reader.start()
         self._writer.start()
 
+    @property
+    def connected(self) -> bool:
+        """The client is still connected (the reader runs until it disconnects or is closed)."""
+        return self._reader.is_alive()
+
     def close(self) -> None:
         """Close the socket, join both threads."""
         self._closing.set()
@@ -314,7 +319,8 @@ class SimulatedArm:
             with self._session_lock:
                 older, self._session = self._session, session
             if older is not None:
-                log.warning("new command client %s replaces the older one", peer)
+                if older.connected:
+                    log.warning("new command client %s replaces the older one", peer)
                 older.close()
             log.info("command client %s connected", peer)
             session.start()
