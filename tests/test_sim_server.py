@@ -143,7 +143,8 @@ def test_status_lag_reports_an_old_actual_position_until_at_rest() -> None:
         try:
             power_up(c)
             target = START + 0.01
-            assert c.call("servo_j", relFlag=0, jointPosition=np.degrees(target).tolist(), stepNum=1)["errorCode"] == "0"
+            reply = c.call("servo_j", relFlag=0, jointPosition=np.degrees(target).tolist(), stepNum=1)
+            assert reply["errorCode"] == "0"
             deadline = time.monotonic() + 2.0
             while np.abs(sim.joints_rad - target).max() > 1e-12 and time.monotonic() < deadline:
                 time.sleep(0.001)
@@ -207,7 +208,9 @@ def test_newer_command_client_replaces_older(arm: SimulatedArm) -> None:
         old.close()
 
 
-def test_only_a_connected_older_client_is_reported_replaced(arm: SimulatedArm, caplog: pytest.LogCaptureFixture) -> None:
+def test_only_a_connected_older_client_is_reported_replaced(
+    arm: SimulatedArm, caplog: pytest.LogCaptureFixture
+) -> None:
     caplog.set_level(logging.INFO, logger="drivers.sim.server")
     old = Client(arm.command_port)
     assert old.call("get_version")["errorCode"] == "0"
