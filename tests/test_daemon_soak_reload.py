@@ -1,0 +1,51 @@
+"""The daemon under a short soak (the CI-sized run of bench/soak.py), and SIGHUP reloading cell.toml."""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+from bench.soak import run as soak
+from support_daemon import Daemon, job
+
+
+def test_short_soak_loses_nothing_and_keeps_the_heartbeat() -> None:
+    figures = soak(8.0, heartbeat_s=0.2)
+    assert figures["accounted_once"], figures
+    assert figures["jobs_done"] >= 2, figures
+    assert figures["failures_by_cause"] == {}, figures
+    assert figures["daemon_exit_code"] == 0
+    # a heartbeat every 0.2 s: no silence of a whole second while jobs plan and stream
+    assert figures["heartbeat_gap_max_s"] < 1.0, figures
+
+
+def _submit_until(client, doc: dict, predicate, timeout_s: float = 10.0) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        reply = client.submit(doc)
+        if predicate(reply) or time.monotonic() > deadline:
+            return reply
+        time.sleep(0.2)
+
+
+def test_sighup_reloads_cell_toml_and_a_bad_file_keeps_the_running_config(tmp_path: Path) -> None:
+    daemon = Daemon(tmp_path).start()
+    try:
+        with daemon.client() as client:
+            assert client.submit(job(dry_run=True))["state"] == "queued"
+            good = daemon.config.read_text()
+            daemon.config.write_text(good + "[jobs]\nmax_payload_bytes = 64\n")
+            daemon.process.send_signal(signal.SIGHUP)
+            reply = _submit_until(client, job(dry_run=True), lambda r: r.get("error") == "payload_too_large")
+            assert reply.get("error") == "payload_too_large", reply
+
+            daemon.config.write_text(good + "[jobs]\nno_such_key = 1\n")
+            daemon.process.send_signal(signal.SIGHUP)
+            time.sleep(1.0)
+            assert daemon.alive()
+            assert client.submit(job(dry_run=True)).get("error") == "payload_too_large"  # still the last good config
+    finally:
+        assert daemon.stop() == 0, daemon.log.read_text()
+    log = daemon.log.read_text()
+    assert "keeping the current configuration" in log
