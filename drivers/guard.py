@@ -1,11 +1,14 @@
 """The last check before a setpoint leaves the PC, independent of any planner.
 
 Every setpoint must be finite, inside the joint position limits, and reachable from the previous
-one (the robot's actual position for the first) within one period at the servo speed limit.
+one within one period at the servo speed limit. The first setpoint of a stream must be reachable
+from *every* position the robot may be at (e.g. both its actual and its commanded position, which
+differ while the controller still executes buffered setpoints or the status lags).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +25,8 @@ class LimitViolation:
     :param kind: ``"not_finite"``, ``"position_min"``, ``"position_max"`` or ``"velocity"``.
     :param value: the offending value (rad, or rad/s for ``"velocity"``).
     :param limit: the limit it broke (same unit).
+    :param reference: for ``"velocity"``, the name of the position the step was measured from
+        (e.g. ``"previous setpoint"``, ``"actual position"``, ``"commanded position"``); else ``""``.
     """
 
     index: int
@@ -29,12 +34,14 @@ class LimitViolation:
     kind: str
     value: float
     limit: float
+    reference: str = ""
 
     def __str__(self) -> str:
         unit = "rad/s" if self.kind == "velocity" else "rad"
+        origin = f" (step from the {self.reference})" if self.reference else ""
         return (
             f"setpoint {self.index} joint {self.joint}: {self.kind} {self.value:.6g} {unit} "
-            f"beyond limit {self.limit:.6g} {unit}"
+            f"beyond limit {self.limit:.6g} {unit}{origin}"
         )
 
 
@@ -55,8 +62,20 @@ class SetpointGuard:
         self._max_step = self._speed * period_s + step_tolerance_rad
         self._period_s = period_s
 
-    def check(self, index: int, setpoint: np.ndarray, previous: np.ndarray) -> LimitViolation | None:
-        """The first violation of ``setpoint`` (rad) after ``previous`` (rad), or ``None``."""
+    def check(
+        self, index: int, setpoint: np.ndarray, previous: np.ndarray, names: Sequence[str] | None = None
+    ) -> LimitViolation | None:
+        """The first violation of ``setpoint`` (rad) after ``previous`` (rad), or ``None``.
+
+        :param previous: the position the step starts from, shape (n,), or a (k, n) stack of
+            positions the robot may be at: the step must be within the cap from every row, rad.
+        :param names: one name per row of ``previous`` for the violation (default
+            ``"reference <i>"``).
+        """
+        references = np.atleast_2d(np.asarray(previous, dtype=float))
+        labels = [f"reference {i}" for i in range(len(references))] if names is None else list(names)
+        if len(labels) != len(references):
+            raise ValueError(f"{len(labels)} names for {len(references)} references")
         bad = ~np.isfinite(setpoint)
         if bad.any():
             joint = int(np.argmax(bad))
@@ -69,11 +88,12 @@ class SetpointGuard:
         if above.any():
             joint = int(np.argmax(above))
             return LimitViolation(index, joint, "position_max", float(setpoint[joint]), float(self._max[joint]))
-        step = np.abs(setpoint - previous)
-        fast = step > self._max_step
-        if fast.any():
-            joint = int(np.argmax(fast))
-            return LimitViolation(
-                index, joint, "velocity", float(step[joint] / self._period_s), float(self._speed[joint])
-            )
+        for label, reference in zip(labels, references):
+            step = np.abs(setpoint - reference)
+            fast = step > self._max_step
+            if fast.any():
+                joint = int(np.argmax(fast))
+                return LimitViolation(
+                    index, joint, "velocity", float(step[joint] / self._period_s), float(self._speed[joint]), label
+                )
         return None

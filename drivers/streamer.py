@@ -14,7 +14,7 @@ import queue
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -32,6 +32,9 @@ log = logging.getLogger(__name__)
 
 #: A send later than this past its deadline is a late cycle, s.
 DEFAULT_LATE_THRESHOLD_S = 0.004
+
+#: Name of the reference of every setpoint after the first (see :class:`~drivers.guard.LimitViolation`).
+PREVIOUS_SETPOINT = "previous setpoint"
 
 
 class ServoLink(Protocol):
@@ -111,17 +114,26 @@ class Streamer:
     def run(
         self,
         setpoints: Setpoints,
-        start_rad: np.ndarray,
+        start: Mapping[str, np.ndarray],
         cancels: Sequence[CancelToken],
         progress: Callable[[StreamProgress], None],
     ) -> StreamResult:
-        """Stream ``setpoints`` (rad) starting from the robot's actual position ``start_rad`` (rad)."""
+        """Stream ``setpoints`` (rad) from where the robot is.
+
+        :param start: every position the robot may be at now, by name (e.g. ``"actual
+            position"``, ``"commanded position"``), rad, at least one: the first setpoint sent must
+            be within one period's reach of each; the first also seeds the stop profile's motion
+            estimate (at rest there).
+        """
+        if not start:
+            raise ValueError("start needs at least one position")
         n = self._limits.n_joints
         rows = _as_rows(setpoints, n)
         item = next(rows, None)
         link, settings = self._link, self._settings
-        previous = np.asarray(start_rad, dtype=float)
-        history: deque[np.ndarray] = deque([previous], maxlen=3)
+        previous = np.array([np.asarray(q, dtype=float) for q in start.values()])
+        previous_names: Sequence[str] = tuple(start)
+        history: deque[np.ndarray] = deque([previous[0]], maxlen=3)
         send_times: list[float] = []
         lateness: list[float] = []
         sent = decel_sent = late_cycles = 0
@@ -148,7 +160,7 @@ class Streamer:
                 reason, error = fault
                 break
             wire = link.wire_rad(target)
-            violation = self._guard.check(sent + decel_sent, wire, previous)
+            violation = self._guard.check(sent + decel_sent, wire, previous, previous_names)
             if violation is not None:
                 log.error("stream stopped before sending: %s", violation)
                 reason, error = StopReason.LIMIT_VIOLATION, LimitViolationError(violation)
@@ -163,7 +175,7 @@ class Streamer:
             send_times.append(sent_at)
             lateness.append(late)
             late_cycles += late > settings.late_threshold_s
-            previous = wire
+            previous, previous_names = wire, (PREVIOUS_SETPOINT,)
             history.append(wire)
             if decel is None:
                 sent += 1

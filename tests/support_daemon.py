@@ -6,6 +6,7 @@ be checked, or inside the daemon), and clients that are always closed.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import socket
@@ -21,10 +22,13 @@ import pytest
 
 from cell.client import CellClient, CellClientError
 from cell.cmd_fake_robot import load_limits
-from cell.jobs import JobSpec
+from cell.executor import Executor
+from cell.jobs import JobSpec, JobState
 from cell.keys import CellKeys
 from cell.plan_request import plan_request
+from cell.planner_worker import PlannedJob
 from cell.settings import PlanningSection
+from cell.store import JobStore
 from drivers.sim import SimFaults, SimulatedArm
 from planning.kinematics.model import load_robot
 from planning.pipeline import PlanResult, plan
@@ -214,3 +218,28 @@ def at_rest(arm: SimulatedArm, within_s: float = 2.0) -> bool:
         if np.allclose(a, arm.joints_rad, atol=1e-9):
             return True
     return False
+
+
+class Published:
+    """The board's publisher: keeps what would go on Zenoh."""
+
+    def __init__(self) -> None:
+        self.docs: list[tuple[str, dict[str, Any]]] = []
+
+    def publish(self, key: str, doc: dict[str, Any]) -> None:
+        self.docs.append((key, doc))
+
+
+def run_job(ex: Executor, store: JobStore, job_id: str, setpoints: np.ndarray, period_s: float) -> dict[str, Any]:
+    """Store a job as ready, hand its plan (``setpoints`` rad, every ``period_s`` s) over as the
+    scheduler does, wait for the end (at most 30 s); the final record as a dict."""
+    store.insert(job_id, job(id=job_id))
+    store.transition(job_id, JobState.PLANNING)
+    store.transition(job_id, JobState.READY)
+    plan = PlannedJob(job_id, {}, True, setpoints, period_s, np.full(len(setpoints), "draw:0"), 0.0)
+    assert ex.offer(plan)
+    deadline = time.monotonic() + 30
+    while not (record := store.get(job_id)).state.final:
+        assert time.monotonic() < deadline, record.state
+        time.sleep(0.05)
+    return dataclasses.asdict(record)

@@ -25,6 +25,7 @@ from drivers.errors import (
     StateTimeoutError,
     StatusSilentError,
 )
+from drivers.guard import SetpointGuard
 from drivers.jaka import JakaConfig, JakaDriver
 from drivers.limits import ArmLimits
 from drivers.sim import SimFaults, SimulatedArm, SimVariant
@@ -318,6 +319,59 @@ def test_first_setpoint_must_be_near_the_actual_position(ready: tuple[SimulatedA
     result = driver.stream(motion(20, start=HOME + 0.1))
     assert result.reason is StopReason.LIMIT_VIOLATION
     assert result.violation is not None and result.violation.index == 0 and result.violation.kind == "velocity"
+    assert result.sent == 0 and result.last_accepted_index == -1
+    assert arm.accepted_setpoints == 0
+
+
+def test_guard_checks_the_first_step_from_every_reference() -> None:
+    guard = SetpointGuard(LIMITS, PERIOD)
+    max_step = float(LIMITS.servo_velocity_rad_s[0]) * PERIOD  # rad
+    actual, commanded = HOME, HOME + np.array([0.0, 0.0, 3 * max_step, 0.0, 0.0, 0.0])
+    stack, names = np.array([actual, commanded]), ("actual position", "commanded position")
+    assert guard.check(0, (actual + commanded) / 2, stack, names) is not None  # 1.5 steps from each
+    violation = guard.check(0, actual + 0.5 * max_step, stack, names)
+    assert violation is not None
+    assert (violation.index, violation.joint, violation.kind) == (0, 2, "velocity")
+    assert violation.reference == "commanded position" and "commanded position" in str(violation)
+    assert guard.check(0, commanded, np.array([commanded, commanded]), names) is None
+    assert guard.check(3, actual, actual) is None  # a single reference, shape (n,)
+    with pytest.raises(ValueError, match="names"):
+        guard.check(0, actual, stack, names[:1])
+
+
+def test_first_setpoint_must_be_near_the_commanded_position_too() -> None:
+    """The status reports the actual position 250 cycles (2 s) late: right after a stream the
+    arm looks still at its start. A stream from there is refused before sending anything; once
+    the status has caught up (at rest), a stream from the commanded end runs."""
+    with SimulatedArm(LIMITS, initial_joints_rad=HOME, faults=SimFaults(status_lag_cycles=250)) as arm:
+        with make_driver(arm) as driver:
+            driver.prepare()
+            first = motion(100)  # 0.8 s, ends 0.3 rad (joint 0) from HOME
+            assert driver.stream(first).ok
+            n_accepted = arm.accepted_setpoints
+            np.testing.assert_allclose(driver.state.joints_rad, HOME, atol=1e-9)  # the lagging actual
+            refused = driver.stream(np.repeat(HOME[None], 20, axis=0))
+            assert refused.reason is StopReason.LIMIT_VIOLATION, refused.error
+            assert refused.violation is not None and refused.violation.index == 0
+            assert refused.violation.kind == "velocity" and refused.violation.reference == "commanded position"
+            assert refused.sent == 0 and refused.last_accepted_index == -1
+            assert arm.accepted_setpoints == n_accepted and len(arm.recorded_joints_rad()) == n_accepted
+            deadline = time.monotonic() + 5.0
+            while np.abs(driver.state.joints_rad - first[-1]).max() > 1e-6:
+                assert time.monotonic() < deadline, "the status never caught up"
+                time.sleep(0.05)
+            driver.prepare()  # the refusal left servo mode
+            second = motion(50, start=first[-1])
+            result = driver.stream(second)
+            assert result.ok, result.error
+            np.testing.assert_allclose(arm.recorded_joints_rad()[n_accepted:], second, atol=WIRE_TOL_RAD)
+
+
+def test_stream_needs_a_fresh_status_packet(ready: tuple[SimulatedArm, JakaDriver]) -> None:
+    arm, driver = ready
+    arm.faults.status_stall_at_s = 0.0  # status silent from now on
+    result = driver.stream(motion(20))
+    assert result.reason is StopReason.STATUS_SILENT and isinstance(result.error, StatusSilentError)
     assert result.sent == 0 and result.last_accepted_index == -1
     assert arm.accepted_setpoints == 0
 

@@ -9,13 +9,10 @@ untampered job runs.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -24,12 +21,11 @@ from cell.board import JobBoard
 from cell.cmd_fake_robot import load_limits
 from cell.executor import Executor
 from cell.jobs import JobState
-from cell.planner_worker import PlannedJob
 from cell.settings import DriverSection
 from cell.store import JobStore
 from drivers.jaka import JakaConfig, JakaDriver
 from drivers.sim import SimulatedArm
-from support_daemon import KEYS, ROBOT, arm, at_rest, job, planned  # noqa: F401  (arm: fixture)
+from support_daemon import KEYS, ROBOT, Published, arm, at_rest, job, planned, run_job  # noqa: F401  (arm: fixture)
 
 LIMITS = load_limits(ROBOT)
 N_SETPOINTS = 250  # the first 2 s of a real plan: enough to stream, quick to run
@@ -45,21 +41,11 @@ def _plan() -> tuple[np.ndarray, float]:
     return q, result.trajectory.period_s
 
 
-class _Published:
-    """The board's publisher: keeps what would go on Zenoh."""
-
-    def __init__(self) -> None:
-        self.docs: list[tuple[str, dict[str, Any]]] = []
-
-    def publish(self, key: str, doc: dict[str, Any]) -> None:
-        self.docs.append((key, doc))
-
-
 @pytest.fixture()
 def executor(tmp_path: Path, arm: SimulatedArm) -> Iterator[tuple[Executor, JobStore]]:
     """The daemon's executor on a real store and driver, connected to the simulated arm."""
     store = JobStore(tmp_path)
-    board = JobBoard(store, _Published(), KEYS)
+    board = JobBoard(store, Published(), KEYS)
     idle = threading.Event()
     driver = JakaDriver(LIMITS, JakaConfig(command_port=arm.command_port, status_port=arm.status_port))
     settings = DriverSection(reconnect_period_s=0.2)
@@ -70,20 +56,6 @@ def executor(tmp_path: Path, arm: SimulatedArm) -> Iterator[tuple[Executor, JobS
     finally:
         ex.close()
         store.close()
-
-
-def _run(ex: Executor, store: JobStore, job_id: str, setpoints: np.ndarray, period_s: float) -> dict[str, Any]:
-    """Store a job as ready, hand its plan over as the scheduler does, wait for the end."""
-    store.insert(job_id, job(id=job_id))
-    store.transition(job_id, JobState.PLANNING)
-    store.transition(job_id, JobState.READY)
-    plan = PlannedJob(job_id, {}, True, setpoints, period_s, np.full(len(setpoints), "draw:0"), 0.0)
-    assert ex.offer(plan)
-    deadline = time.monotonic() + 30
-    while not (record := store.get(job_id)).state.final:
-        assert time.monotonic() < deadline, record.state
-        time.sleep(0.05)
-    return dataclasses.asdict(record)
 
 
 @pytest.mark.parametrize("kind", ["position_max", "velocity", "not_finite"])
@@ -100,7 +72,7 @@ def test_a_tampered_setpoint_never_reaches_the_arm(executor, arm, kind: str) -> 
     else:
         bad[2] = float("nan")
     q[k] = bad
-    record = _run(ex, store, "tampered", q, period_s)
+    record = run_job(ex, store, "tampered", q, period_s)
 
     assert record["state"] is JobState.FAILED
     assert record["error"]["error"] == "limit_violation", record["error"]
@@ -115,6 +87,6 @@ def test_a_tampered_setpoint_never_reaches_the_arm(executor, arm, kind: str) -> 
     assert at_rest(arm)
 
     n_before = arm.accepted_setpoints
-    again = _run(ex, store, "untampered", valid, period_s)
+    again = run_job(ex, store, "untampered", valid, period_s)
     assert again["state"] is JobState.DONE, again["error"]
     assert arm.accepted_setpoints > n_before

@@ -29,8 +29,7 @@ from drivers.jaka import JakaConfig, JakaDriver
 from drivers.sim import SimFaults, SimulatedArm
 from planning.kinematics.model import load_robot
 from planning.trajectory.profiles import plan_segment
-from support_daemon import KEYS, ROBOT
-from test_hardening_guard import _Published, _run
+from support_daemon import KEYS, ROBOT, Published, run_job
 
 LIMITS = load_limits(ROBOT)
 HOME = load_robot(ROBOT).home_q
@@ -66,7 +65,7 @@ def lagging_arm() -> Iterator[SimulatedArm]:
 def executor(tmp_path: Path, lagging_arm: SimulatedArm) -> Iterator[tuple[Executor, JobStore]]:
     """The daemon's executor (moves to the start at full servo speed) on the lagging arm."""
     store = JobStore(tmp_path)
-    board = JobBoard(store, _Published(), KEYS)
+    board = JobBoard(store, Published(), KEYS)
     driver = JakaDriver(
         LIMITS, JakaConfig(command_port=lagging_arm.command_port, status_port=lagging_arm.status_port)
     )
@@ -84,14 +83,14 @@ def test_move_to_the_start_begins_where_the_arm_is_not_where_a_lagging_status_sa
     executor: tuple[Executor, JobStore], lagging_arm: SimulatedArm
 ) -> None:
     ex, store = executor
-    first = _run(ex, store, "first", _move(HOME, FIRST_END), PERIOD_S)
+    first = run_job(ex, store, "first", _move(HOME, FIRST_END), PERIOD_S)
     assert first["state"] is JobState.DONE, first["error"]
     n_first = lagging_arm.accepted_setpoints
     # the status still shows the arm on its way: the next job starts from a stale position
     assert np.abs(np.radians(lagging_arm.status_packet()["joint_actual_position"]) - FIRST_END).max() > 0.1
 
     second_plan = _move(SECOND_START, SECOND_START + np.array([0.0, 0.1, 0.0, 0.0, 0.0, 0.0]))
-    second = _run(ex, store, "second", second_plan, PERIOD_S)
+    second = run_job(ex, store, "second", second_plan, PERIOD_S)
 
     assert second["state"] is JobState.DONE, second["error"]
     assert second["execution"]["stream"] == "plan"

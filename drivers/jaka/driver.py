@@ -16,6 +16,7 @@ from drivers.base import (
     Driver,
     ProgressCallback,
     RobotState,
+    SendStats,
     Setpoints,
     StopReason,
     StreamProgress,
@@ -171,6 +172,12 @@ class JakaDriver(Driver):
         is dropped, the arm decelerates to rest and the reason is PRODUCER_LATE. An exception
         raised by the producer also decelerates the arm and is then re-raised here.
 
+        The first setpoint must be within one period's reach (servo speed limit) of both the
+        actual and, when the status reports it, the commanded position in a status packet
+        received after this call began (so after servo mode was entered): otherwise nothing is
+        sent and the reason is LIMIT_VIOLATION. No such packet within ``status_timeout_s``:
+        nothing is sent and the reason is STATUS_SILENT (CONNECTION_LOST if the status link failed).
+
         On cancel (``cancel.is_set()`` or :meth:`stop`), the arm decelerates to rest along a
         jerk-limited profile and the reason is CANCELLED. Every other failure stops sending at
         once and servo mode is left where the connection allows. Raises NotReadyError if not
@@ -185,19 +192,8 @@ class JakaDriver(Driver):
             self._stop_request.clear()
             self._refusal = None
             self._commands.begin_servo()
-            settings = StreamSettings(
-                late_threshold_s=self.config.late_threshold_s,
-                answer_timeout_s=self.config.reply_timeout_s,
-                step_tolerance_rad=2 * protocol.WIRE_QUANTUM_RAD,
-            )
-            streamer = Streamer(self, self.limits, period_s, settings)
-            tokens = [self._stop_request] if cancel is None else [self._stop_request, cancel]
-            start = self.state.joints_rad
-
-            def body(post: Callable[[StreamProgress], None], abort: threading.Event) -> StreamResult:
-                return streamer.run(setpoints, start, [*tokens, abort], post)
-
-            result = run_on_thread(body, on_progress, self.config.realtime_priority, self.config.freeze_gc)
+            start = self._fresh_start()
+            result = self._no_fresh_status() if start is None else self._run(setpoints, start, period_s, on_progress, cancel)
             log.info(
                 "stream ended: %s, %d sent, last accepted %d, %d decel, %d late",
                 result.reason.value, result.sent, result.last_accepted_index, result.decel_sent, result.stats.late_cycles,
@@ -289,6 +285,55 @@ class JakaDriver(Driver):
             log.warning("could not read the state after a refused servo_j: %s", exc)
             return StopReason.ROBOT_ERROR, refused
         return self._flagged(state, refused.error_msg) or (StopReason.ROBOT_ERROR, refused)
+
+    def _fresh_start(self) -> dict[str, np.ndarray] | None:
+        """Where the arm may be (rad), by name, from a status packet received from now on.
+
+        The actual position can trail the commanded one (the controller still executing buffered
+        setpoints, a lagging status) and a packet from before servo mode may be stale, so both
+        positions of a new packet are taken. None if no packet comes within ``status_timeout_s``.
+        """
+        if not self._status.wait_packet(time.monotonic(), self.config.status_timeout_s):
+            return None
+        state = self.state
+        start = {"actual position": state.joints_rad}
+        if state.commanded_joints_rad is not None:
+            start["commanded position"] = state.commanded_joints_rad
+        return start
+
+    def _no_fresh_status(self) -> StreamResult:
+        """The result of a stream that sent nothing for want of a fresh status packet."""
+        failure = self._status.failure
+        reason, error = (
+            (StopReason.CONNECTION_LOST, failure) if failure is not None
+            else (StopReason.STATUS_SILENT, StatusSilentError(time.monotonic() - self.state.received_at))
+        )
+        log.error("no fresh status packet within %.3f s, nothing sent: %s", self.config.status_timeout_s, error)
+        empty = np.empty(0)
+        stats = SendStats.from_times(empty, empty, self.config.late_threshold_s)
+        return StreamResult(reason=reason, last_accepted_index=-1, sent=0, decel_sent=0, stats=stats, error=error)
+
+    def _run(
+        self,
+        setpoints: Setpoints,
+        start: dict[str, np.ndarray],
+        period_s: float,
+        on_progress: ProgressCallback | None,
+        cancel: CancelToken | None,
+    ) -> StreamResult:
+        """Run the send loop on its own thread from the positions ``start`` (rad), by name."""
+        settings = StreamSettings(
+            late_threshold_s=self.config.late_threshold_s,
+            answer_timeout_s=self.config.reply_timeout_s,
+            step_tolerance_rad=2 * protocol.WIRE_QUANTUM_RAD,
+        )
+        streamer = Streamer(self, self.limits, period_s, settings)
+        tokens = [self._stop_request] if cancel is None else [self._stop_request, cancel]
+
+        def body(post: Callable[[StreamProgress], None], abort: threading.Event) -> StreamResult:
+            return streamer.run(setpoints, start, [*tokens, abort], post)
+
+        return run_on_thread(body, on_progress, self.config.realtime_priority, self.config.freeze_gc)
 
     def _require_connected(self) -> None:
         if not self._connected:
