@@ -6,12 +6,14 @@ be checked, or inside the daemon), and clients that are always closed.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -20,6 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from cell.board import JobBoard
 from cell.client import CellClient, CellClientError
 from cell.cmd_fake_robot import load_limits
 from cell.executor import Executor
@@ -27,8 +30,9 @@ from cell.jobs import JobSpec, JobState
 from cell.keys import CellKeys
 from cell.plan_request import plan_request
 from cell.planner_worker import PlannedJob
-from cell.settings import PlanningSection
+from cell.settings import DriverSection, PlanningSection
 from cell.store import JobStore
+from drivers.jaka import JakaConfig, JakaDriver
 from drivers.sim import SimFaults, SimulatedArm
 from planning.kinematics.model import load_robot
 from planning.pipeline import PlanResult, plan
@@ -243,3 +247,19 @@ def run_job(ex: Executor, store: JobStore, job_id: str, setpoints: np.ndarray, p
         assert time.monotonic() < deadline, record.state
         time.sleep(0.05)
     return dataclasses.asdict(record)
+
+
+@contextlib.contextmanager
+def running_executor(tmp_path: Path, arm: SimulatedArm, settings: DriverSection) -> Iterator[tuple[Executor, JobStore]]:
+    """The daemon's executor on a real job store and JAKA driver, connected to ``arm``; closed after."""
+    limits = load_limits(ROBOT)
+    store = JobStore(tmp_path)
+    board = JobBoard(store, Published(), KEYS)
+    driver = JakaDriver(limits, JakaConfig(command_port=arm.command_port, status_port=arm.status_port))
+    ex = Executor(driver, limits, lambda: settings, board, threading.Event().set)
+    ex.start()
+    try:
+        yield ex, store
+    finally:
+        ex.close()
+        store.close()

@@ -10,22 +10,19 @@ untampered job runs.
 from __future__ import annotations
 
 import functools
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cell.board import JobBoard
 from cell.cmd_fake_robot import load_limits
 from cell.executor import Executor
 from cell.jobs import JobState
 from cell.settings import DriverSection
 from cell.store import JobStore
-from drivers.jaka import JakaConfig, JakaDriver
 from drivers.sim import SimulatedArm
-from support_daemon import KEYS, ROBOT, Published, arm, at_rest, job, planned, run_job  # noqa: F401  (arm: fixture)
+from support_daemon import ROBOT, arm, at_rest, job, planned, run_job, running_executor  # noqa: F401  (arm: fixture)
 
 LIMITS = load_limits(ROBOT)
 N_SETPOINTS = 250  # the first 2 s of a real plan: enough to stream, quick to run
@@ -44,18 +41,8 @@ def _plan() -> tuple[np.ndarray, float]:
 @pytest.fixture()
 def executor(tmp_path: Path, arm: SimulatedArm) -> Iterator[tuple[Executor, JobStore]]:
     """The daemon's executor on a real store and driver, connected to the simulated arm."""
-    store = JobStore(tmp_path)
-    board = JobBoard(store, Published(), KEYS)
-    idle = threading.Event()
-    driver = JakaDriver(LIMITS, JakaConfig(command_port=arm.command_port, status_port=arm.status_port))
-    settings = DriverSection(reconnect_period_s=0.2)
-    ex = Executor(driver, LIMITS, lambda: settings, board, idle.set)
-    ex.start()
-    try:
-        yield ex, store
-    finally:
-        ex.close()
-        store.close()
+    with running_executor(tmp_path, arm, DriverSection(reconnect_period_s=0.2)) as pair:
+        yield pair
 
 
 @pytest.mark.parametrize("kind", ["position_max", "velocity", "not_finite"])

@@ -12,24 +12,21 @@ controller refuses as over-speed (``robot_error``) or the pre-send guard stops i
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cell.board import JobBoard
 from cell.cmd_fake_robot import load_limits
 from cell.executor import Executor
 from cell.jobs import JobState
 from cell.settings import DriverSection
 from cell.store import JobStore
-from drivers.jaka import JakaConfig, JakaDriver
 from drivers.sim import SimFaults, SimulatedArm
 from planning.kinematics.model import load_robot
 from planning.trajectory.profiles import plan_segment
-from support_daemon import KEYS, ROBOT, Published, run_job
+from support_daemon import ROBOT, run_job, running_executor
 
 LIMITS = load_limits(ROBOT)
 HOME = load_robot(ROBOT).home_q
@@ -64,19 +61,9 @@ def lagging_arm() -> Iterator[SimulatedArm]:
 @pytest.fixture()
 def executor(tmp_path: Path, lagging_arm: SimulatedArm) -> Iterator[tuple[Executor, JobStore]]:
     """The daemon's executor (moves to the start at full servo speed) on the lagging arm."""
-    store = JobStore(tmp_path)
-    board = JobBoard(store, Published(), KEYS)
-    driver = JakaDriver(
-        LIMITS, JakaConfig(command_port=lagging_arm.command_port, status_port=lagging_arm.status_port)
-    )
     settings = DriverSection(reconnect_period_s=0.2, reposition_speed_fraction=1.0)
-    ex = Executor(driver, LIMITS, lambda: settings, board, threading.Event().set)
-    ex.start()
-    try:
-        yield ex, store
-    finally:
-        ex.close()
-        store.close()
+    with running_executor(tmp_path, lagging_arm, settings) as pair:
+        yield pair
 
 
 def test_move_to_the_start_begins_where_the_arm_is_not_where_a_lagging_status_says(
