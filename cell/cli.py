@@ -24,7 +24,10 @@ COMMAND_MODULES: tuple[str, ...] = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with every sub-command registered."""
-    parser = argparse.ArgumentParser(prog="tracecell", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="tracecell",
+        description="tracecell robot cell controller: plan drawing/tracing jobs and stream them to a JAKA arm",
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for name in COMMAND_MODULES:
