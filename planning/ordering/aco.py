@@ -64,9 +64,10 @@ log = logging.getLogger(__name__)
 
 
 def default_iterations(n: int) -> int:
-    """Default colony iterations for ``n`` contours: 120 up to 100 contours, 140 at 200, 200 at
-    500, 400 from 1,500 on. Measured on 2 cores: ~0.3 s at 100, ~0.36 s at 200, ~2.8 s at 2,000."""
-    return int(min(400, max(120, 100 + 0.2 * n)))
+    """Default colony iterations for ``n`` contours: 80 up to 100 contours, 100 at 200, 160 at
+    500, 400 from 1,700 on. Measured on 2 cores: ~0.3 s at 200 and ~3 s at 2,000, within 0.6 %
+    of the LKH-based reference on the bench's instances up to 500 (more iterations gained < 1 %)."""
+    return int(min(400, max(80, 60 + 0.2 * n)))
 
 
 @dataclass(frozen=True)
