@@ -1,17 +1,30 @@
 """Whole-plan benchmark: the sample logo on the paper arm, picture -> validated trajectory.
 
     python bench/plan.py [--picture config/samples/logo.png] [--robot paper-arm]
-        [--method aco] [--speed 50] [--out bench/results] [--plots]
+        [--method aco] [--speed 50] [--out bench/results] [--plots] [--repeat 5]
 
-Times each stage (contours, ordering, trajectory, validation; wall clock, one process), and
-compares the cycle time with a lower bound computed here, independently of the planner's
-choices:
+Times each stage (contours, ordering, trajectory, validation; wall clock, one process; the first
+plan cold, the median of the --repeat - 1 others warm, as in the daemon's long-lived planner), and
+compares the cycle time with two lower bounds computed here (:mod:`bench.bounds`),
+independently of the planner's choices:
+
+``literal`` (the issue's target, "cycle <= 1.05 x this"):
   - drawing: each contour's rest-to-rest ruckig time law over its spline length at the requested
     speed and the job's tangential acceleration / jerk, no slow-downs;
   - moves: for each transit (and the approach from home and the return), the time-optimal
     rest-to-rest joint-space ruckig duration between its end states (exit -> next entry, at the
     contact height: no lift) under the joint limits.
-Prints a table and writes ``plan.json`` (and the PNG plots with --plots) to --out.
+``constrained`` (still a lower bound on any plan obeying the issue's rules, but tighter):
+  - drawing: per contour, the larger of the literal law and a time-optimal path
+    parameterisation along the contour's joint path under the joint velocity / acceleration
+    limits, the tangential acceleration and the requested speed (jerk ignored, except the
+    tangential jerk envelope at the two rest ends);
+  - moves: per move, the larger of the literal duration and T_lift + T_lower, the least times
+    to go straight along the normal from rest at the contact height to the clearance above the
+    exit / entry under the joint limits (the rules force both legs; home has none).
+Prints a table (both bounds, their components and cycle / bound ratios) and writes ``plan.json``
+(``lower_bound_s``: the literal ``draw_s``, ``moves_s``, ``total_s`` and ``constrained``; and the
+PNG plots with --plots) to --out.
 """
 
 from __future__ import annotations
@@ -28,39 +41,40 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.bounds import constrained_bound, contour_paths, literal_bound  # noqa: E402
 from planning.contours import contours_from_picture  # noqa: E402
 from planning.kinematics import Kinematics, load_robot  # noqa: E402
 from planning.ordering import OrderingProblem, solve  # noqa: E402
 from planning.placement import Placement  # noqa: E402
 from planning.trajectory import TrajectoryParams, build_trajectory  # noqa: E402
 from planning.trajectory.assemble import drawn_contours  # noqa: E402
-from planning.trajectory.cartesian import ContourPath  # noqa: E402
-from planning.trajectory.profiles import plan_segment  # noqa: E402
-from planning.trajectory.samples import KIND_DRAW, Trajectory  # noqa: E402
-from planning.trajectory.timing import rest_to_rest_law  # noqa: E402
+from planning.trajectory.samples import Trajectory  # noqa: E402
 from planning.validation import validate  # noqa: E402
+from planning.workplane import WorkPlane  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def lower_bound(traj: Trajectory, drawn: list[np.ndarray], closed: list[bool], params: TrajectoryParams, limits) -> dict[str, float]:
-    """The cycle-time lower bound described in the module docstring, s."""
-    draw = 0.0
-    for pts, is_closed in zip(drawn, closed):
-        path = ContourPath(pts, is_closed, smoothing_mm=params.smoothing_mm, spacing_mm=params.knot_spacing_mm,
-                           corner_scale_mm=params.corner_scale_mm, corner_angle_deg=params.corner_angle_deg,
-                           deviation_budget_mm=params.deviation_budget_mm)
-        draw += rest_to_rest_law(path.length_mm, params.draw_speed_mm_s, params.draw_accel_mm_s2,
-                                 params.draw_jerk_mm_s3, params.period_s).duration_s
-    moves = 0.0
-    for seg in traj.segments:
-        if seg.kind != KIND_DRAW:
-            q0, q1 = traj.q[max(seg.start - 1, 0)], traj.q[seg.end]
-            moves += plan_segment(q0, q1, limits.v_max, limits.a_max, limits.j_max, params.period_s).duration_s
-    return {"draw_s": draw, "moves_s": moves, "total_s": draw + moves}
+def lower_bound(traj: Trajectory, drawn: list[np.ndarray], closed: list[bool], params: TrajectoryParams,
+                kin: Kinematics, plane: WorkPlane) -> dict[str, Any]:
+    """Both cycle-time lower bounds described in the module docstring, s: the literal one's
+    ``draw_s``, ``moves_s``, ``total_s`` and the constrained one under ``constrained``."""
+    t0 = time.perf_counter()
+    paths = contour_paths(drawn, closed, params)
+    literal = literal_bound(traj, paths, params, kin.model.limits)
+    t_literal = time.perf_counter() - t0
+    constrained = constrained_bound(traj, paths, kin, plane, params, literal)
+    constrained["compute_s"]["splines_and_literal"] = t_literal
+    return {"draw_s": literal["draw_s"], "moves_s": literal["moves_s"], "total_s": literal["total_s"],
+            "constrained": constrained}
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
+STAGES = ("contours", "ordering", "trajectory", "validation")
+
+
+def plan_once(args: argparse.Namespace) -> tuple[dict[str, float], dict[str, Any]]:
+    """One whole plan, picture -> validated trajectory: wall-clock seconds per stage (and
+    ``total``), and what was made (contours, report, model, kin, plane, tour, params, traj, rep)."""
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     contours, report = contours_from_picture(args.picture, Placement(width_mm=args.width_mm))
@@ -82,16 +96,41 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     t0 = time.perf_counter()
     rep = validate(traj, kin, model.limits, contours, tour, plane, params)
     timings["validation"] = time.perf_counter() - t0
-    timings["total"] = sum(timings.values())
+    timings["total"] = sum(timings[k] for k in STAGES)
+    made = {"contours": contours, "report": report, "model": model, "kin": kin, "plane": plane,
+            "tour": tour, "params": params, "traj": traj, "rep": rep}
+    return timings, made
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """``args.repeat`` whole plans in this process: the first is cold (imports and caches
+    warming up, as in a fresh ``tracecell plan``), the median of the others is warm (as in the
+    daemon's long-lived planner process); the plans are identical (deterministic), so the
+    figures of the last one are reported."""
+    runs = [plan_once(args) for _ in range(max(args.repeat, 1))]
+    timings = dict(runs[0][0])
+    warm = [t for t, _ in runs[1:]] or [runs[0][0]]
+    timings_warm = {k: float(np.median([t[k] for t in warm])) for k in runs[0][0]}
+    made = runs[-1][1]
+    contours, report, model, kin, plane, tour, params, traj, rep = (
+        made[k] for k in ("contours", "report", "model", "kin", "plane", "tour", "params", "traj", "rep"))
 
     drawn = drawn_contours(contours, tour)
-    bound = lower_bound(traj, drawn, [contours[i].closed for i in tour.order], params, model.limits)
+    t0 = time.perf_counter()
+    bound = lower_bound(traj, drawn, [contours[i].closed for i in tour.order], params, kin, plane)
+    timings["bounds"] = time.perf_counter() - t0
+    con = bound["constrained"]
     result = {
         "picture": str(args.picture), "robot": args.robot, "method": args.method,
         "contours": len(contours), "points": report.total_points, "samples": int(traj.t.size),
-        "timings_s": timings,
+        "timings_s": timings, "timings_warm_s": timings_warm, "repeat": len(runs),
         "cycle_time_s": traj.cycle_time_s, "draw_time_s": traj.draw_time_s, "transit_time_s": traj.transit_time_s,
         "lower_bound_s": bound, "cycle_over_bound_pct": 100 * (traj.cycle_time_s / bound["total_s"] - 1),
+        "cycle_over_bound": {
+            name: {"cycle": traj.cycle_time_s / b["total_s"], "draw": traj.draw_time_s / b["draw_s"],
+                   "moves": traj.transit_time_s / b["moves_s"]}
+            for name, b in (("literal", bound), ("constrained", con))
+        },
         "slowed_contours": len(traj.slowed),
         "validation": rep.to_dict(),
         "smoothness": [r.to_dict() for r in traj.smoothness],
@@ -111,14 +150,31 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 def print_table(r: dict[str, Any]) -> None:
     t = r["timings_s"]
     print(f"{r['picture']}: {r['contours']} contours, {r['points']} points, robot {r['robot']}, ordering {r['method']}")
-    print("stage        time (s)")
-    for k in ("contours", "ordering", "trajectory", "validation", "total"):
-        print(f"{k:<12} {t[k]:8.3f}")
+    w = r["timings_warm_s"]
+    print(f"stage        cold (s)  warm (s, median of {max(r['repeat'] - 1, 1)})")
+    for k in (*STAGES, "total"):
+        print(f"{k:<12} {t[k]:8.3f}  {w[k]:8.3f}")
     b = r["lower_bound_s"]
+    c = b["constrained"]
+    ratio = r["cycle_over_bound"]
+    print(f"bounds       {t['bounds']:8.3f}  (not in total)")
     print(f"cycle time   {r['cycle_time_s']:8.2f} s  (draw {r['draw_time_s']:.2f}, moves {r['transit_time_s']:.2f}); "
-          f"{r['samples']} samples")
-    print(f"lower bound  {b['total_s']:8.2f} s  (draw {b['draw_s']:.2f}, moves {b['moves_s']:.2f}); "
-          f"cycle is {r['cycle_over_bound_pct']:.1f} % above; {r['slowed_contours']} contours slowed")
+          f"{r['samples']} samples; {r['slowed_contours']} contours slowed")
+    print("lower bounds (s)     plan   literal  constrained   plan/literal  plan/constrained")
+    for key, name, plan in (("draw_s", "draw", r["draw_time_s"]), ("moves_s", "moves", r["transit_time_s"]),
+                            ("total_s", "cycle", r["cycle_time_s"])):
+        rk = "cycle" if name == "cycle" else name
+        print(f"  {name:<14} {plan:8.2f}  {b[key]:8.2f}  {c[key]:11.2f}   {ratio['literal'][rk]:12.3f}  "
+              f"{ratio['constrained'][rk]:16.3f}")
+    d, m = c["draw"], c["moves"]
+    print(f"  constrained draw: per contour max(literal law {d['literal_s']:.2f}, TOPP joint v/a + tangential a "
+          f"{d['topp_s']:.2f} -> {d['topp_jerk_ends_s']:.2f} with the tangential jerk at the rest ends); "
+          f"TOPP wins on {d['contours_topp_binds']} contours")
+    print(f"  constrained moves: per move max(direct rest-to-rest {m['direct_s']:.2f}, lift + lower legs "
+          f"{m['legs_s']:.2f}); legs win on {m['moves_legs_bind']}; one {m['clearance_mm']:g} mm leg "
+          f">= {m['leg_time_s'][0]:.4f}..{m['leg_time_s'][1]:.4f} s")
+    print(f"cycle is {r['cycle_over_bound_pct']:.1f} % above the literal bound, "
+          f"{100 * (ratio['constrained']['cycle'] - 1):.1f} % above the constrained one")
     v = r["validation"]
     print(f"validation   passed={v['passed']} failures={v['failure_counts']} max deviation {v['max_deviation_mm']:.4f} mm, "
           f"min manipulability {v['min_manipulability']:.4f}")
@@ -146,6 +202,7 @@ def main() -> None:
     ap.add_argument("--width-mm", type=float, default=200.0)
     ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
     ap.add_argument("--plots", action="store_true", help="write PNG plots (needs matplotlib)")
+    ap.add_argument("--repeat", type=int, default=5, help="whole plans timed (1 cold + the rest warm)")
     logging.basicConfig(level=logging.WARNING)
     print_table(run(ap.parse_args()))
 

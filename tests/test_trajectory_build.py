@@ -36,7 +36,9 @@ def gantry_job():
     kin = GantryKinematics(v=2.0, a=20.0, j=400.0)
     plane = flat_plane()
     contours = [circle(-20, 0, 12), star(25, 5, 8), circle(0, 30, 6)]
-    params = TrajectoryParams()
+    # tangential limits the gantry's joints can follow, so that a circle's start and stop are
+    # not what slows it (its speed factor compares with the law at these limits)
+    params = TrajectoryParams(draw_accel_mm_s2=500.0, draw_jerk_mm_s3=5000.0)
     traj = build_trajectory(contours, in_order(3), kin, plane, params, kin.model.home_q)
     return kin, plane, contours, params, traj
 
@@ -125,3 +127,31 @@ def test_sample_logo_on_the_paper_arm_validates() -> None:
     assert rep.passed, rep.failure_counts
     assert rep.max_deviation_mm < 0.1
     assert len([s for s in traj.segments if s.kind == "draw"]) == len(contours)
+
+
+def test_raw_samples_crowd_into_corners_so_the_joint_path_follows_the_spline() -> None:
+    """A star's tips are blends a fraction of a millimetre long: the raw IK samples must crowd
+    into them (not just every ik_spacing_mm), and FK of the joint path must then stay on the
+    Cartesian spline everywhere (here within 0.01 mm of the nearest spline point)."""
+    from scipy.spatial import cKDTree
+
+    from planning.trajectory.drawing import raw_arc_lengths
+
+    model = load_robot("paper-arm")
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    params = TrajectoryParams()
+    drawer = ContourDrawer(kin, plane, model.limits, params)
+    tip = star(0, 0, 15)
+    pts = tip.drawn_from(0, False)
+    prepared = drawer.prepare(pts, True, model.home_q)
+    s_raw = raw_arc_lengths(prepared.path, params.ik_spacing_mm)
+    assert np.array_equal(s_raw, prepared.s_raw)
+    assert s_raw[0] == 0.0 and s_raw[-1] == prepared.path.length_mm and np.all(np.diff(s_raw) > 0)
+    steps = np.diff(s_raw)
+    assert steps.max() <= params.ik_spacing_mm + 1e-9
+    assert steps.min() < params.ik_spacing_mm / 4  # crowded somewhere: in the tips' blends
+    s = np.linspace(0.0, prepared.path.length_mm, 20000)
+    tool = plane.to_plane(kin.fk(prepared.joint_path(s))[:, :3, 3])[:, :2]
+    dense = prepared.path.position(np.linspace(0.0, prepared.path.length_mm, 200000))
+    assert cKDTree(dense).query(tool)[0].max() < 0.01

@@ -105,3 +105,70 @@ def test_fast_polyline_distance_matches_brute_force() -> None:
     poly = pixel_square()
     near = poly[rng.integers(0, len(poly), 400)] + rng.normal(0, 0.05, (400, 2))
     np.testing.assert_allclose(PolylineDistance(poly)(near), point_polyline_distance(near, poly), atol=1e-12)
+
+
+def pixel_line(length_mm: float = 30.0, slope: float = 0.1, px: float = 0.2) -> np.ndarray:
+    """A shallow straight line snapped to a pixel grid, there and back (a closed sliver)."""
+    x = np.arange(0.0, length_mm, px / 4)
+    pts = np.round(np.column_stack([x, slope * x]) / px) * px
+    keep = np.r_[True, np.any(np.diff(pts, axis=0) != 0, axis=1)]
+    return pts[keep]
+
+
+def curvature_derivative_rms(p: ContourPath, margin_mm: float = 1.5) -> float:
+    """RMS of dkappa/ds (1/mm^2) along the path, ``margin_mm`` from both ends, by differences."""
+    s = np.linspace(margin_mm, p.length_mm - margin_mm, 20000)
+    u = p.parameter(s)
+    d1, d2 = p.at_parameter(u, 1), p.at_parameter(u, 2)
+    kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.linalg.norm(d1, axis=1) ** 3
+    return float(np.sqrt(np.mean((np.diff(kappa) / np.diff(s)) ** 2)))
+
+
+@pytest.mark.parametrize("width", [0.3, 1.2])
+def test_staircase_circle_is_within_budget_with_exact_ends(width: float) -> None:
+    pts = pixel_circle(6.0, 0.167)
+    path = make(pts, smoothing_mm=width)
+    x = path.position(np.linspace(0.0, path.length_mm, 20000))
+    assert point_polyline_distance(x, pts).max() <= 0.08 + 1e-3
+    assert path.deviation_mm <= 0.08
+    np.testing.assert_array_equal(path.knots[0], pts[0])
+    np.testing.assert_array_equal(path.knots[-1], pts[-1])  # closed: ends on its first point
+    assert 0 < len(path.smoothing_profile_mm) <= len(pts)
+    assert np.all((path.smoothing_profile_mm >= 0) & (path.smoothing_profile_mm <= width + 1e-12))
+
+
+def test_open_staircase_line_ends_exact_and_within_budget() -> None:
+    pts = pixel_line(px=0.1)  # half a pixel below the budget: the staircase can be ironed out
+    path = ContourPath(pts, False, smoothing_mm=1.2, spacing_mm=0.3, corner_scale_mm=0.6,
+                       corner_angle_deg=40.0, deviation_budget_mm=0.08)
+    np.testing.assert_allclose(path.position(np.array([0.0, path.length_mm])), pts[[0, -1]], atol=1e-9)
+    x = path.position(np.linspace(0.0, path.length_mm, 20000))
+    assert point_polyline_distance(x, pts).max() <= 0.08 + 1e-3
+    # the staircase is gone: the line is nearly straight everywhere away from its ends
+    assert curvature_derivative_rms(path) < 0.5
+
+
+def test_local_smoothing_is_wide_on_runs_and_keeps_corners_within_budget() -> None:
+    pts = pixel_square(60, 0.167)
+    path = make(pts, smoothing_mm=1.2)
+    x = path.position(np.linspace(0.0, path.length_mm, 20000))
+    assert point_polyline_distance(x, pts).max() <= 0.08 + 1e-3
+    # wide in the middle of the straight sides (not halved for the whole contour)
+    assert np.median(path.smoothing_profile_mm) >= 0.6
+    corners = corner_indices(pts[:-1], True, 0.6, 40.0)
+    assert len(corners) == 4
+    for c in pts[corners]:
+        gap = np.min(np.linalg.norm(x - c, axis=1))
+        assert gap < 0.08 / np.sin(np.pi / 4) + 1e-3
+
+
+def test_pixel_circle_is_smoother_than_a_single_narrow_width() -> None:
+    # dkappa/ds (what joint jerk grows with, ~ v^3 dkappa/ds) on a pixelated circle: the local,
+    # bias-corrected smoothing at a wide width beats the narrow width everywhere, by far
+    pts = pixel_circle(10.0, 0.167)
+    narrow = make(pts, smoothing_mm=0.15)
+    wide = make(pts, smoothing_mm=1.2)
+    assert curvature_derivative_rms(wide) < 0.5 * curvature_derivative_rms(narrow)
+    for p in (narrow, wide):
+        x = p.position(np.linspace(0.0, p.length_mm, 20000))
+        assert point_polyline_distance(x, pts).max() <= 0.08 + 1e-3

@@ -1,4 +1,5 @@
-"""Lift / travel / lower moves: boundary states, clearance, dips fixed, blending."""
+"""Lift / travel / lower moves: boundary states, clearance, dips fixed, blending, legs at the joint
+limits and the per-leg limit fit."""
 
 from __future__ import annotations
 
@@ -6,9 +7,10 @@ import numpy as np
 import pytest
 
 from planning.trajectory import TrajectoryParams
+from planning.trajectory import transitions
 from planning.trajectory.differences import limit_ratios
 from planning.trajectory.transitions import TransitPlanner
-from test_trajectory_support import GantryKinematics, flat_plane
+from test_trajectory_support import SCALE_MM, GantryKinematics, flat_plane
 
 DT = 0.008
 
@@ -26,6 +28,43 @@ def q_at(kin, plane, xy, h=0.0) -> np.ndarray:
 
 def heights(kin, plane, q) -> np.ndarray:
     return plane.to_plane(kin.fk(q)[:, :3, 3])[:, 2]
+
+
+class BentGantry(GantryKinematics):
+    """The gantry with a curved vertical axis: z = u + bend u^2 (u = 100 q3 mm), so the joint path
+    of a leg along the normal is curved (q'' != 0) and its gain changes with the height."""
+
+    def __init__(self, bend: float) -> None:
+        super().__init__()
+        self.bend = bend
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        out = super().fk(q)
+        u = np.atleast_2d(q)[:, 2] * SCALE_MM
+        out[:, 2, 3] = u + self.bend * u * u
+        return out
+
+    def ik_path(self, poses: np.ndarray, q_seed=None, max_step_rad=None):
+        res = super().ik_path(poses)
+        z = poses[:, 2, 3]
+        res.q[:, 2] = (np.sqrt(1.0 + 4.0 * self.bend * z) - 1.0) / (2.0 * self.bend) / SCALE_MM
+        return res
+
+
+def ratios(kin, q) -> np.ndarray:
+    """(3,) worst finite-difference v, a, j usage over samples ``q`` at rest before and after."""
+    lim = kin.model.limits
+    padded = np.vstack([q[:1], q[:1], q, q[-1:], q[-1:]])
+    return limit_ratios(padded, DT, lim.v_max, lim.a_max, lim.j_max).max(axis=1)
+
+
+def assert_clear(kin, plane, params, q) -> np.ndarray:
+    """Clearance rule over ``q`` (first = start state); returns the heights, mm."""
+    h = heights(kin, plane, q)
+    top = np.flatnonzero(h >= params.clearance_mm - 1e-3)
+    assert top.size and np.all(h[top[0]: top[-1] + 1] >= params.clearance_mm - 1e-3)
+    assert h.min() >= params.draw_height_mm - 1e-6
+    return h
 
 
 def test_transit_meets_its_boundary_states_and_keeps_clearance() -> None:
@@ -84,3 +123,73 @@ def test_approach_from_home_and_return_to_home() -> None:
         h = heights(kin, plane, np.vstack([start, move.q]))
         top = np.flatnonzero(h >= params.clearance_mm - 1e-3)
         assert np.all(h[top[0]: top[-1] + 1] >= params.clearance_mm - 1e-3)
+
+
+def test_legs_run_at_the_joint_limits_and_arrive_decelerating() -> None:
+    # the gantry's legs are straight in joint space: no limit fit is needed, the vertical axis
+    # is driven to its jerk limit, and the lift arrives at the top still rising, slowing down
+    kin, plane, params, planner = setup()
+    a, b = (0.0, 0.0), (1.0, 0.0)
+    qa, qb = q_at(kin, plane, a), q_at(kin, plane, b)
+    move = planner.plan(qa, qb, np.array(a), np.array(b))
+    q = np.vstack([qa, move.q])
+    assert move.margins == (transitions._LEG_MARGIN, transitions._LEG_MARGIN)
+    usage = ratios(kin, q)
+    assert np.all(usage <= 1.0) and usage[2] > 0.99
+    (up_blend, up_decel), _ = move.tops
+    assert up_blend > 0 and up_decel > 0
+    h = assert_clear(kin, plane, params, q)
+    top = int(np.flatnonzero(h >= params.clearance_mm - 1e-3)[0])
+    assert h[top] - h[top - 1] > 0 and h[top + 1] - 2 * h[top] + h[top - 1] < 0
+    np.testing.assert_allclose(q[-1], qb, atol=1e-9)
+
+
+def test_the_limit_fit_lowers_an_overshooting_leg(monkeypatch) -> None:
+    # legs first planned 30 % over the joint limits: the fit must bring them back within
+    monkeypatch.setattr(transitions, "_LEG_MARGIN", 1.3)
+    kin, plane, params, planner = setup()
+    a, b = (0.0, 0.0), (40.0, 25.0)
+    qa, qb = q_at(kin, plane, a), q_at(kin, plane, b)
+    move = planner.plan(qa, qb, np.array(a), np.array(b))
+    q = np.vstack([qa, move.q])
+    assert max(move.margins) < 1.0
+    assert np.all(ratios(kin, q) <= 1.0)
+    assert_clear(kin, plane, params, q)
+    np.testing.assert_allclose(q[-1], qb, atol=1e-9)
+    assert np.abs(q[1] - q[0]).max() < 1e-4 and np.abs(q[-1] - q[-2]).max() < 1e-4
+
+
+@pytest.mark.parametrize("bend", [0.01, -0.03])
+def test_curved_leg_lines_keep_the_joint_limits(bend: float) -> None:
+    # a curved joint path adds q'' hdot^2 and 3 q'' hdot hddot to a leg's joint acceleration
+    # and jerk: at the full margin that would overshoot, so the fit lowers the legs' margins
+    kin = BentGantry(bend)
+    plane = flat_plane()
+    params = TrajectoryParams()
+    planner = TransitPlanner(kin, plane, kin.model.limits, params)
+    a, b = (0.0, 0.0), (30.0, -10.0)
+    qa, qb = q_at(kin, plane, a), q_at(kin, plane, b)
+    move = planner.plan(qa, qb, np.array(a), np.array(b))
+    q = np.vstack([qa, move.q])
+    assert min(move.margins) < transitions._LEG_MARGIN
+    assert np.all(ratios(kin, q) <= 1.0)
+    h = assert_clear(kin, plane, params, q)
+    top = np.flatnonzero(h >= params.clearance_mm - 1e-3)
+    xy = plane.to_plane(kin.fk(q)[:, :3, 3])[:, :2]
+    np.testing.assert_allclose(xy[: top[0]], np.broadcast_to(a, (top[0], 2)), atol=1e-6)
+    np.testing.assert_allclose(xy[top[-1] + 1:], np.broadcast_to(b, (len(q) - top[-1] - 1, 2)), atol=1e-6)
+    np.testing.assert_allclose(q[-1], qb, atol=1e-9)
+
+
+def test_mirrored_tops_are_planned() -> None:
+    # both legs on the gantry have the same joint gain: equal top states would hand ruckig a
+    # vertical axis that ends in the mirror image of its start, which it cannot plan
+    kin, plane, params, planner = setup()
+    a, b = (0.0, 0.0), (2.0, 0.0)
+    qa, qb = q_at(kin, plane, a), q_at(kin, plane, b)
+    up = planner.line(np.array(a), qa, params.clearance_mm).leg(0.4, transitions._TOP_DECELERATION, 1.0)
+    down = planner.line(np.array(b), qb, params.clearance_mm).leg(0.4, transitions._TOP_DECELERATION, 1.0)
+    assert transitions._mirrored(up, down)
+    move = planner.plan(qa, qb, np.array(a), np.array(b))
+    assert move.blend > 0
+    assert_clear(kin, plane, params, np.vstack([qa, move.q]))

@@ -1,7 +1,8 @@
 """Drawing one contour: Cartesian spline -> raw IK samples -> joint path q(s) -> timed samples.
 
 - Cartesian: natural cubic spline through the contour (:mod:`.cartesian`), placed by arc length.
-- Raw IK samples every ``ik_spacing_mm`` of arc length (denser at both ends), IK once per
+- Raw IK samples every ``ik_spacing_mm`` of arc length, closer where the path turns (corner
+  blends) and at both ends (:func:`raw_arc_lengths`), IK once per
   contour in the configuration carried on from the previous contour; the same IK call also
   solves the contour's own points (Table 4's raw motion), walked backwards after the samples.
 - Joint path: the clamped quintic q(s) through them (:mod:`.joint_smoothing`).
@@ -30,6 +31,10 @@ from planning.workplane import WorkPlane
 _END_REFINE = 3
 """Spacings at each end of a contour sampled ten times denser (the clamped ends bend the
 quintic most there)."""
+_TURN_PER_SAMPLE_RAD = 0.15
+"""Most tangent turn between consecutive raw IK samples (~8.6 deg), rad."""
+_TURN_GRID_MM = 0.02
+"""Arc-length step on which the path's curvature is integrated to place the raw samples, mm."""
 
 
 @dataclass(frozen=True)
@@ -84,14 +89,23 @@ class SampledContour:
         return self.law.duration_s
 
 
-def raw_arc_lengths(length_mm: float, spacing_mm: float) -> np.ndarray:
-    """Arc lengths (mm) of the raw IK samples: every ``spacing_mm`` or less, ten times denser
-    within ``_END_REFINE`` spacings of both ends."""
-    n = max(int(np.ceil(length_mm / spacing_mm)), 4)
-    base = np.linspace(0.0, length_mm, n + 1)
+def raw_arc_lengths(path: ContourPath, spacing_mm: float) -> np.ndarray:
+    """Arc lengths (mm) of the raw IK samples along ``path``: every ``spacing_mm`` or less, closer
+    where the path turns (at most ``_TURN_PER_SAMPLE_RAD`` of tangent turn between samples, so a
+    corner blend of a fraction of a millimetre gets several samples and the quintic through them
+    follows it), and ten times denser within ``_END_REFINE`` spacings of both ends."""
+    length_mm = path.length_mm
+    grid = np.linspace(0.0, length_mm, max(int(np.ceil(length_mm / _TURN_GRID_MM)), 4) + 1)
+    u = path.parameter(grid)
+    d1, d2 = path.at_parameter(u, 1), path.at_parameter(u, 2)
+    curvature = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.maximum(np.linalg.norm(d1, axis=1), 1e-12) ** 3
+    turn = np.r_[0.0, np.cumsum(0.5 * (curvature[1:] + curvature[:-1]) * np.diff(grid))]
+    measure = grid / spacing_mm + turn / _TURN_PER_SAMPLE_RAD  # samples "owed" up to each grid point
+    n = max(int(np.ceil(measure[-1])), 4)
+    base = np.interp(np.linspace(0.0, measure[-1], n + 1), measure, grid)
     reach = min(_END_REFINE * spacing_mm, length_mm / 4)
     fine = np.linspace(0.0, reach, int(np.ceil(10 * reach / spacing_mm)) + 1)
-    return np.unique(np.r_[base, fine, length_mm - fine])
+    return np.unique(np.r_[base, fine, length_mm - fine, length_mm])
 
 
 class ContourDrawer:
@@ -116,7 +130,7 @@ class ContourDrawer:
             corner_scale_mm=p.corner_scale_mm, corner_angle_deg=p.corner_angle_deg,
             deviation_budget_mm=p.deviation_budget_mm,
         )
-        s_raw = raw_arc_lengths(path.length_mm, p.ik_spacing_mm)
+        s_raw = raw_arc_lengths(path, p.ik_spacing_mm)
         pts = np.asarray(drawn_points, dtype=np.float64)
         step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         keep = np.r_[True, step > 1e-9]

@@ -3,27 +3,43 @@
 Also the approach from home (travel, lower) and the return to home (lift, travel).
 
 - Lift / lower legs are straight lines along the plane normal above the exit / entry point: a
-  1-DOF ruckig profile in height (Cartesian limits ``lift_*``) from rest at the contact height to
-  the top (clearance + any extra lift) where it arrives with upward speed ``v_top`` and zero
-  acceleration, mapped through the leg's joint path q(h) (IK on a fine height grid, quintic
-  interpolation: :class:`LegLine`). The lower leg is the time reverse of a lift leg. Straight
-  legs never drag the tool sideways over the work.
-- The travel is one 6-DOF joint-space ruckig segment from the joint state at the top of the lift
-  leg (q, qdot = q'(h) v_top, qddot = q''(h) v_top^2) to the joint state at the top of the lower
-  leg, so the motion does not stop at the lifted points when v_top > 0 (intermediate waypoints
-  are not available offline).
-- Candidates: v_top = ``blend`` x the highest speed each leg can reach within its length under
-  its limits, for each blend factor. A candidate is
-  accepted only if FK of its samples keeps the tool at or above the clearance outside the legs
-  and never below the contact height (:mod:`.clearance`); the fastest accepted wins. If none is,
-  the tops are raised by ``clearance_step_mm`` and all are tried again, up to
-  ``max_extra_lift_mm``; a dip is never accepted.
+  1-DOF ruckig profile in height from rest at the contact height to the top (clearance + any
+  extra lift), where it arrives moving up at ``v_top`` and decelerating at ``a_top``, mapped
+  through the leg's joint path q(h) (IK on a fine height grid, quintic interpolation:
+  :class:`LegLine`). The lower leg is the time reverse of a lift leg. Straight legs never drag
+  the tool sideways over the work. A leg's Cartesian limits are ``margin`` x each joint limit /
+  max |dq/dh| along it (at most the ``lift_*`` parameters; rounded down to a 0.5 % ladder so
+  that the height profiles of the job's legs are a few memoised ones).
+- The travel is one 6-DOF joint-space ruckig segment, at the joint limits, from the joint state
+  at the top of the lift leg (q, qdot = q' v_top, qddot = q'' v_top^2 - q' a_top) to the joint
+  state at the top of the lower leg, so the motion does not stop at the lifted points and the
+  vertical turn-around continues through the travel (intermediate waypoints are not available
+  offline). A joint whose end state would mirror its start exactly (ruckig cannot plan that)
+  gets a lower leg decelerating a little harder (:func:`_mirrored`).
+- Candidates: each leg's top state is (blend, deceleration): v_top = ``blend`` x the highest
+  speed the leg can reach within its length, a_top = ``_TOP_DECELERATION`` x its acceleration
+  limit (0 when v_top = 0: the tool must not start falling at the top), for each blend factor.
+  A candidate is accepted only if FK of its samples keeps the tool at or above the clearance
+  outside the legs and never below the contact height (:mod:`.clearance`). The fastest clear
+  one with the same top state at both legs is taken, then each leg's top state alone is
+  searched among the ``_NEIGHBOURS`` nearest blend factors (the two ends of a move differ). If
+  no candidate is clear, the tops are raised by ``clearance_step_mm`` and all are tried again,
+  up to ``max_extra_lift_mm``; a dip is never accepted.
+- Limit fit: legs start at ``_LEG_MARGIN`` of the joint limits. The leg path's curvature terms
+  (q'' hdot^2, 3 q'' hdot hddot, ...) and the 8 ms sampling are not in that bound, so the
+  chosen candidate's finite-difference v, a, j (the validator's definition, with the rest states
+  before and after the move included so the stencils across its ends are checked) are measured;
+  a leg whose stencils exceed a limit (by the ratio r; the lift owns the stencils up to the
+  middle of the travel, the lower leg the rest) gets its margin divided by r (the Cartesian
+  limits scale each joint derivative at least linearly) and the move is searched again.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -32,6 +48,7 @@ from scipy.interpolate import make_interp_spline
 from planning.errors import TrajectoryError, UnreachableError
 from planning.kinematics import JointLimits, Kinematics
 from planning.trajectory.clearance import clearance_violations
+from planning.trajectory.differences import uniform_differences
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import Segment, plan_segment
 from planning.trajectory.timing import reachable_speed, sample_times
@@ -42,10 +59,38 @@ log = logging.getLogger(__name__)
 _HEADROOM = 1.0 - 1e-6
 """Joint segments are planned at this fraction of the limits: ruckig runs at its limits exactly,
 and the validator's finite differences must not see rounding above them."""
-_LEG_MARGIN = 0.7
-"""Share of each joint's acceleration and jerk limit a straight lift / lower leg may use."""
+_LEG_MARGIN = 1.0 - 1e-6
+"""Share of each joint limit a straight lift / lower leg is first planned at (lowered per leg by
+the limit fit where its samples need it)."""
+_TOP_DECELERATION = 0.7
+"""Deceleration at the top of a leg that arrives moving, as a fraction of its acceleration
+limit: the vertical turn-around starts in the leg, so the travel need not first ramp its
+acceleration up (on the benchmark 0.7 and 0.9 are as fast, 0.5 and 0 slower)."""
+_NEIGHBOURS = 2
+"""A leg's own top state is searched among this many blend factors either side of the best
+common one."""
+_MIRROR_NUDGE = 1e-3
+"""Added to the lower leg's deceleration fraction when its top state would mirror the lift's
+(see :func:`_mirrored`)."""
+_FIT_SLACK = 0.995
+"""A lowered leg margin is set this much below the margin / overshoot ratio."""
+_MAX_FITS = 6
+"""Most margin-lowering rounds per move before it is rejected."""
+_LIMIT_LADDER = 1.005
+"""A leg's Cartesian limits are rounded down to powers of this ratio, so that the height
+profiles of most legs of a job are the same few (memoised)."""
 _LEG_GRID_MM = 0.5
 """Height step of the IK grid a leg's joint path q(h) interpolates, mm."""
+_HEIGHT_TOL_MM = 1e-6
+"""How far a leg's height profile may leave [bottom, top] or turn back (rounding), mm."""
+_REST_PAD = 3
+"""Copies of the rest state before (and, less one, after) a move's samples in the limit check:
+every difference stencil touching the move sees its at-rest ends."""
+
+
+Top = tuple[float, float]
+"""A leg's top state: (blend, deceleration): v_top / the highest speed the leg can reach within
+its length, a_top / its acceleration limit."""
 
 
 @dataclass(frozen=True)
@@ -55,14 +100,22 @@ class Transit:
     Attributes:
         q: (n, 6) samples after the start state, every period, rad; the last is the target.
         duration_s: n periods, s.
-        blend: the blend factor chosen (v_top / the highest speed the leg can reach).
+        tops: (lift, lower) top states chosen (:data:`Top`; (0, 0) for a missing leg).
+        margins: (lift, lower) share of the joint limits the legs were planned at
+            (``_LEG_MARGIN`` unless the limit fit lowered it).
         extra_lift_mm: lift added above the clearance to keep the travel above it, mm.
     """
 
     q: np.ndarray
     duration_s: float
-    blend: float
+    tops: tuple[Top, Top]
+    margins: tuple[float, float]
     extra_lift_mm: float
+
+    @property
+    def blend(self) -> float:
+        """The larger blend factor of the two legs (0 = the move stops at the lifted points)."""
+        return max(top[0] for top in self.tops)
 
 
 @dataclass(frozen=True)
@@ -81,14 +134,17 @@ class Leg:
 
 class LegLine:
     """The joint path q(h) along the normal above one plane point: IK once on a fine height grid
-    (every ``_LEG_GRID_MM``), a quintic interpolating spline through it, and the Cartesian limits
-    of any leg along it (the ``lift_*`` parameters lowered so that ``_LEG_MARGIN`` x each joint
-    limit / max |dq/dh| is not exceeded; a leg is a straight line, so the joint path's curvature
-    terms are small and most of the budget can go to the line). Legs are memoised per blend: the
-    lift off a closed contour's exit and the lower onto its entry run along the same line."""
+    (every ``_LEG_GRID_MM``), a quintic interpolating spline through it, and the legs along it.
+    A leg's Cartesian limits are the ``lift_*`` parameters lowered so that ``margin`` x each
+    joint limit / max |dq/dh| along the line is not exceeded (the gains barely change over a
+    leg, so a constant limit at the worst one loses little), rounded down to powers of
+    ``_LIMIT_LADDER`` so that the height profiles are shared between lines. Legs are memoised
+    per (blend, deceleration, margin): the lift off a closed contour's exit and the lower onto
+    its entry run along the same line."""
 
     def __init__(self, planner: "TransitPlanner", xy: np.ndarray, q_bottom: np.ndarray, top_mm: float) -> None:
         p, lim = planner.params, planner.limits
+        self.caps = np.array([p.lift_speed_mm_s, p.lift_accel_mm_s2, p.lift_jerk_mm_s3])
         self.xy = np.asarray(xy, dtype=np.float64)
         self.q_bottom = np.asarray(q_bottom, dtype=np.float64)
         self.top_mm = top_mm
@@ -97,26 +153,61 @@ class LegLine:
         h = np.linspace(self.bottom_mm, top_mm, n + 1)
         self.path = make_interp_spline(h, planner.ik_above(self.xy, h, self.q_bottom), k=5)
         gain = np.abs(self.path(h, 1)).max(axis=0) + 1e-12
-        self.v = min(p.lift_speed_mm_s, float(np.min(_LEG_MARGIN * lim.v_max / gain)))
-        self.a = min(p.lift_accel_mm_s2, float(np.min(_LEG_MARGIN * lim.a_max / gain)))
-        self.j = min(p.lift_jerk_mm_s3, float(np.min(_LEG_MARGIN * lim.j_max / gain)))
-        self.v_reach = reachable_speed(0.0, top_mm - self.bottom_mm, self.a, self.j, self.v)
+        self.joint_share = np.array([np.min(x / gain) for x in (lim.v_max, lim.a_max, lim.j_max)])
+        top = np.array([top_mm])
+        self.top_slope, self.top_curvature = self.path(top, 1)[0], self.path(top, 2)[0]
         self.period_s = p.period_s
-        self._legs: dict[float, Leg] = {}
+        self._legs: dict[tuple[float, float, float], Leg | None] = {}
 
-    def leg(self, blend: float) -> Leg:
-        """Leg from rest at the bottom to the top, arriving at ``blend`` (0..1) x the highest
-        speed the leg can reach within its length (``v_reach``, mm/s)."""
-        if blend not in self._legs:
-            one = np.ones(1)
-            v_top = blend * self.v_reach
-            seg = plan_segment(self.bottom_mm * one, self.top_mm * one, self.v * one, self.a * one, self.j * one,
-                               self.period_s, None, v_top * one)
-            h = np.clip(seg.evaluate(sample_times(seg.duration_s, self.period_s))[0][:, 0], self.bottom_mm, self.top_mm)
-            h[-1] = self.top_mm
-            top = np.array([self.top_mm])
-            self._legs[blend] = Leg(self.path(h), self.path(top, 1)[0] * v_top, self.path(top, 2)[0] * v_top**2)
-        return self._legs[blend]
+    def cartesian_limits(self, margin: float) -> np.ndarray:
+        """(3,) speed (mm/s), acceleration (mm/s^2), jerk (mm/s^3) of a leg at ``margin`` of the
+        joint limits, rounded down to powers of ``_LIMIT_LADDER``."""
+        exact = np.minimum(self.caps, margin * self.joint_share)
+        return _LIMIT_LADDER ** np.floor(np.log(exact) / np.log(_LIMIT_LADDER))
+
+    def leg(self, blend: float, deceleration: float, margin: float) -> Leg | None:
+        """Leg from rest at the bottom to the top at ``margin`` of the joint limits, arriving at
+        ``blend`` (0..1) x the highest speed it can reach within its length and decelerating at
+        ``deceleration`` (0..1) x its acceleration limit; None if that top state cannot be
+        reached without leaving [bottom, top] or turning back."""
+        key = (blend, deceleration, margin)
+        if key not in self._legs:
+            v, a, j = self.cartesian_limits(margin)
+            law = _height_law(self.top_mm - self.bottom_mm, v, a, j, blend, deceleration, self.period_s)
+            if law is None:
+                self._legs[key] = None
+            else:
+                h, v_top, a_top = law
+                self._legs[key] = Leg(self.path(self.bottom_mm + h), self.top_slope * v_top,
+                                      self.top_curvature * v_top**2 - self.top_slope * a_top)
+        return self._legs[key]
+
+
+@lru_cache(maxsize=4096)
+def _height_law(
+    length_mm: float, v: float, a: float, j: float, blend: float, deceleration: float, period_s: float
+) -> tuple[np.ndarray, float, float] | None:
+    """Samples every period of a lift's height above the bottom (mm, 0 .. ``length_mm``; the last
+    exactly the length), its top speed v_top (mm/s) and deceleration a_top (mm/s^2) under the
+    leg limits ``v``, ``a``, ``j`` (mm/s, mm/s^2, mm/s^3); None if the top state cannot be
+    reached without leaving the leg or turning back. Memoised: the ladder-rounded limits of most
+    legs of a job coincide."""
+    one = np.ones(1)
+    v_top = blend * reachable_speed(0.0, length_mm, a, j, v)
+    a_top = deceleration * a
+    try:
+        seg = plan_segment(0.0 * one, length_mm * one, v * one, a * one, j * one, period_s, None, v_top * one,
+                           None, -a_top * one)
+    except TrajectoryError:
+        return None
+    h = seg.evaluate(sample_times(seg.duration_s, period_s))[0][:, 0]
+    if (np.diff(h).min(initial=0.0) < -_HEIGHT_TOL_MM or h.min() < -_HEIGHT_TOL_MM
+            or h.max() > length_mm + _HEIGHT_TOL_MM):
+        return None
+    h = np.clip(h, 0.0, length_mm)
+    h[-1] = length_mm
+    h.flags.writeable = False
+    return h, v_top, a_top
 
 
 @dataclass(frozen=True)
@@ -126,14 +217,23 @@ class _Candidate:
     up: Leg | None
     travel: Segment
     down: Leg | None
-    blend: float
+    tops: tuple[Top, Top]
     period_s: float
 
     @property
     def periods(self) -> int:
         """Samples after the start state (= duration in periods)."""
-        legs = sum(len(leg.q) - 1 for leg in (self.up, self.down) if leg is not None)
-        return legs + int(round(self.travel.duration_s / self.period_s))
+        return self._leg_periods(self.up) + self._travel_periods + self._leg_periods(self.down)
+
+    @property
+    def _travel_periods(self) -> int:
+        """Periods of the travel segment."""
+        return int(round(self.travel.duration_s / self.period_s))
+
+    @staticmethod
+    def _leg_periods(leg: Leg | None) -> int:
+        """Periods of a leg (0 if there is none)."""
+        return 0 if leg is None else len(leg.q) - 1
 
     def samples(self) -> np.ndarray:
         """(n, 6) samples after the start state, every period, rad."""
@@ -142,6 +242,36 @@ class _Candidate:
         if self.down is not None:
             parts.append(self.down.q[::-1][1:])
         return np.vstack(parts)
+
+    def leg_ratios(self, q_from: np.ndarray, q: np.ndarray, limits: JointLimits) -> np.ndarray:
+        """(2,) worst finite-difference |v|/v_max, |a|/a_max, |j|/j_max over the stencils of the
+        lift and of the lower half of the move (split in the middle of the travel; all to the
+        leg there is if one is missing), at rest before ``q_from`` and after ``q`` (rad)."""
+        padded = np.vstack([np.repeat(q_from[None], _REST_PAD, axis=0), q,
+                            np.repeat(q[-1:], _REST_PAD - 1, axis=0)])
+        split = _REST_PAD - 1 + self._leg_periods(self.up) + self._travel_periods // 2
+        if self.up is None:
+            split = 0
+        elif self.down is None:
+            split = len(padded)
+        worst = np.zeros(len(padded))
+        for d, lim in zip(uniform_differences(padded, self.period_s), (limits.v_max, limits.a_max, limits.j_max)):
+            np.maximum(worst[: len(d)], (np.abs(d) / lim).max(axis=1), out=worst[: len(d)])
+        return np.array([worst[:split].max(initial=0.0), worst[split:].max(initial=0.0)])
+
+
+def _mirrored(up: Leg, down: Leg) -> bool:
+    """Whether some moving joint ends the travel in the mirror image of its start state (same
+    position and acceleration, opposite velocity: a lift and a lower along lines with the same
+    joint gain, as a SCARA's vertical axis or a gantry has). That degenerate input makes ruckig
+    0.19 fail, or crash the process; the lower leg is then planned with its deceleration
+    fraction raised by ``_MIRROR_NUDGE`` (the move still reports the top state asked for)."""
+    same = np.abs(up.q[-1] - down.q[-1]) <= 1e-12
+    if not same.any():  # the common case: a cheap exit
+        return False
+    for a, b in ((up.top_velocity, down.top_velocity), (up.top_acceleration, down.top_acceleration)):
+        same &= np.abs(a - b) <= 1e-12 * np.abs(a) + 1e-15
+    return bool(np.any(same & (np.abs(up.top_velocity) > 0.0)))
 
 
 class TransitPlanner:
@@ -153,6 +283,7 @@ class TransitPlanner:
         self.limits = limits
         self.params = params
         self._lines: dict[tuple[float, float, float], LegLine] = {}
+        self._tops: list[Top] = [(b, _TOP_DECELERATION if b > 0 else 0.0) for b in params.blend_factors]
 
     def ik_above(self, xy: np.ndarray, heights: np.ndarray, q_seed: np.ndarray) -> np.ndarray:
         """(N, 6) IK (rad) of the tool ``heights`` (N,) mm above plane point ``xy`` (mm)."""
@@ -173,19 +304,92 @@ class TransitPlanner:
         return line
 
     def _candidate(
-        self, q_from: np.ndarray, q_to: np.ndarray, up_line: LegLine | None, down_line: LegLine | None, blend: float
-    ) -> _Candidate:
-        """One candidate move (travel planned, samples not yet evaluated)."""
+        self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None],
+        tops: tuple[Top, Top], margins: tuple[float, float],
+    ) -> _Candidate | None:
+        """One candidate move (travel planned, samples not yet evaluated); None if a leg cannot
+        reach its top state or the travel cannot start from it within the limits."""
         p, lim = self.params, self.limits
-        up = None if up_line is None else up_line.leg(blend)
-        down = None if down_line is None else down_line.leg(blend)
+        up, down = (None if line is None else line.leg(*top, margin) for line, top, margin in zip(lines, tops, margins))
+        if (up is None and lines[0] is not None) or (down is None and lines[1] is not None):
+            return None
         a_state = (q_from, None, None) if up is None else (up.q[-1], up.top_velocity, up.top_acceleration)
+        if down is not None and up is not None and _mirrored(up, down):
+            down = lines[1].leg(tops[1][0], tops[1][1] + _MIRROR_NUDGE, margins[1])  # type: ignore[union-attr]
+            if down is None:
+                return None
         # Time reverse of a lift leg: velocity changes sign, acceleration does not.
         b_state = (q_to, None, None) if down is None else (down.q[-1], -down.top_velocity, down.top_acceleration)
-        travel = plan_segment(a_state[0], b_state[0], lim.v_max * _HEADROOM, lim.a_max * _HEADROOM,
-                              lim.j_max * _HEADROOM, p.period_s,
-                              a_state[1], b_state[1], a_state[2], b_state[2])
-        return _Candidate(up, travel, down, blend, p.period_s)
+        try:
+            travel = plan_segment(a_state[0], b_state[0], lim.v_max * _HEADROOM, lim.a_max * _HEADROOM,
+                                  lim.j_max * _HEADROOM, p.period_s,
+                                  a_state[1], b_state[1], a_state[2], b_state[2])
+        except TrajectoryError:
+            return None
+        return _Candidate(up, travel, down, tops, p.period_s)
+
+    def _fastest_clear(
+        self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None],
+        pairs: list[tuple[Top, Top]], margins: tuple[float, float], below: float,
+    ) -> tuple[_Candidate, np.ndarray] | None:
+        """The fastest candidate with (lift, lower) tops among ``pairs``, shorter than ``below``
+        periods, whose samples (returned, rad) keep the clearance rule; None if none does."""
+        p = self.params
+        candidates = [c for c in (self._candidate(q_from, q_to, lines, tops, margins) for tops in pairs)
+                      if c is not None and c.periods < below]
+        for cand in sorted(candidates, key=lambda c: c.periods):  # fastest first; FK only until one is clear
+            q = cand.samples()
+            height = self.plane.to_plane(self.kin.fk(np.vstack([q_from, q]))[:, :3, 3])[:, 2]
+            if not clearance_violations(height, p.clearance_mm, p.draw_height_mm, p.height_tol_mm).size:
+                return cand, q
+        return None
+
+    def _search(
+        self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None],
+        margins: tuple[float, float],
+    ) -> tuple[_Candidate, np.ndarray] | None:
+        """The fastest clear candidate found with the same top state at both legs, then improved
+        by changing the lift's top state alone and then the lower leg's (the two ends of a move
+        differ: a different blend at each is often a few periods faster); None if none is clear."""
+        best = self._fastest_clear(q_from, q_to, lines, [(t, t) for t in self._tops], margins, math.inf)
+        if best is None or lines[0] is None or lines[1] is None:
+            return best
+        for side in (0, 1):
+            kept = best[0].tops
+            at = self._tops.index(kept[side])
+            near = self._tops[max(at - _NEIGHBOURS, 0): at] + self._tops[at + 1: at + 1 + _NEIGHBOURS]
+            pairs = [(t, kept[1]) if side == 0 else (kept[0], t) for t in near]
+            best = self._fastest_clear(q_from, q_to, lines, pairs, margins, best[0].periods) or best
+        return best
+
+    def _fit(
+        self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None], extra_mm: float
+    ) -> Transit | None:
+        """Fastest clear move whose samples keep the joint limits, the legs' margins lowered as
+        far as needed (module docstring); None if no candidate keeps the clearance.
+
+        Raises:
+            TrajectoryError: still over a limit after ``_MAX_FITS`` rounds.
+        """
+        margins = (_LEG_MARGIN, _LEG_MARGIN)
+        ratios = np.zeros(2)
+        for _ in range(_MAX_FITS):
+            found = self._search(q_from, q_to, lines, margins)
+            if found is None:
+                return None
+            cand, q = found
+            ratios = cand.leg_ratios(q_from, q, self.limits)
+            if ratios.max() <= 1.0:
+                tops = tuple(top if line is not None else (0.0, 0.0) for line, top in zip(lines, cand.tops))
+                return Transit(q, len(q) * self.params.period_s, tops, margins, extra_mm)  # type: ignore[arg-type]
+            margins = tuple(float(m / r * _FIT_SLACK) if r > 1.0 else m  # type: ignore[assignment]
+                            for m, r in zip(margins, ratios))
+            log.debug("move legs over the joint limits by %s; margins lowered to %s",
+                      np.round(ratios, 4), np.round(margins, 4))
+        raise TrajectoryError(
+            f"a move still exceeds the joint limits (worst lift / lower usage {np.round(ratios, 3).tolist()}) "
+            f"after {_MAX_FITS} slower plans of its legs"
+        )
 
     def plan(self, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray | None, xy_to: np.ndarray | None) -> Transit:
         """Move from rest at ``q_from`` to rest at ``q_to`` (rad).
@@ -196,7 +400,8 @@ class TransitPlanner:
             xy_to: plane point (mm) the move lowers onto (a contour entry), or None (home).
 
         Raises:
-            TrajectoryError: no candidate keeps the travel above the clearance.
+            TrajectoryError: no candidate keeps the travel above the clearance, or the limit
+                fit does not converge.
         """
         p = self.params
         q_from = np.asarray(q_from, dtype=np.float64)
@@ -204,15 +409,11 @@ class TransitPlanner:
         extra = 0.0
         while extra <= p.max_extra_lift_mm + 1e-9:
             top = p.clearance_mm + extra
-            up_line = self.line(xy_from, q_from, top) if xy_from is not None else None
-            down_line = self.line(xy_to, q_to, top) if xy_to is not None else None
-            candidates = sorted((self._candidate(q_from, q_to, up_line, down_line, blend) for blend in p.blend_factors),
-                                key=lambda c: c.periods)
-            for cand in candidates:  # fastest first; samples and FK only until one is clear
-                q = cand.samples()
-                height = self.plane.to_plane(self.kin.fk(np.vstack([q_from, q]))[:, :3, 3])[:, 2]
-                if not clearance_violations(height, p.clearance_mm, p.draw_height_mm, p.height_tol_mm).size:
-                    return Transit(q, len(q) * p.period_s, cand.blend, extra)
+            lines = (None if xy_from is None else self.line(xy_from, q_from, top),
+                     None if xy_to is None else self.line(xy_to, q_to, top))
+            move = self._fit(q_from, q_to, lines, extra)
+            if move is not None:
+                return move
             extra += p.clearance_step_mm
             log.info("travel dips below the clearance; lifting %.1f mm higher", extra)
         raise TrajectoryError(

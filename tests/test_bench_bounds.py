@@ -1,0 +1,123 @@
+"""The cycle-time lower bounds of bench/plan.py (bench/bounds.py) on hand-computable cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.interpolate import make_interp_spline
+
+from bench.bounds import draw_time, leg_time, max_velocity_curve, rest_start_time, topp_profile, interval_times
+from planning.kinematics import JointLimits
+from planning.trajectory.params import TrajectoryParams
+from planning.trajectory.profiles import plan_segment
+from planning.trajectory.timing import rest_to_rest_law
+
+
+def _line(gains: list[float], length: float, curvature: list[float] | None = None):
+    """q(x) = g x (+ c x^2 / 2) per DOF, as a quintic spline like the bound's own paths."""
+    x = np.linspace(0.0, length, 41)
+    g = np.asarray(gains)[None, :]
+    c = np.zeros_like(g) if curvature is None else np.asarray(curvature)[None, :]
+    return make_interp_spline(x, g * x[:, None] + 0.5 * c * x[:, None] ** 2, k=5)
+
+
+def _envelope_distance(t: float, v: float, a: float, j: float, n: int = 200001) -> float:
+    """Integral of min(v, w) with w = integral of min(j t, a), by the trapezoidal rule."""
+    tt = np.linspace(0.0, t, n)
+    acc = np.minimum(j * tt, a)
+    w = np.r_[0.0, np.cumsum((acc[1:] + acc[:-1]) / 2 * np.diff(tt))]
+    speed = np.minimum(v, w)
+    return float(np.sum((speed[1:] + speed[:-1]) / 2 * np.diff(tt)))
+
+
+@pytest.mark.parametrize("length", [0.1, 3.0, 20.0])
+def test_rest_start_time_phases(length: float) -> None:
+    v, a, j = 50.0, 500.0, 10000.0  # jerk phase ends at 0.05 s, 0.208 mm; speed 50 at 2.6 mm
+    t = float(rest_start_time(length, v, a, j))
+    t1, w1, s1 = a / j, a * a / (2 * j), j * (a / j) ** 3 / 6
+    tv = t1 + (v - w1) / a
+    sv = s1 + w1 * (tv - t1) + a * (tv - t1) ** 2 / 2
+    if length <= s1:
+        expected = (6 * length / j) ** (1 / 3)
+    elif length <= sv:
+        expected = t1 + (-w1 + math.sqrt(w1**2 + 2 * a * (length - s1))) / a
+    else:
+        expected = tv + (length - sv) / v
+    assert t == pytest.approx(expected, rel=1e-12)
+    assert _envelope_distance(t, v, a, j) == pytest.approx(length, rel=1e-6)
+
+
+def test_rest_start_time_speed_cap_before_full_acceleration() -> None:
+    v, a, j = 10.0, 1000.0, 1000.0  # a^2 / 2j = 500 > v: never reaches full acceleration
+    for length in (0.5, 50.0):
+        t = float(rest_start_time(length, v, a, j))
+        assert _envelope_distance(t, v, a, j) == pytest.approx(length, rel=1e-6)
+
+
+def test_leg_bound_of_constant_gain_line_is_the_closed_form_and_below_ruckig() -> None:
+    g, L = 0.01, 5.0  # rad/mm; joint limits 1 rad/s, 5 rad/s^2, 100 rad/s^3
+    vj, aj, jj = np.array([1.0]), np.array([5.0]), np.array([100.0])
+    bound = leg_time(_line([g], L), 0.0, L, vj, aj, jj)
+    a, j = 5.0 / g, 100.0 / g
+    v = min(1.0 / g, math.sqrt(2 * a * L))  # the speed the leg's length allows
+    assert bound.a == pytest.approx(a, rel=1e-9) and bound.j == pytest.approx(j, rel=1e-9)
+    assert bound.v == pytest.approx(v, rel=1e-9)
+    t1, w1, s1 = a / j, a * a / (2 * j), j * (a / j) ** 3 / 6
+    assert bound.time_s == pytest.approx(t1 + (-w1 + math.sqrt(w1**2 + 2 * a * (L - s1))) / a, rel=1e-9)
+    one = np.ones(1)
+    for v_end in (0.0, 20.0, 40.0):  # real time-optimal legs, any top speed, are not faster
+        seg = plan_segment(0 * one, L * one, one / g, a * one, j * one, 0.008, None, v_end * one, discrete=False)
+        assert seg.duration_s >= bound.time_s
+
+
+def test_leg_bound_includes_the_curvature_terms() -> None:
+    vj, aj, jj = np.full(2, 3.0), np.full(2, 12.0), np.full(2, 800.0)
+    straight = leg_time(_line([0.02, 0.005], 5.0), 0.0, 5.0, vj, aj, jj)
+    curved = leg_time(_line([0.02, 0.005], 5.0, [4e-4, 0.0]), 0.0, 5.0, vj, aj, jj)
+    assert curved.a > curved.a_first and curved.j > curved.j_first
+    assert curved.time_s < straight.time_s  # larger relaxed limits: a smaller (still valid) bound
+
+
+def test_max_velocity_curve_matches_brute_force() -> None:
+    rng = np.random.default_rng(3)
+    d1, d2 = rng.normal(0, 0.01, (30, 6)), rng.normal(0, 1e-3, (30, 6))
+    vmax, amax, a_tan = np.full(6, 3.0), np.full(6, 12.0), 500.0
+    x, _, _ = max_velocity_curve(d1, d2, vmax, amax, 1e4, a_tan)
+    for i in range(len(d1)):
+        def feasible(xx: float) -> bool:
+            lo, hi = -a_tan, a_tan
+            for g, c, a in zip(d1[i], d2[i], amax):
+                b = sorted(((-a - c * xx) / g, (a - c * xx) / g))
+                lo, hi = max(lo, b[0]), min(hi, b[1])
+            return lo <= hi and all(abs(g) * math.sqrt(xx) <= v for g, v in zip(d1[i], vmax))
+        assert feasible(x[i] * (1 - 1e-9)) and not feasible(x[i] * (1 + 1e-6))
+
+
+@pytest.mark.parametrize("length", [20.0, 1.0])
+def test_topp_on_a_straight_line_is_the_bang_bang_time(length: float) -> None:
+    # joint 0 binds: speed 1 / 0.025 = 40 mm/s < 50, acceleration 12 / 0.025 = 480 < 500 (tangential)
+    path = _line([0.025, -0.02], length)
+    lim = JointLimits(np.full(6, -9.0), np.full(6, 9.0), np.full(6, 1.0), np.full(6, 12.0), np.full(6, 800.0))
+    step = 1.0 / 60  # V^2 / (2 A) = 5 / 3 mm: the corners of the profile fall on the grid
+    s = np.linspace(0.0, length, int(round(length / step)) + 1)
+    sdot = topp_profile(path(s, 1), path(s, 2), s[1], lim.v_max[:2], lim.a_max[:2], 50.0, 500.0)
+    v, a = 40.0, 480.0
+    expected = length / v + v / a if length >= v * v / a else 2 * math.sqrt(length / a)
+    assert float(interval_times(sdot, s[1]).sum()) == pytest.approx(expected, rel=1e-9)
+
+
+def test_draw_bound_on_a_free_line_puts_the_jerk_back_at_the_ends() -> None:
+    params = TrajectoryParams(draw_accel_mm_s2=500.0, draw_jerk_mm_s3=5000.0)  # tangential limits bind
+    lim = JointLimits(np.full(6, -9.0), np.full(6, 9.0), np.full(6, 3.0), np.full(6, 12.0), np.full(6, 800.0))
+    L, v, a, j = 40.0, 50.0, 500.0, 5000.0
+    b = draw_time(_line([0.002] * 6, L), L, params, lim, ds=0.025)
+    assert b.topp_s == pytest.approx(L / v + v / a, rel=1e-6)
+    # the envelope cruises from sv: each end costs 0.05 - (sv - 2.5) / v more than the TOPP
+    t1, w1 = a / j, a * a / (2 * j)
+    tv = t1 + (v - w1) / a
+    sv = j * t1**3 / 6 + w1 * (tv - t1) + a * (tv - t1) ** 2 / 2
+    assert b.topp_jerk_ends_s == pytest.approx(b.topp_s + 2 * (tv - v / a - (sv - v * v / (2 * a)) / v), rel=1e-6)
+    literal = rest_to_rest_law(L, v, a, j, params.period_s).duration_s
+    assert b.topp_s < b.topp_jerk_ends_s <= literal == b.bound_s
