@@ -46,7 +46,7 @@ from planning.contours import contours_from_picture  # noqa: E402
 from planning.kinematics import Kinematics, load_robot  # noqa: E402
 from planning.ordering import OrderingProblem, solve  # noqa: E402
 from planning.placement import Placement  # noqa: E402
-from planning.trajectory import TrajectoryParams, build_trajectory  # noqa: E402
+from planning.trajectory import TrajectoryParams, build_trajectory, clear_memo  # noqa: E402
 from planning.trajectory.assemble import drawn_contours  # noqa: E402
 from planning.trajectory.samples import Trajectory  # noqa: E402
 from planning.validation import validate  # noqa: E402
@@ -76,6 +76,7 @@ def plan_once(args: argparse.Namespace) -> tuple[dict[str, float], dict[str, Any
     """One whole plan, picture -> validated trajectory: wall-clock seconds per stage (and
     ``total``), and what was made (contours, report, model, kin, plane, tour, params, traj, rep)."""
     timings: dict[str, float] = {}
+    clear_memo()  # a repeated plan must not reuse the previous one's memoised segments
     t0 = time.perf_counter()
     contours, report = contours_from_picture(args.picture, Placement(width_mm=args.width_mm))
     timings["contours"] = time.perf_counter() - t0
@@ -103,10 +104,11 @@ def plan_once(args: argparse.Namespace) -> tuple[dict[str, float], dict[str, Any
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    """``args.repeat`` whole plans in this process: the first is cold (imports and caches
+    """``args.repeat`` whole plans in this process: the first is cold (imports and first calls
     warming up, as in a fresh ``tracecell plan``), the median of the others is warm (as in the
-    daemon's long-lived planner process); the plans are identical (deterministic), so the
-    figures of the last one are reported."""
+    daemon's long-lived planner process; the planner's memos are cleared before each plan, so a
+    repeat does not reuse the previous plan's segments); the plans are identical
+    (deterministic), so the figures of the last one are reported."""
     runs = [plan_once(args) for _ in range(max(args.repeat, 1))]
     timings = dict(runs[0][0])
     warm = [t for t, _ in runs[1:]] or [runs[0][0]]

@@ -23,6 +23,7 @@ import json
 import logging
 import os
 import re
+import resource
 import signal
 import subprocess
 import sys
@@ -196,7 +197,7 @@ def compare(variants: list[str], repeat: int, seconds: float, no_load: bool) -> 
     """
     print(
         f"{'round':>5} {'variant':<14} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'late max ms':>11} "
-        f"{'late>4ms':>8} {'cpu %':>6} {'loadavg':>11}",
+        f"{'late>4ms':>8} {'cpu %':>6} {'majflt':>6} {'loadavg':>11}",
         flush=True,
     )
     status = 0
@@ -216,7 +217,7 @@ def compare(variants: list[str], repeat: int, seconds: float, no_load: bool) -> 
                 print(
                     f"{round_:>5} {variant:<14} {f['interval_p50_ms']:>7.3f} {f['interval_p99_ms']:>7.3f} "
                     f"{f['interval_max_ms']:>7.3f} {f['lateness_max_ms']:>11.3f} {f['late_cycles_over_4ms']:>8} "
-                    f"{f['process_cpu_percent']:>6.1f} {f['loadavg_1min_before']:>5.2f}-{f['loadavg_1min_after']:<5.2f}",
+                    f"{f['process_cpu_percent']:>6.1f} {f['major_page_faults']:>6} {f['loadavg_1min_before']:>5.2f}-{f['loadavg_1min_after']:<5.2f}",
                     flush=True,
                 )
     return status
@@ -241,9 +242,11 @@ def _run(args: argparse.Namespace, seconds: float, loaded: bool, log_path: Path)
             setpoints = motion(driver.state.joints_rad, seconds)
             started = time.monotonic()
             cpu_started = time.process_time()
+            faults_started = resource.getrusage(resource.RUSAGE_SELF).ru_majflt
             result = driver.stream(setpoints)
             elapsed = time.monotonic() - started
             cpu_s = time.process_time() - cpu_started
+            major_faults = resource.getrusage(resource.RUSAGE_SELF).ru_majflt - faults_started
     finally:
         robot.send_signal(signal.SIGTERM)
         robot.wait(timeout=10)
@@ -260,6 +263,7 @@ def _run(args: argparse.Namespace, seconds: float, loaded: bool, log_path: Path)
         "lateness_max_ms": s.lateness_max_s * 1e3,
         "late_cycles_over_4ms": s.late_cycles,
         "process_cpu_percent": 100.0 * cpu_s / elapsed,
+        "major_page_faults": major_faults,
         "cpu_load_process": loaded,
         "variant": args.variant,
         "timing": {k: getattr(config, k) for k in _LEGACY},
@@ -280,7 +284,8 @@ def _run(args: argparse.Namespace, seconds: float, loaded: bool, log_path: Path)
         ("scheduling", "normal" if priority is None
          else f"SCHED_FIFO {priority} (driver), {sim_priority} (simulated arm)"),
         ("timing", f"variant {args.variant}: gc {'frozen' if config.freeze_gc else 'on'} while streaming"),
-        ("driver process CPU", f"{figures['process_cpu_percent']:.1f} % of a core while streaming"),
+        ("driver process CPU", f"{figures['process_cpu_percent']:.1f} % of a core while streaming, "
+                               f"{major_faults} major page faults"),
         ("load", f"cpu-load process {'on' if loaded else 'off'}, {os.cpu_count()} cores, "
                  f"loadavg {load_before[0]:.2f} -> {figures['loadavg_1min_after']:.2f}"),
     ]

@@ -22,5 +22,16 @@ the algorithm that strings them together are kept apart):
 from planning.trajectory.assemble import build_trajectory
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.samples import SegmentInfo, SmoothnessRow, Trajectory
+from planning.trajectory.timing import clear_window_memo
+from planning.trajectory.transitions import clear_leg_memo
 
-__all__ = ["SegmentInfo", "SmoothnessRow", "Trajectory", "TrajectoryParams", "build_trajectory"]
+
+def clear_memo() -> None:
+    """Forget the memoised time-law windows and leg height profiles. They are kept across jobs
+    within one process, so planning the same job again is faster; a benchmark calls this before
+    each timed plan so that a warm run times the work, not the memo."""
+    clear_window_memo()
+    clear_leg_memo()
+
+
+__all__ = ["SegmentInfo", "SmoothnessRow", "Trajectory", "TrajectoryParams", "build_trajectory", "clear_memo"]

@@ -155,6 +155,11 @@ def _window(s0: float, s1: float, cap: float, accel: float, jerk: float, v0: flo
                         v0 * one, v1 * one, discrete=False, minimum_duration_s=minimum_s)
 
 
+def clear_window_memo() -> None:
+    """Empty the memo of window segments (see :func:`planning.trajectory.clear_memo`)."""
+    _window.cache_clear()
+
+
 def rest_to_rest_law(
     length_mm: float, speed_mm_s: float, accel_mm_s2: float, jerk_mm_s3: float, period_s: float
 ) -> TimeLaw:

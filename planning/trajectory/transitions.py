@@ -210,6 +210,11 @@ def _height_law(
     return h, v_top, a_top
 
 
+def clear_leg_memo() -> None:
+    """Empty the memo of leg height profiles (see :func:`planning.trajectory.clear_memo`)."""
+    _height_law.cache_clear()
+
+
 @dataclass(frozen=True)
 class _Candidate:
     """One candidate move: optional lift leg, the joint-space travel, optional lower leg."""
