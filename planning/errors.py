@@ -106,9 +106,14 @@ class UnreachableError(PlanningError):
     def __init__(self, index: int, position_mm, detail: str = "") -> None:
         self.index = int(index)
         self.position_mm = [float(v) for v in position_mm]
+        self.detail = detail
         x, y, z = self.position_mm
         text = f"pose {self.index} at ({x:.1f}, {y:.1f}, {z:.1f}) mm (base frame) is unreachable"
         super().__init__(f"{text}: {detail}" if detail else text)
+
+    def __reduce__(self) -> tuple[type, tuple[int, list[float], str]]:
+        """Pickle by the constructor's arguments (the error crosses process boundaries)."""
+        return self.__class__, (self.index, self.position_mm, self.detail)
 
 
 class TrajectoryError(PlanningError):

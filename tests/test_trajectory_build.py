@@ -155,3 +155,73 @@ def test_raw_samples_crowd_into_corners_so_the_joint_path_follows_the_spline() -
     tool = plane.to_plane(kin.fk(prepared.joint_path(s))[:, :3, 3])[:, :2]
     dense = prepared.path.position(np.linspace(0.0, prepared.path.length_mm, 200000))
     assert cKDTree(dense).query(tool)[0].max() < 0.01
+
+
+def test_two_workers_draw_the_same_plan_as_one() -> None:
+    """The second half of the tour drawn in a forked process (seeded by the chained exit IK) is
+    sample for sample the plan drawn in one process; with another thread running it does not
+    fork at all (and is still the same)."""
+    import threading
+
+    from planning.trajectory import contour_batch
+
+    model = load_robot("paper-arm")
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    contours = [circle(-30 + 15 * k, 10 - 8 * (k % 3), 5 + k % 4, n=400) for k in range(6)] + [star(30, -20, 9)]
+    tour = in_order(len(contours))
+    one = build_trajectory(contours, tour, kin, plane, TrajectoryParams(workers=1), model.home_q)
+    assert contour_batch.can_fork() and sum(len(c.points) for c in contours) >= contour_batch.MIN_POINTS_TO_SPLIT
+    two = build_trajectory(contours, tour, kin, plane, TrajectoryParams(workers=2), model.home_q)
+    np.testing.assert_array_equal(one.q, two.q)
+    assert [s.speed_factor for s in one.segments] == [s.speed_factor for s in two.segments]
+    assert one.smoothness == two.smoothness
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert not contour_batch.can_fork()
+        threaded = build_trajectory(contours, tour, kin, plane, TrajectoryParams(workers=2), model.home_q)
+    finally:
+        stop.set()
+        other.join()
+    np.testing.assert_array_equal(one.q, threaded.q)
+
+
+def test_an_error_in_the_forked_half_reaches_the_caller_as_itself(monkeypatch) -> None:
+    """A contour of the second half that fails (here: made to fail, in both processes) fails
+    the plan with the same error (type, code, text) as in one process, and a real
+    UnreachableError survives the trip between processes with its index and position."""
+    import pickle
+
+    from planning.errors import TrajectoryError
+    from planning.trajectory import contour_batch
+
+    model = load_robot("paper-arm")
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    contours = [circle(-30 + 15 * k, 10 - 8 * (k % 3), 5 + k % 4, n=400) for k in range(7)]
+    real_draw_one = contour_batch.draw_one
+
+    def failing_draw_one(planners, points, closed, q_from, xy_from, label):
+        if label == "contour 6":
+            raise TrajectoryError(f"{label} still exceeds the joint limits")
+        return real_draw_one(planners, points, closed, q_from, xy_from, label)
+
+    monkeypatch.setattr(contour_batch, "draw_one", failing_draw_one)
+    errors = []
+    for workers in (1, 2):
+        with pytest.raises(TrajectoryError) as caught:
+            build_trajectory(contours, in_order(7), kin, plane, replace_workers(TrajectoryParams(), workers), model.home_q)
+        errors.append((type(caught.value), caught.value.code, str(caught.value)))
+    assert errors[0] == errors[1]
+    assert contour_batch._forked_planners is None
+    lost = pickle.loads(pickle.dumps(UnreachableError(7, np.array([1.0, 2.0, 3.0]), "no IK")))
+    assert (type(lost), lost.index, lost.position_mm, str(lost)) == (
+        UnreachableError, 7, [1.0, 2.0, 3.0], str(UnreachableError(7, [1.0, 2.0, 3.0], "no IK")))
+
+
+def replace_workers(params: TrajectoryParams, workers: int) -> TrajectoryParams:
+    from dataclasses import replace
+
+    return replace(params, workers=workers)

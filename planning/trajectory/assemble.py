@@ -6,8 +6,10 @@
    raises :class:`~planning.errors.UnreachableError` naming the contour and point, before any
    spline, IK path or ruckig work.
 2. Each contour in tour order: spline, raw IK (configuration carried on from the previous
-   contour), fitted speed (:mod:`.limits_fit`), quintic samples.
-3. Moves (:mod:`.transitions`): home -> first entry, exit -> next entry, last exit -> home.
+   contour), fitted speed (:mod:`.limits_fit`), quintic samples, and the move into it
+   (:mod:`.transitions`: home -> first entry, exit -> next entry); on ``params.workers``
+   processes (:mod:`.contour_batch`).
+3. The return: last exit -> home.
 4. Concatenation on one grid t_k = k * period with labels.
 """
 
@@ -22,12 +24,12 @@ import numpy as np
 from planning.contour import Contour
 from planning.errors import TrajectoryError, UnreachableError
 from planning.kinematics import Kinematics
+from planning.trajectory.contour_batch import JobPlanners, draw_all
 from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.joint_smoothing import smoothness_table
-from planning.trajectory.limits_fit import fit_contour
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETURN, KIND_TRANSIT, SegmentInfo, Trajectory
-from planning.trajectory.transitions import TransitPlanner
+from planning.trajectory.transitions import Transit, TransitPlanner
 from planning.workplane import WorkPlane
 
 log = logging.getLogger(__name__)
@@ -93,40 +95,30 @@ def build_trajectory(
     drawn = drawn_contours(contours, tour)
     check_reachable(drawn, order, kinematics, work_plane, params, home_q)
 
-    drawer = ContourDrawer(kinematics, work_plane, limits, params)
-    mover = TransitPlanner(kinematics, work_plane, limits, params)
+    planners = JobPlanners(ContourDrawer(kinematics, work_plane, limits, params),
+                           TransitPlanner(kinematics, work_plane, limits, params))
+    closed = [contours[ci].closed for ci in order]
+    drawings = draw_all(planners, drawn, closed, [f"contour {ci}" for ci in order], home_q, params.workers)
     dt = params.period_s
     parts: list[np.ndarray] = [home_q[None, :]]
     infos: list[SegmentInfo] = []
-    raw: list[tuple[np.ndarray, np.ndarray]] = []
-    spline_raw: list[tuple[np.ndarray, np.ndarray]] = []
-    smoothed: list[np.ndarray] = []
     n = 1  # samples so far
 
-    def add_move(kind: str, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray | None, xy_to: np.ndarray | None) -> None:
+    def add_move(kind: str, move: Transit) -> None:
         nonlocal n
-        move = mover.plan(q_from, q_to, xy_from, xy_to)
         parts.append(move.q)
         infos.append(SegmentInfo(kind, None, n, n + len(move.q) - 1, (n - 1) * dt, (n - 1 + len(move.q)) * dt,
                                  blend=move.blend, extra_lift_mm=move.extra_lift_mm))
         n += len(move.q)
 
-    q_prev = home_q
-    xy_prev: np.ndarray | None = None
-    for ci, pts in zip(order, drawn):
-        prepared = drawer.prepare(pts, contours[ci].closed, q_prev)
-        fitted = fit_contour(drawer, prepared, limits, params, f"contour {ci}")
-        add_move(KIND_APPROACH if xy_prev is None else KIND_TRANSIT, q_prev, prepared.q_raw[0], xy_prev, pts[0])
-        q_draw = fitted.sampled.q[1:]
+    for k, (ci, drawing) in enumerate(zip(order, drawings)):
+        add_move(KIND_APPROACH if k == 0 else KIND_TRANSIT, drawing.move_in)
+        q_draw = drawing.q[1:]
         parts.append(q_draw)
         infos.append(SegmentInfo(KIND_DRAW, ci, n, n + len(q_draw) - 1, (n - 1) * dt, (n - 1 + len(q_draw)) * dt,
-                                 speed_mm_s=float(fitted.caps.max()), speed_factor=fitted.speed_factor))
+                                 speed_mm_s=drawing.speed_mm_s, speed_factor=drawing.speed_factor))
         n += len(q_draw)
-        raw.append(drawer.raw_motion(prepared, fitted.sampled))
-        spline_raw.append(drawer.spline_motion(prepared, fitted.sampled))
-        smoothed.append(fitted.sampled.q)
-        q_prev, xy_prev = prepared.q_raw[-1], pts[-1]
-    add_move(KIND_RETURN, q_prev, home_q, xy_prev, None)
+    add_move(KIND_RETURN, planners.mover.plan(drawings[-1].q_exit, home_q, drawn[-1][-1], None))
 
     q = np.vstack(parts)
     labels = np.empty(len(q), dtype=object)
@@ -135,8 +127,8 @@ def build_trajectory(
         labels[info.start: info.end + 1] = info.label
     traj = Trajectory(
         t=np.arange(len(q)) * dt, q=q, segment=labels.astype(str), period_s=dt, segments=tuple(infos),
-        smoothness=smoothness_table(raw, smoothed, dt),
-        smoothness_spline_samples=smoothness_table(spline_raw, smoothed, dt),
+        smoothness=smoothness_table([d.raw for d in drawings], [d.q for d in drawings], dt),
+        smoothness_spline_samples=smoothness_table([d.spline_raw for d in drawings], [d.q for d in drawings], dt),
         requested_speed_mm_s=params.draw_speed_mm_s,
     )
     log.info("trajectory: %d samples, cycle %.2f s (draw %.2f s, moves %.2f s), %d contour(s) slowed",

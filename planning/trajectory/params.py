@@ -59,6 +59,9 @@ class TrajectoryParams:
             raised by this much and the transit is planned again, mm.
         max_extra_lift_mm: most extra lift added that way before the plan is rejected, mm.
         height_tol_mm: numerical tolerance of the height checks, mm.
+        workers: processes the contours are drawn on, 1 or 2 (2: the second half of the tour
+            in a forked process, where that is safe; the plan is the same, see
+            :mod:`.contour_batch`).
     """
 
     period_s: float = 0.008
@@ -85,6 +88,7 @@ class TrajectoryParams:
     clearance_step_mm: float = 5.0
     max_extra_lift_mm: float = 60.0
     height_tol_mm: float = 1e-3
+    workers: int = 2
 
     def __post_init__(self) -> None:
         positive = (
@@ -109,6 +113,8 @@ class TrajectoryParams:
             )
         if not all(0 < x <= 1 for x in (self.limit_margin, self.min_speed_factor)) or not 0 < self.curve_margin < 1:
             raise TrajectoryError("limit_margin and min_speed_factor must lie in (0, 1], curve_margin in (0, 1)")
+        if self.workers not in (1, 2):
+            raise TrajectoryError(f"workers must be 1 or 2, got {self.workers!r}")
         if self.max_fit_iterations < 1 or not self.blend_factors:
             raise TrajectoryError("max_fit_iterations must be >= 1 and blend_factors non-empty")
         if any(not 0 <= b <= 1 for b in self.blend_factors):

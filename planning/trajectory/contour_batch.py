@@ -1,0 +1,170 @@
+"""Draw every contour of a job and plan the move into it, on one or two cores.
+
+Per contour, in tour order: the drawing (spline, IK, joint path, fitted time law) and the move
+that brings the tool to its entry (from home, or lifting off the previous contour's exit).
+Each contour's IK is seeded with the joint state the arm leaves the previous contour in (its
+last raw IK sample: the pose at the previous contour's last point), and its move starts there;
+that is the only link between contours. For ``workers`` = 2 the tour is cut in two halves of about equal point
+counts; the seed of the second half is found by chaining single-pose IK through the end points
+of the first half's contours (cheap, and the same joint state the first half ends in: the IK
+path of a contour ends at its last point in the configuration of its seed), and a forked
+process draws the second half while this one draws the first. The result is identical to
+drawing them one after the other. Forking is only done where it is safe: a ``fork`` start method
+exists and this process runs a single thread (a fork copies locks held by other threads);
+otherwise, and for small jobs, the contours are drawn here, one after the other.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planning.errors import PlanningError, UnreachableError
+from planning.trajectory.drawing import ContourDrawer
+from planning.trajectory.limits_fit import fit_contour
+from planning.trajectory.transitions import Transit, TransitPlanner
+
+log = logging.getLogger(__name__)
+
+MIN_POINTS_TO_SPLIT = 2000
+"""Below this many contour points in the job, splitting costs more than it saves."""
+
+
+@dataclass(frozen=True)
+class DrawnContour:
+    """What the job keeps of one drawn contour (angles rad, times s).
+
+    Attributes:
+        q_entry, q_exit: (6,) joint state at the contour's first and last point (at rest).
+        q: (M, 6) drawing samples every period from t = 0 (rest at the entry) to the exit.
+        speed_mm_s: the highest window cap of the law, mm/s.
+        speed_factor: nominal duration at the requested speed / actual duration (<= 1).
+        raw, spline_raw: Table 4's raw motions (times, angles): IK of the contour's own points
+            and of the Cartesian spline samples (:meth:`ContourDrawer.raw_motion`,
+            :meth:`ContourDrawer.spline_motion`).
+        move_in: the move from the previous contour's exit (or home) to ``q_entry``.
+    """
+
+    q_entry: np.ndarray
+    q_exit: np.ndarray
+    q: np.ndarray
+    speed_mm_s: float
+    speed_factor: float
+    raw: tuple[np.ndarray, np.ndarray]
+    spline_raw: tuple[np.ndarray, np.ndarray]
+    move_in: Transit
+
+
+@dataclass(frozen=True)
+class JobPlanners:
+    """The job's drawer and mover (one robot, plane, limits and parameters)."""
+
+    drawer: ContourDrawer
+    mover: TransitPlanner
+
+
+def draw_one(planners: JobPlanners, points: np.ndarray, closed: bool, q_from: np.ndarray,
+             xy_from: np.ndarray | None, label: str) -> DrawnContour:
+    """One contour (``points`` (n, 2) mm in drawing order): spline, IK in the configuration of
+    ``q_from`` (rad, the state the arm is in before it), joint path, fitted law, and the move from
+    ``q_from`` (lifting off plane point ``xy_from``, mm; None: from home) to its entry.
+
+    Raises:
+        UnreachableError, TrajectoryError: as :meth:`ContourDrawer.prepare`, :func:`fit_contour`
+            and :meth:`TransitPlanner.plan`.
+    """
+    drawer = planners.drawer
+    prepared = drawer.prepare(points, closed, q_from)
+    fitted = fit_contour(drawer, prepared, drawer.limits, drawer.params, label)
+    move_in = planners.mover.plan(q_from, prepared.q_raw[0], xy_from, points[0])
+    return DrawnContour(
+        prepared.q_raw[0], prepared.q_raw[-1], fitted.sampled.q, float(fitted.caps.max()), fitted.speed_factor,
+        drawer.raw_motion(prepared, fitted.sampled), drawer.spline_motion(prepared, fitted.sampled), move_in,
+    )
+
+
+def draw_run(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool], labels: Sequence[str],
+             q_from: np.ndarray, xy_from: np.ndarray | None) -> list[DrawnContour]:
+    """Contours one after the other from state ``q_from`` (rad) at plane point ``xy_from`` (mm;
+    None: home), each starting where the previous one ends."""
+    out: list[DrawnContour] = []
+    for pts, is_closed, label in zip(drawn, closed, labels):
+        out.append(draw_one(planners, pts, is_closed, q_from, xy_from, label))
+        q_from, xy_from = out[-1].q_exit, pts[-1]
+    return out
+
+
+def exit_seed(drawer: ContourDrawer, drawn: Sequence[np.ndarray], q_seed: np.ndarray, labels: Sequence[str]) -> np.ndarray:
+    """The joint state the arm leaves the last of ``drawn`` in, by single-pose IK at each
+    contour's last point chained from ``q_seed`` (rad)."""
+    ends = np.array([pts[-1] for pts in drawn], dtype=np.float64)
+    poses = drawer.plane.tool_poses(ends, drawer.params.draw_height_mm)
+    q = np.asarray(q_seed, dtype=np.float64)
+    for pose, label in zip(poses, labels):
+        res = drawer.kin.ik(pose, q)
+        if res.first_failure() is not None:
+            raise UnreachableError(0, pose[:3, 3], f"the last point of {label} has no IK solution")
+        q = res.q[0]
+    return q
+
+
+def can_fork() -> bool:
+    """Whether a forked worker is safe here: a fork start method and a single-threaded process."""
+    return "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+
+
+def split_index(sizes: Sequence[int]) -> int:
+    """Cut of a run of contours with ``sizes`` points into two halves of about equal points."""
+    total = np.cumsum(sizes)
+    return int(np.clip(np.searchsorted(total, total[-1] / 2.0), 1, len(sizes) - 1))
+
+
+_forked_planners: JobPlanners | None = None
+"""The planners a forked worker inherits (set just before the fork: they hold Pinocchio data,
+which is not pickled)."""
+
+
+def _draw_second_half(drawn: list[np.ndarray], closed: list[bool], labels: list[str], q_from: np.ndarray,
+                      xy_from: np.ndarray) -> list[DrawnContour] | PlanningError:
+    """Worker side: the contours of the second half (a planning error is returned, not raised,
+    so that it reaches the parent as itself)."""
+    assert _forked_planners is not None
+    try:
+        return draw_run(_forked_planners, drawn, closed, labels, q_from, xy_from)
+    except PlanningError as exc:
+        return exc
+
+
+def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool], labels: Sequence[str],
+             q_home: np.ndarray, workers: int) -> list[DrawnContour]:
+    """Every contour of the tour (``drawn`` in drawing order) and the move into it, from rest at
+    ``q_home`` (rad), on ``workers`` (1 or 2) processes (see the module docstring).
+
+    Raises:
+        UnreachableError, TrajectoryError: the first contour that fails, in tour order.
+    """
+    sizes = [len(p) for p in drawn]
+    if workers < 2 or len(drawn) < 2 or sum(sizes) < MIN_POINTS_TO_SPLIT or not can_fork() or len(os.sched_getaffinity(0)) < 2:
+        return draw_run(planners, drawn, closed, labels, q_home, None)
+    cut = split_index(sizes)
+    seed = exit_seed(planners.drawer, drawn[:cut], q_home, labels[:cut])
+    global _forked_planners
+    _forked_planners = planners
+    try:
+        with multiprocessing.get_context("fork").Pool(1) as pool:
+            second = pool.apply_async(_draw_second_half, (list(drawn[cut:]), list(closed[cut:]), list(labels[cut:]),
+                                                          seed, drawn[cut - 1][-1]))
+            first = draw_run(planners, drawn[:cut], closed[:cut], labels[:cut], q_home, None)
+            rest = second.get()
+    finally:
+        _forked_planners = None
+    if isinstance(rest, PlanningError):
+        raise rest
+    log.debug("drew %d + %d contours on two processes", cut, len(drawn) - cut)
+    return first + rest
