@@ -17,19 +17,19 @@ class TrajectoryParams:
             periods, s.
         draw_speed_mm_s: the job's drawing speed along the contour, mm/s.
         draw_accel_mm_s2: limit on the tangential (arc-length) acceleration of the drawing time
-            law, mm/s^2. 2000 mm/s^2 (0.2 g) with ``draw_jerk_mm_s3`` 40000 mm/s^3 reaches
-            50 mm/s in 75 ms: every start, stop and corner slow-down costs ~4x less time than at
-            500 / 5000 (the bench logo draws in 80 s instead of 99 s); the joint limits still
-            cap it wherever the arm cannot follow (:mod:`.speed_limits`).
+            law, mm/s^2. 2000 mm/s^2 (0.2 g) with ``draw_jerk_mm_s3`` 100000 mm/s^3 reaches
+            50 mm/s in 45 ms: every start, stop and corner slow-down costs several times less
+            than at 500 / 5000 (the bench logo draws in 80 s instead of 99 s); the joint limits
+            still cap both wherever the arm cannot follow (:mod:`.speed_limits`).
         draw_jerk_mm_s3: limit on the tangential jerk of the drawing time law, mm/s^3.
         draw_height_mm: tool contact height above the work plane while drawing, mm.
         clearance_mm: height above the plane the tool keeps while travelling between contours
             (only the lift and lower legs are below it), mm. 5 mm by default: a pen lifted 5 mm
             clears the paper, wet ink and paper cockle (<= ~2 mm) with margin, and each move's
             lift and lower cost grows with sqrt(clearance); a job that needs more asks for it.
-        smoothing_mm: largest Gaussian width along the contour used to undo pixel
-            quantisation before the spline (halved until the spline keeps the deviation
-            budget), mm. See :mod:`.cartesian`.
+        smoothing_mm: largest width of the local, bias-corrected Gaussian smoothing along the
+            contour that undoes pixel quantisation before the spline; narrower only where the
+            deviation budget needs it, mm. See :mod:`.cartesian`.
         knot_spacing_mm: arc-length spacing of the spline knots between corners, mm.
         corner_scale_mm, corner_angle_deg: a point where the chords to the points this far
             before and after it turn by more than this angle is a corner, kept exactly as a
@@ -50,11 +50,15 @@ class TrajectoryParams:
         max_fit_iterations: most slow-down iterations per contour.
         lift_speed_mm_s, lift_accel_mm_s2, lift_jerk_mm_s3: Cartesian limits of the lift and
             lower legs (straight along the plane normal), mm/s, mm/s^2, mm/s^3. Upper bounds
-            only: each leg also keeps a share of every joint limit (:mod:`.transitions`), which
-            is what binds on the presets, so these are set high enough not to bind first.
+            only: each leg also stays within every joint limit (:mod:`.transitions`), which is
+            what binds on the presets (250 mm/s, 1 g, 500000 mm/s^3 let the jaka-zu7's legs
+            reach its joint limits: the bench logo's moves take 22.7 s instead of 39.8 s at
+            100 / 5000 / 100000; a job that must lift gently asks for less).
         blend_factors: fractions of the highest speed a lift / lower leg can reach within its
-            length (under the ``lift_*`` and joint limits) tried as the speed at its top, where the joint-space travel takes over without stopping; the
-            fastest that keeps the tool above the clearance wins (0 = stop at the lifted points).
+            length (under the ``lift_*`` and joint limits) tried as the speed at its top, where
+            the joint-space travel takes over without stopping; the fastest that keeps the tool
+            above the clearance wins, then each leg's own is searched among its neighbours
+            (0 = stop at the lifted points; see :mod:`.transitions`).
         clearance_step_mm: if no blend keeps a travel above the clearance, the lifted points are
             raised by this much and the transit is planned again, mm.
         max_extra_lift_mm: most extra lift added that way before the plan is rejected, mm.
@@ -67,10 +71,10 @@ class TrajectoryParams:
     period_s: float = 0.008
     draw_speed_mm_s: float = 50.0
     draw_accel_mm_s2: float = 2000.0
-    draw_jerk_mm_s3: float = 40000.0
+    draw_jerk_mm_s3: float = 100000.0
     draw_height_mm: float = 0.0
     clearance_mm: float = 5.0
-    smoothing_mm: float = 0.3
+    smoothing_mm: float = 0.6
     knot_spacing_mm: float = 0.3
     corner_scale_mm: float = 0.6
     corner_angle_deg: float = 40.0
@@ -81,10 +85,10 @@ class TrajectoryParams:
     limit_margin: float = 0.98
     min_speed_factor: float = 0.005
     max_fit_iterations: int = 20
-    lift_speed_mm_s: float = 100.0
-    lift_accel_mm_s2: float = 5000.0
-    lift_jerk_mm_s3: float = 100000.0
-    blend_factors: tuple[float, ...] = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
+    lift_speed_mm_s: float = 250.0
+    lift_accel_mm_s2: float = 10000.0
+    lift_jerk_mm_s3: float = 500000.0
+    blend_factors: tuple[float, ...] = (1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0)
     clearance_step_mm: float = 5.0
     max_extra_lift_mm: float = 60.0
     height_tol_mm: float = 1e-3
