@@ -8,7 +8,8 @@ its spline length at the requested speed and the job's tangential acceleration /
 move's time-optimal rest-to-rest joint-space ruckig duration exit -> next entry (no lift).
 
 ``constrained`` (:func:`constrained_bound`): also a lower bound on ANY plan that obeys the issue's
-rules, but tighter, because it uses two rules the literal one ignores.
+rules, but tighter, because it uses two rules the literal one ignores (the straight legs, with the
+vertical reversal they force between them, and the joint limits along the drawing).
 
 Moves. Every transit lifts the tool straight along the plane normal from the contact height to
 the clearance and lowers it straight onto the next entry. There is an instant tau at which the
@@ -16,8 +17,33 @@ tool is at the top of the lift leg (first reaching the clearance over the exit) 
 at the top of the lower leg; so the move lasts at least ``T_lift + T_lower``, where T_lift is the
 least time to cover the leg from rest at the contact height (see below) with any final state, and
 T_lower the same over the entry (the lower leg is the lift leg's time reverse). The move also
-lasts at least the literal rest-to-rest joint time. Bound per move: the larger of the two. The
-approach from home has only a lower leg, the return only a lift leg.
+lasts at least the literal rest-to-rest joint time. The approach from home has only a lower leg,
+the return only a lift leg: those keep max(direct, T_lift or T_lower).
+
+    Reversal (a transit: both legs; :func:`leg_top`, :func:`reversal_time`). At tau1 the tool
+    leaves the top of the lift leg at the clearance moving UP at some v1 >= 0; at tau2 it enters
+    the top of the lower leg at the clearance moving DOWN at v2 >= 0; so over [tau1, tau2] the
+    vertical (plane-normal) velocity changes by v1 + v2 and D = tau2 - tau1 obeys
+    v1 + v2 <= integral of |hddot|. The move lasts >= T_up(v1) + D + T_down(v2), T_up(v) the
+    least time from rest at the contact height to the top arriving at exactly v
+    (:func:`leg_time_at_speed`: the larger of T_lift and the bang-bang time under the leg's V, A
+    ending at v; non-increasing in v), T_down the same over the entry; the bound is its minimum
+    over v1, v2 in [0, V]. |hddot| <= sum_i |dh/dq_i| a_i + sum_ij |d2h/dq_i dq_j| |qdot_i qdot_j|
+    is bounded from each end of the reversal, s seconds after tau1 (before tau2):
+    |qdot_i| <= w_i(s) = min(v_i, |q_i'| v1 + a_i s) (qdot(tau1) = q'(clearance) v1: on the leg),
+    |q_i - q_i(tau1)| <= integral of w_i; for revolute joints |d2p/dq_i dq_j| <= R_max(i,j) with
+    R_k a configuration-free bound on the TCP's distance from axis k (:func:`axis_reach`: radial
+    link offset + later link lengths), so |dh/dq_i| <= |dh/dq_i(tau1)| + sum_j R_max(i,j) |dq_j|
+    (dh/dq at the lifted point from the Jacobian's plane-normal row) and the curvature term
+    <= w^T R w: the velocity-product terms are NOT neglected (they are not small: joint 1 alone
+    at full speed would give ~5 m/s^2). With F(s; v) the integral of that bound (right sums of
+    increasing functions: over), splitting [tau1, tau2] at its middle gives
+    v1 + v2 <= F_up(D/2; v1) + F_down(D/2; v2), hence D >= 2 s*. The minimum over (v1, v2) is
+    taken over cells of [0, V]^2 (``_REV_CELLS`` per leg), each with T_up, T_down and F at the
+    cell's fast end and the target v1 + v2 at its slow end, so it stays below the true minimum;
+    s* by chords of F (convex: below it). Jerk is ignored during the reversal (a relaxation);
+    reversals longer than ``_REV_HORIZON_S`` count as that. Non-D-H (URDF) arms get no reversal
+    term. Bound per move: max(direct, T_up + reversal + T_down).
 
     T_lift (:func:`leg_time`). The leg's joint path q(h) is IK on a height grid
     (``_LEG_GRID_MM``) above the exit, seeded with the exit joint state, through a quintic
@@ -85,6 +111,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from planning.kinematics import JointLimits, Kinematics
+from planning.kinematics.dh import chain_frames
 from planning.trajectory.cartesian import ContourPath
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import plan_segment
@@ -182,6 +209,95 @@ def line_path(kin: Kinematics, plane: WorkPlane, xy: np.ndarray, q_seed: np.ndar
     if res.first_failure() is not None:
         raise ValueError(f"leg above ({xy[0]:.2f}, {xy[1]:.2f}) mm has no IK in the configuration")
     return make_interp_spline(h, res.q, k=5)
+
+
+# ----------------------------------------------------------------------------------------------
+# Vertical reversal between the two legs of a transit
+
+_REV_CELLS = 32
+"""Cells per leg's top-speed range [0, V] in the minimisation over (v1, v2)."""
+_REV_HORIZON_S = 0.3
+"""Longest reversal time resolved (a reversal still unfinished then is bounded by it), s."""
+_REV_STEP_S = 1e-3
+"""Time step of the reversal's acceleration envelope, s."""
+
+
+def leg_time_at_speed(leg: LegBound, length: float, v_top: float | np.ndarray) -> np.ndarray:
+    """T_up(v_top): least time (s) from rest at the bottom of a leg of ``length`` (mm) to its
+    top arriving with speed exactly ``v_top`` (mm/s, <= leg.v), under the leg's relaxed limits:
+    the larger of the jerk envelope's time to the top at any speed (``leg.time_s``) and the
+    acceleration-limited (bang-bang, speed-capped) time ending at ``v_top``."""
+    vt = np.asarray(v_top, dtype=np.float64)
+    a, v = leg.a, leg.v
+    peak = np.minimum(v, np.sqrt(a * length + vt * vt / 2.0))
+    ramps = (2.0 * peak * peak - vt * vt) / (2.0 * a)  # 0 -> peak -> v_top at +-a
+    t = (2.0 * peak - vt) / a + np.maximum(length - ramps, 0.0) / v
+    return np.maximum(leg.time_s, t)
+
+
+def axis_reach(kin: Kinematics) -> np.ndarray | None:
+    """(6,) R_k, mm: upper bound, over ALL configurations, on the TCP's distance from joint k's
+    axis (a D-H arm: the distance of the next origin from the axis, |a_k|, plus the lengths of
+    the later links and of the tool, which are constant: triangle inequality); None for a
+    non-D-H (URDF) model."""
+    dh = kin.model.dh
+    if dh is None:
+        return None
+    frames = chain_frames(np.asarray(dh, dtype=np.float64), np.zeros((1, 6)))[0]
+    origin = frames[:, :3, 3]
+    tcp = (frames[6] @ kin.model.tool_offset_mm)[:3, 3]
+    links = np.r_[np.linalg.norm(np.diff(origin, axis=0), axis=1), np.linalg.norm(tcp - origin[6])]
+    radial = np.linalg.norm(np.cross(frames[:6, :3, 2], origin[1:] - origin[:6]), axis=1)
+    return radial + np.array([links[k + 1:].sum() for k in range(6)])
+
+
+@dataclass(frozen=True)
+class LegTop:
+    """One leg's side of a vertical reversal.
+
+    Attributes:
+        speeds: (n + 1,) top speeds v_k = V k / n, mm/s.
+        time_s: (n + 1,) T_up(v_k), s.
+        reach: (n + 1, m + 1) F(s; v_k), mm/s: upper bound on the change of the vertical speed
+            within s = 0, ds, .. (``_REV_STEP_S``) after the top of the leg, if it left at v_k.
+    """
+
+    speeds: np.ndarray
+    time_s: np.ndarray
+    reach: np.ndarray
+
+
+def leg_top(leg: LegBound, length: float, jh: np.ndarray, slope: np.ndarray, v_max: np.ndarray,
+            a_max: np.ndarray, reach_mm: np.ndarray, cells: int = _REV_CELLS,
+            horizon_s: float = _REV_HORIZON_S, step_s: float = _REV_STEP_S) -> LegTop:
+    """The reversal side of a leg whose top configuration has plane-normal Jacobian row ``jh``
+    (6,) mm/rad and joint path slope q' = ``slope`` (6,) rad/mm there (module docstring)."""
+    v = leg.v * np.arange(cells + 1) / cells
+    u = step_s * np.arange(1, int(math.ceil(horizon_s / step_s)) + 1)
+    w = np.minimum(v_max, np.abs(slope) * v[:, None, None] + a_max * u[None, :, None])  # (n+1, m, 6)
+    drift = np.cumsum(w, axis=1) * step_s  # right sums of an increasing speed bound: >= |q(t) - q(top)|
+    hb = reach_mm[np.maximum.outer(np.arange(6), np.arange(6))]  # |d2 p / dq_i dq_j| <= R_max(i, j)
+    gain = np.abs(jh) + drift @ hb  # >= |dh/dq_i| anywhere reachable by then
+    acc = gain @ a_max + ((w @ hb) * w).sum(axis=-1)
+    reach = np.concatenate([np.zeros((cells + 1, 1)), np.cumsum(acc, axis=1) * step_s], axis=1)
+    return LegTop(v, leg_time_at_speed(leg, length, v), reach)
+
+
+def reversal_time(up: LegTop, down: LegTop, step_s: float = _REV_STEP_S) -> float:
+    """Lower bound on T_up(v1) + (reversal) + T_down(v2) over all v1, v2 (module docstring): the
+    smallest, over the cells [v1_{k-1}, v1_k] x [v2_{l-1}, v2_l], of
+    T_up(v1_k) + 2 s* + T_down(v2_l) with F_up(s*; v1_k) + F_down(s*; v2_l) = v1_{k-1} + v2_{l-1}
+    (every term at the end of the cell that makes it smallest)."""
+    g = up.reach[1:, None, :] + down.reach[None, 1:, :]  # (n, n, m + 1), increasing in s
+    target = up.speeds[:-1, None] + down.speeds[None, :-1]
+    m = g.shape[-1] - 1
+    k = np.minimum((g < target[..., None]).sum(axis=-1), m)  # first index reaching the target
+    lo = np.take_along_axis(g, np.maximum(k - 1, 0)[..., None], axis=-1)[..., 0]
+    hi = np.take_along_axis(g, k[..., None], axis=-1)[..., 0]
+    frac = np.where(hi > lo, np.clip((target - lo) / np.where(hi > lo, hi - lo, 1.0), 0.0, 1.0), 0.0)
+    s = np.where(target <= 0.0, 0.0, (np.maximum(k - 1, 0) + np.where(k > 0, frac, 0.0)) * step_s)
+    total = up.time_s[1:, None] + 2.0 * s + down.time_s[None, 1:]
+    return float(total.min())
 
 
 # ----------------------------------------------------------------------------------------------
@@ -342,13 +458,23 @@ def constrained_bound(traj: Trajectory, paths: list[ContourPath], kin: Kinematic
         per_contour.append(draw_time(q_path, path.length_mm, params, limits, ds, lit))
     t_draw = time.perf_counter() - t0
 
-    def leg(q: np.ndarray) -> LegBound:
+    reach_mm = axis_reach(kin)
+    normal = plane.normal
+    length = h1 - h0
+
+    def leg(q: np.ndarray) -> tuple[LegBound, LegTop | None]:
         xy = plane.to_plane(kin.fk(q[None])[:, :3, 3])[0, :2]
-        return leg_time(line_path(kin, plane, xy, q, h0, h1), h0, h1, limits.v_max, limits.a_max, limits.j_max)
+        path = line_path(kin, plane, xy, q, h0, h1)
+        bound = leg_time(path, h0, h1, limits.v_max, limits.a_max, limits.j_max)
+        if reach_mm is None:
+            return bound, None
+        top = np.array([h1])
+        jh = normal @ kin.jacobian(path(top)[0])[:3]
+        return bound, leg_top(bound, length, jh, path(top, 1)[0], limits.v_max, limits.a_max, reach_mm)
 
-    legs: dict[bytes, LegBound] = {}  # a closed contour's exit is its entry: same line
+    legs: dict[bytes, tuple[LegBound, LegTop | None]] = {}  # a closed contour's exit is its entry: same line
 
-    def leg_at(q: np.ndarray) -> LegBound:
+    def leg_at(q: np.ndarray) -> tuple[LegBound, LegTop | None]:
         key = np.asarray(q, dtype=np.float64).tobytes()
         if key not in legs:
             legs[key] = leg(q)
@@ -358,12 +484,19 @@ def constrained_bound(traj: Trajectory, paths: list[ContourPath], kin: Kinematic
     moves = [s for s in traj.segments if s.kind != KIND_DRAW]
     for seg, direct in zip(moves, literal["per_move"]):
         q0, q1 = traj.q[max(seg.start - 1, 0)], traj.q[seg.end]
-        up = 0.0 if seg.kind == KIND_APPROACH else leg_at(q0).time_s
-        down = 0.0 if seg.kind == KIND_RETURN else leg_at(q1).time_s
-        per_move.append({"kind": seg.kind, "direct_s": direct, "lift_s": up, "lower_s": down,
-                         "bound_s": max(direct, up + down)})
+        up = None if seg.kind == KIND_APPROACH else leg_at(q0)
+        down = None if seg.kind == KIND_RETURN else leg_at(q1)
+        t_up = 0.0 if up is None else up[0].time_s
+        t_down = 0.0 if down is None else down[0].time_s
+        legs_s = t_up + t_down
+        if up is not None and down is not None and up[1] is not None and down[1] is not None:
+            reversal = max(reversal_time(up[1], down[1]), legs_s)  # T_up(v) >= T_lift: never below
+        else:
+            reversal = legs_s  # one leg only (home): no reversal between two legs
+        per_move.append({"kind": seg.kind, "direct_s": direct, "lift_s": t_up, "lower_s": t_down,
+                         "legs_reversal_s": reversal, "bound_s": max(direct, reversal)})
     t_moves = time.perf_counter() - t0 - t_draw
-    all_legs = list(legs.values())
+    all_legs = [x[0] for x in legs.values()]
     draw = sum(c.bound_s for c in per_contour)
     move = sum(m["bound_s"] for m in per_move)
     return {
@@ -379,6 +512,11 @@ def constrained_bound(traj: Trajectory, paths: list[ContourPath], kin: Kinematic
             "direct_s": float(sum(m["direct_s"] for m in per_move)),
             "legs_s": float(sum(m["lift_s"] + m["lower_s"] for m in per_move)),
             "moves_legs_bind": int(sum(m["lift_s"] + m["lower_s"] > m["direct_s"] for m in per_move)),
+            "legs_reversal_s": float(sum(m["legs_reversal_s"] for m in per_move)),
+            "moves_legs_reversal_bind": int(sum(m["legs_reversal_s"] > m["direct_s"] for m in per_move)),
+            "reversal_s": float(sum(m["legs_reversal_s"] - m["lift_s"] - m["lower_s"] for m in per_move)),
+            "reversal_applied": reach_mm is not None,
+            "reversal_cells": _REV_CELLS,
             "leg_time_s": [float(min(x.time_s for x in all_legs)), float(max(x.time_s for x in all_legs))],
             "leg_limits_mm": {
                 "v": [float(min(x.v for x in all_legs)), float(max(x.v for x in all_legs))],
@@ -389,6 +527,7 @@ def constrained_bound(traj: Trajectory, paths: list[ContourPath], kin: Kinematic
             },
             "clearance_mm": h1 - h0,
         },
+        "per_move": per_move,
         "config_mismatch_rad": mismatch,
         "compute_s": {"draw": t_draw, "moves": t_moves},
     }

@@ -19,11 +19,17 @@ independently of the planner's choices:
     parameterisation along the contour's joint path under the joint velocity / acceleration
     limits, the tangential acceleration and the requested speed (jerk ignored, except the
     tangential jerk envelope at the two rest ends);
-  - moves: per move, the larger of the literal duration and T_lift + T_lower, the least times
-    to go straight along the normal from rest at the contact height to the clearance above the
-    exit / entry under the joint limits (the rules force both legs; home has none).
+  - moves: per move, the larger of the literal duration and the legs + reversal bound: the
+    minimum over the top speeds v1, v2 of T_up(v1) + (vertical reversal) + T_down(v2), T_up(v)
+    the least time to go straight along the normal from rest at the contact height to the
+    clearance above the exit arriving at upward speed v (T_down: onto the entry), the reversal
+    the least time for the tool's vertical velocity to change by v1 + v2 under a bound on its
+    vertical acceleration from the joint limits (Jacobian at the lifted points, curvature terms
+    included; see bench/bounds.py). Approach and return (one leg, no reversal) keep T_lower /
+    T_lift; the legs alone (T_lift + T_lower, any top speed) are reported too.
 Prints a table (both bounds, their components and cycle / bound ratios) and writes ``plan.json``
-(``lower_bound_s``: the literal ``draw_s``, ``moves_s``, ``total_s`` and ``constrained``; and the
+(``lower_bound_s``: the literal ``draw_s``, ``moves_s``, ``total_s`` and ``constrained``, whose
+``moves`` has ``legs_s``, ``legs_reversal_s``, ``reversal_s`` and ``per_move`` the per-move terms; and the
 PNG plots with --plots) to --out.
 """
 
@@ -172,8 +178,9 @@ def print_table(r: dict[str, Any]) -> None:
     print(f"  constrained draw: per contour max(literal law {d['literal_s']:.2f}, TOPP joint v/a + tangential a "
           f"{d['topp_s']:.2f} -> {d['topp_jerk_ends_s']:.2f} with the tangential jerk at the rest ends); "
           f"TOPP wins on {d['contours_topp_binds']} contours")
-    print(f"  constrained moves: per move max(direct rest-to-rest {m['direct_s']:.2f}, lift + lower legs "
-          f"{m['legs_s']:.2f}); legs win on {m['moves_legs_bind']}; one {m['clearance_mm']:g} mm leg "
+    print(f"  constrained moves: per move max(direct rest-to-rest {m['direct_s']:.2f}, lift + reversal + lower "
+          f"legs {m['legs_reversal_s']:.2f}); legs win on {m['moves_legs_reversal_bind']}; "
+          f"(legs alone {m['legs_s']:.2f}, reversal adds {m['reversal_s']:.2f}); one {m['clearance_mm']:g} mm leg "
           f">= {m['leg_time_s'][0]:.4f}..{m['leg_time_s'][1]:.4f} s")
     print(f"cycle is {r['cycle_over_bound_pct']:.1f} % above the literal bound, "
           f"{100 * (ratio['constrained']['cycle'] - 1):.1f} % above the constrained one")

@@ -215,7 +215,6 @@ def test_an_error_in_the_forked_half_reaches_the_caller_as_itself(monkeypatch) -
             build_trajectory(contours, in_order(7), kin, plane, replace_workers(TrajectoryParams(), workers), model.home_q)
         errors.append((type(caught.value), caught.value.code, str(caught.value)))
     assert errors[0] == errors[1]
-    assert contour_batch._forked_planners is None
     lost = pickle.loads(pickle.dumps(UnreachableError(7, np.array([1.0, 2.0, 3.0]), "no IK")))
     assert (type(lost), lost.index, lost.position_mm, str(lost)) == (
         UnreachableError, 7, [1.0, 2.0, 3.0], str(UnreachableError(7, [1.0, 2.0, 3.0], "no IK")))
@@ -225,3 +224,30 @@ def replace_workers(params: TrajectoryParams, workers: int) -> TrajectoryParams:
     from dataclasses import replace
 
     return replace(params, workers=workers)
+
+
+def test_forked_worker_returns_raises_dies_and_is_reaped() -> None:
+    """The fork helper's contract: the value comes back; a planning error comes back as itself;
+    a child that dies without a result is an error, not a hang; an abandoned child is killed
+    and reaped (no zombie left)."""
+    import os
+    import time
+
+    from planning.errors import TrajectoryError
+    from planning.trajectory.contour_batch import ForkedWorkerError, _Forked
+
+    assert _Forked(sum, [1, 2, 3]).result() == 6
+
+    def fails() -> None:
+        raise TrajectoryError("contour 3 still exceeds the joint limits")
+
+    with pytest.raises(TrajectoryError, match="contour 3 still exceeds"):
+        _Forked(fails).result()
+    with pytest.raises(ForkedWorkerError):
+        _Forked(os._exit, 3).result()
+    sleeper = _Forked(time.sleep, 60)
+    t0 = time.monotonic()
+    sleeper.abandon()
+    assert time.monotonic() - t0 < 5
+    with pytest.raises(ChildProcessError):
+        os.waitpid(sleeper.pid, os.WNOHANG)

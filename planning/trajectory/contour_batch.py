@@ -8,7 +8,8 @@ that is the only link between contours. For ``workers`` = 2 the tour is cut in t
 counts; the seed of the second half is found by chaining single-pose IK through the end points
 of the first half's contours (cheap, and the same joint state the first half ends in: the IK
 path of a contour ends at its last point in the configuration of its seed), and a forked
-process draws the second half while this one draws the first. The result is identical to
+process (``os.fork``) draws the second half while this one draws the first; its result, or its
+planning error as itself, comes back pickled through a pipe. The result is identical to
 drawing them one after the other. Forking is only done where it is safe: a ``fork`` start method
 exists and this process runs a single thread (a fork copies locks held by other threads);
 otherwise, and for small jobs, the contours are drawn here, one after the other.
@@ -16,16 +17,19 @@ otherwise, and for small jobs, the contours are drawn here, one after the other.
 
 from __future__ import annotations
 
+import ctypes
 import logging
-import multiprocessing
 import os
+import pickle
+import signal
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from planning.errors import PlanningError, UnreachableError
+from planning.errors import UnreachableError
 from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.limits_fit import fit_contour
 from planning.trajectory.transitions import Transit, TransitPlanner
@@ -115,8 +119,9 @@ def exit_seed(drawer: ContourDrawer, drawn: Sequence[np.ndarray], q_seed: np.nda
 
 
 def can_fork() -> bool:
-    """Whether a forked worker is safe here: a fork start method and a single-threaded process."""
-    return "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+    """Whether a forked worker is safe here: ``os.fork`` exists and this process runs a single
+    thread (a fork copies locks other threads may hold)."""
+    return hasattr(os, "fork") and threading.active_count() == 1
 
 
 def split_index(sizes: Sequence[int]) -> int:
@@ -125,20 +130,68 @@ def split_index(sizes: Sequence[int]) -> int:
     return int(np.clip(np.searchsorted(total, total[-1] / 2.0), 1, len(sizes) - 1))
 
 
-_forked_planners: JobPlanners | None = None
-"""The planners a forked worker inherits (set just before the fork: they hold Pinocchio data,
-which is not pickled)."""
+class ForkedWorkerError(RuntimeError):
+    """The forked worker failed in a way that is not a planning error (it died, or raised
+    something that cannot cross the process boundary)."""
 
 
-def _draw_second_half(drawn: list[np.ndarray], closed: list[bool], labels: list[str], q_from: np.ndarray,
-                      xy_from: np.ndarray) -> list[DrawnContour] | PlanningError:
-    """Worker side: the contours of the second half (a planning error is returned, not raised,
-    so that it reaches the parent as itself)."""
-    assert _forked_planners is not None
+T = TypeVar("T")
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to kill this (forked) process when its parent dies, e.g. when the daemon
+    terminates a planner whose job was cancelled; elsewhere the child simply finishes first."""
     try:
-        return draw_run(_forked_planners, drawn, closed, labels, q_from, xy_from)
-    except PlanningError as exc:
-        return exc
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        log.debug("no prctl here: a forked contour worker outlives a killed parent until it finishes")
+
+
+class _Forked(Generic[T]):
+    """One forked child computing ``fn(*args)``; the pickled result (or exception) comes back
+    through a pipe. ``os.fork`` itself, not ``multiprocessing``: the daemon's planner runs in a
+    daemonic process, which multiprocessing does not let have children."""
+
+    def __init__(self, fn: Callable[..., T], *args: Any) -> None:
+        self._read, write = os.pipe()
+        self.pid = os.fork()
+        if self.pid == 0:  # the child: compute, send, leave without running the parent's exit code
+            os.close(self._read)
+            try:
+                _die_with_parent()
+                try:
+                    payload = pickle.dumps((True, fn(*args)))
+                except BaseException as exc:  # noqa: BLE001 (everything goes back to the parent)
+                    try:
+                        payload = pickle.dumps((False, exc))
+                    except Exception:  # noqa: BLE001
+                        payload = pickle.dumps((False, ForkedWorkerError(f"{type(exc).__name__}: {exc}")))
+                with os.fdopen(write, "wb") as pipe:
+                    pipe.write(payload)
+            finally:
+                os._exit(0)
+        os.close(write)
+
+    def result(self) -> T:
+        """Wait for the child; its return value, or its exception raised here."""
+        try:
+            with os.fdopen(self._read, "rb") as pipe:
+                payload = pipe.read()
+        finally:
+            os.waitpid(self.pid, 0)
+        if not payload:
+            raise ForkedWorkerError("the forked contour worker died without a result")
+        ok, value = pickle.loads(payload)
+        if not ok:
+            raise value
+        return value
+
+    def abandon(self) -> None:
+        """Kill the child and reap it (the caller failed first)."""
+        os.kill(self.pid, signal.SIGKILL)
+        os.close(self._read)
+        os.waitpid(self.pid, 0)
 
 
 def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool], labels: Sequence[str],
@@ -154,17 +207,12 @@ def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequenc
         return draw_run(planners, drawn, closed, labels, q_home, None)
     cut = split_index(sizes)
     seed = exit_seed(planners.drawer, drawn[:cut], q_home, labels[:cut])
-    global _forked_planners
-    _forked_planners = planners
+    second = _Forked(draw_run, planners, list(drawn[cut:]), list(closed[cut:]), list(labels[cut:]), seed, drawn[cut - 1][-1])
     try:
-        with multiprocessing.get_context("fork").Pool(1) as pool:
-            second = pool.apply_async(_draw_second_half, (list(drawn[cut:]), list(closed[cut:]), list(labels[cut:]),
-                                                          seed, drawn[cut - 1][-1]))
-            first = draw_run(planners, drawn[:cut], closed[:cut], labels[:cut], q_home, None)
-            rest = second.get()
-    finally:
-        _forked_planners = None
-    if isinstance(rest, PlanningError):
-        raise rest
+        first = draw_run(planners, drawn[:cut], closed[:cut], labels[:cut], q_home, None)
+    except BaseException:
+        second.abandon()
+        raise
+    rest = second.result()
     log.debug("drew %d + %d contours on two processes", cut, len(drawn) - cut)
     return first + rest
