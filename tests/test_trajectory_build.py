@@ -251,3 +251,24 @@ def test_forked_worker_returns_raises_dies_and_is_reaped() -> None:
     assert time.monotonic() - t0 < 5
     with pytest.raises(ChildProcessError):
         os.waitpid(sleeper.pid, os.WNOHANG)
+
+
+def test_a_second_half_seeded_off_the_first_halfs_end_is_drawn_again(monkeypatch) -> None:
+    """If the IK chain's seed for the second half is not the state the first half really ends
+    in (here: forced off by a full turn of joint 6), the second half is redrawn from the real
+    one: the plan is still the single-process plan."""
+    from planning.trajectory import contour_batch
+
+    model = load_robot("paper-arm")
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    contours = [circle(-30 + 15 * k, 10 - 8 * (k % 3), 5 + k % 4, n=400) for k in range(6)]
+    one = build_trajectory(contours, in_order(6), kin, plane, TrajectoryParams(workers=1), model.home_q)
+    real_seed = contour_batch.exit_seed
+
+    def seed_off_by_a_turn(*args):
+        return real_seed(*args) + np.r_[0, 0, 0, 0, 0, 2 * np.pi]
+
+    monkeypatch.setattr(contour_batch, "exit_seed", seed_off_by_a_turn)
+    two = build_trajectory(contours, in_order(6), kin, plane, TrajectoryParams(workers=2), model.home_q)
+    np.testing.assert_array_equal(one.q, two.q)

@@ -4,15 +4,17 @@ Per contour, in tour order: the drawing (spline, IK, joint path, fitted time law
 that brings the tool to its entry (from home, or lifting off the previous contour's exit).
 Each contour's IK is seeded with the joint state the arm leaves the previous contour in (its
 last raw IK sample: the pose at the previous contour's last point), and its move starts there;
-that is the only link between contours. For ``workers`` = 2 the tour is cut in two halves of about equal point
-counts; the seed of the second half is found by chaining single-pose IK through the end points
-of the first half's contours (cheap, and the same joint state the first half ends in: the IK
-path of a contour ends at its last point in the configuration of its seed), and a forked
+that is the only link between contours.
+
+For ``workers`` = 2 the tour is cut in two halves of about equal point counts. The seed of the
+second half is found by chaining single-pose IK through the end points of the first half's
+contours (cheap, and normally the very joint state the first half ends in), and a forked
 process (``os.fork``) draws the second half while this one draws the first; its result, or its
-planning error as itself, comes back pickled through a pipe. The result is identical to
-drawing them one after the other. Forking is only done where it is safe: a ``fork`` start method
-exists and this process runs a single thread (a fork copies locks held by other threads);
-otherwise, and for small jobs, the contours are drawn here, one after the other.
+planning error as itself, comes back pickled through a pipe. If the first half does end in
+another state, the second half is drawn again here from that state, so the plan is always the
+one a single process makes. Forking is only done where it is safe: ``os.fork`` exists and this
+process runs a single thread (a fork copies locks held by other threads); otherwise, and for
+small jobs, the contours are drawn here, one after the other.
 """
 
 from __future__ import annotations
@@ -214,5 +216,8 @@ def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequenc
         second.abandon()
         raise
     rest = second.result()
+    if not np.array_equal(first[-1].q_exit, seed):
+        log.info("the first half ends in another joint state than its IK chain; drawing the second half again")
+        rest = draw_run(planners, drawn[cut:], closed[cut:], labels[cut:], first[-1].q_exit, drawn[cut - 1][-1])
     log.debug("drew %d + %d contours on two processes", cut, len(drawn) - cut)
     return first + rest
