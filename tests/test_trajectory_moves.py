@@ -120,9 +120,7 @@ def test_approach_from_home_and_return_to_home() -> None:
     np.testing.assert_allclose(approach.q[-1], qb, atol=1e-9)
     np.testing.assert_allclose(back.q[-1], home, atol=1e-9)
     for start, move in ((home, approach), (qb, back)):
-        h = heights(kin, plane, np.vstack([start, move.q]))
-        top = np.flatnonzero(h >= params.clearance_mm - 1e-3)
-        assert np.all(h[top[0]: top[-1] + 1] >= params.clearance_mm - 1e-3)
+        assert_clear(kin, plane, params, np.vstack([start, move.q]))
 
 
 def test_legs_run_at_the_joint_limits_and_arrive_decelerating() -> None:
