@@ -30,6 +30,14 @@ def heights(kin, plane, q) -> np.ndarray:
     return plane.to_plane(kin.fk(q)[:, :3, 3])[:, 2]
 
 
+def plan_between(kin, plane, planner, a, b):
+    """The move from rest on plane point ``a`` to rest on ``b`` (mm): the two joint states, the
+    Transit, and its samples with the start state first."""
+    qa, qb = q_at(kin, plane, a), q_at(kin, plane, b)
+    move = planner.plan(qa, qb, np.array(a), np.array(b))
+    return qa, qb, move, np.vstack([qa, move.q])
+
+
 class BentGantry(GantryKinematics):
     """The gantry with a curved vertical axis: z = u + bend u^2 (u = 100 q3 mm), so the joint path
     of a leg along the normal is curved (q'' != 0) and its gain changes with the height."""
@@ -70,9 +78,7 @@ def assert_clear(kin, plane, params, q) -> np.ndarray:
 def test_transit_meets_its_boundary_states_and_keeps_clearance() -> None:
     kin, plane, params, planner = setup()
     a, b = (0.0, 0.0), (40.0, 25.0)
-    qa, qb = q_at(kin, plane, a), q_at(kin, plane, b)
-    move = planner.plan(qa, qb, np.array(a), np.array(b))
-    q = np.vstack([qa, move.q])
+    qa, qb, move, q = plan_between(kin, plane, planner, a, b)
     np.testing.assert_allclose(q[-1], qb, atol=1e-9)
     assert move.duration_s == pytest.approx(len(move.q) * DT)
     # at rest at both ends: first and last differences vanish
@@ -128,9 +134,7 @@ def test_legs_run_at_the_joint_limits_and_arrive_decelerating() -> None:
     # is driven to its jerk limit, and the lift arrives at the top still rising, slowing down
     kin, plane, params, planner = setup()
     a, b = (0.0, 0.0), (1.0, 0.0)
-    qa, qb = q_at(kin, plane, a), q_at(kin, plane, b)
-    move = planner.plan(qa, qb, np.array(a), np.array(b))
-    q = np.vstack([qa, move.q])
+    qa, qb, move, q = plan_between(kin, plane, planner, a, b)
     assert move.margins == (transitions._LEG_MARGIN, transitions._LEG_MARGIN)
     usage = ratios(kin, q)
     assert np.all(usage <= 1.0) and usage[2] > 0.99
@@ -147,9 +151,7 @@ def test_the_limit_fit_lowers_an_overshooting_leg(monkeypatch) -> None:
     monkeypatch.setattr(transitions, "_LEG_MARGIN", 1.3)
     kin, plane, params, planner = setup()
     a, b = (0.0, 0.0), (40.0, 25.0)
-    qa, qb = q_at(kin, plane, a), q_at(kin, plane, b)
-    move = planner.plan(qa, qb, np.array(a), np.array(b))
-    q = np.vstack([qa, move.q])
+    qa, qb, move, q = plan_between(kin, plane, planner, a, b)
     assert max(move.margins) < 1.0
     assert np.all(ratios(kin, q) <= 1.0)
     assert_clear(kin, plane, params, q)
@@ -166,9 +168,7 @@ def test_curved_leg_lines_keep_the_joint_limits(bend: float) -> None:
     params = TrajectoryParams()
     planner = TransitPlanner(kin, plane, kin.model.limits, params)
     a, b = (0.0, 0.0), (30.0, -10.0)
-    qa, qb = q_at(kin, plane, a), q_at(kin, plane, b)
-    move = planner.plan(qa, qb, np.array(a), np.array(b))
-    q = np.vstack([qa, move.q])
+    qa, qb, move, q = plan_between(kin, plane, planner, a, b)
     assert min(move.margins) < transitions._LEG_MARGIN
     assert np.all(ratios(kin, q) <= 1.0)
     h = assert_clear(kin, plane, params, q)
