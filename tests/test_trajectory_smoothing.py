@@ -64,3 +64,16 @@ def test_table4_rows_match_an_independent_computation() -> None:
     assert row1.accel_improvement_pct == pytest.approx(100 * (ra.std() - sa.std()) / ra.std())
     assert row1.moving and row1.accel_improvement_pct > 90  # noisy raw vs clean samples
     assert not row2.moving and row2.jerk_improvement_pct == 0.0
+
+
+def test_sample_ratios_are_the_worst_joint_per_difference_order() -> None:
+    from planning.trajectory.differences import sample_ratios
+
+    dt = 0.5
+    q = np.array([[0.0, 0.0], [1.0, -2.0], [1.0, -2.0], [4.0, -2.0]])
+    lim = np.array([2.0, 8.0])
+    r = sample_ratios(q, dt, lim, lim, lim)
+    # v: (2, -4), (0, 0), (6, 0); a: (-4, 8), (12, 0); j: (32, -16)
+    np.testing.assert_allclose(r[:, 0], [max(2 / 2, 4 / 8), 0.0, 6 / 2, 0.0])
+    np.testing.assert_allclose(r[:, 1], [max(4 / 2, 8 / 8), 12 / 2, 0.0, 0.0])
+    np.testing.assert_allclose(r[:, 2], [max(32 / 2, 16 / 8), 0.0, 0.0, 0.0])

@@ -41,3 +41,13 @@ def limit_ratios(q: np.ndarray, dt: float, v_max: np.ndarray, a_max: np.ndarray,
         if d.shape[0]:
             out[row] = np.abs(d).max(axis=0) / lim
     return out
+
+
+def sample_ratios(q: np.ndarray, dt: float, v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray) -> np.ndarray:
+    """(N, 3) worst joint |v|/v_max, |a|/a_max, |j|/j_max of the difference starting at each of the
+    uniform samples ``q`` (N, d) (0 where a difference of that order has no room)."""
+    out = np.zeros((len(q), 3))
+    for col, (d, lim) in enumerate(zip(uniform_differences(q, dt), (v_max, a_max, j_max))):
+        if len(d):
+            out[: len(d), col] = (np.abs(d) / lim).max(axis=1)
+    return out

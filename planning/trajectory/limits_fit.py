@@ -19,7 +19,7 @@ import numpy as np
 
 from planning.errors import TrajectoryError
 from planning.kinematics import JointLimits
-from planning.trajectory.differences import limit_ratios, uniform_differences
+from planning.trajectory.differences import limit_ratios, sample_ratios
 from planning.trajectory.drawing import ContourDrawer, PreparedContour, SampledContour
 from planning.trajectory.params import TrajectoryParams
 
@@ -43,15 +43,6 @@ class FittedContour:
     usage: np.ndarray
 
 
-def _ratios(q: np.ndarray, dt: float, limits: JointLimits) -> np.ndarray:
-    """(N, 3) worst joint ratio of v, a, j for the difference starting at each sample (0 padded)."""
-    out = np.zeros((len(q), 3))
-    for col, (d, lim) in enumerate(zip(uniform_differences(q, dt), (limits.v_max, limits.a_max, limits.j_max))):
-        if len(d):
-            out[: len(d), col] = (np.abs(d) / lim).max(axis=1)
-    return out
-
-
 def fit_contour(
     drawer: ContourDrawer, prepared: PreparedContour, limits: JointLimits, params: TrajectoryParams, label: str
 ) -> FittedContour:
@@ -66,7 +57,7 @@ def fit_contour(
     edges = prepared.edges
     for _ in range(params.max_fit_iterations):
         sampled = drawer.sample(prepared, scale)
-        ratio = _ratios(sampled.q, params.period_s, limits)
+        ratio = sample_ratios(sampled.q, params.period_s, limits.v_max, limits.a_max, limits.j_max)
         over = np.flatnonzero(ratio.max(axis=1) > 1.0)
         if over.size == 0:
             factor = drawer.nominal_duration(prepared) / sampled.duration_s

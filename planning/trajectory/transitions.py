@@ -48,7 +48,7 @@ from scipy.interpolate import make_interp_spline
 from planning.errors import TrajectoryError, UnreachableError
 from planning.kinematics import JointLimits, Kinematics
 from planning.trajectory.clearance import clearance_violations
-from planning.trajectory.differences import uniform_differences
+from planning.trajectory.differences import sample_ratios
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import Segment, plan_segment
 from planning.trajectory.timing import reachable_speed, sample_times
@@ -259,9 +259,7 @@ class _Candidate:
             split = 0
         elif self.down is None:
             split = len(padded)
-        worst = np.zeros(len(padded))
-        for d, lim in zip(uniform_differences(padded, self.period_s), (limits.v_max, limits.a_max, limits.j_max)):
-            np.maximum(worst[: len(d)], (np.abs(d) / lim).max(axis=1), out=worst[: len(d)])
+        worst = sample_ratios(padded, self.period_s, limits.v_max, limits.a_max, limits.j_max).max(axis=1)
         return np.array([worst[:split].max(initial=0.0), worst[split:].max(initial=0.0)])
 
 
