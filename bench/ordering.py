@@ -41,7 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from planning.contour import Contour  # noqa: E402
 from planning.ordering import METHODS, OrderingProblem, Tour, random_baseline, solve  # noqa: E402
 from planning.ordering.entry_dp import improve_entries  # noqa: E402
-from planning.ordering.problem import exit_index, free_travel_length  # noqa: E402
+from planning.ordering.problem import free_travel_length  # noqa: E402
 
 log = logging.getLogger("bench.ordering")
 
