@@ -1,7 +1,10 @@
-"""The ``tracecell`` command line: one sub-command per module.
+"""The ``tracecell`` command line: one sub-command (or a few) per ``cell/cmd_*.py`` module.
 
-Each module listed in :data:`COMMAND_MODULES` exposes ``register(subparsers)``, which adds its
-sub-parser and sets ``func`` (taking the parsed ``argparse.Namespace``, returning an exit code).
+Only the module of the command being run is imported (the planner, Zenoh, pydantic and scipy
+take about a second to import, ``tracecell --help`` needs none of them): :data:`COMMANDS` names
+each command's module and one-line help; the others get a bare sub-parser with that help. Each
+module exposes ``register(subparsers)``, which adds its sub-parsers with :func:`add_command` and
+sets ``func`` (taking the parsed ``argparse.Namespace``, returning an exit code).
 """
 
 from __future__ import annotations
@@ -10,34 +13,68 @@ import argparse
 import importlib
 import logging
 import sys
-
-COMMAND_MODULES: tuple[str, ...] = (
-    "cell.cmd_plan",
-    "cell.cmd_fake_robot",
-    "cell.cmd_demo",
-    "cell.cmd_daemon",
-    "cell.cmd_client",
-    "cell.cmd_router",
-    "cell.cmd_watch",
-)
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser with every sub-command registered."""
+@dataclass(frozen=True)
+class Command:
+    """A sub-command: the module that registers it and its one-line help."""
+
+    module: str
+    help: str
+
+
+COMMANDS: dict[str, Command] = {
+    "plan": Command("cell.cmd_plan", "plan a picture offline and write plan.json"),
+    "fake-robot": Command("cell.cmd_fake_robot", "run the simulated JAKA arm (TCP ports 10001/10000)"),
+    "demo": Command("cell.cmd_demo", "run the daemon with the simulated arm and draw the bundled logo"),
+    "daemon": Command("cell.cmd_daemon", "run the cell daemon (Zenoh API, queue, planner, executor)"),
+    "submit": Command("cell.cmd_client", "submit a picture (PNG/JPEG, or JSON contours in mm) to the cell"),
+    "jobs": Command("cell.cmd_client", "list the cell's recent jobs"),
+    "cancel": Command("cell.cmd_client", "cancel a job (the arm stops in a controlled way)"),
+    "schema": Command("cell.cmd_client", "print the job's JSON Schema"),
+    "router": Command("cell.cmd_router", "run a Zenoh router (e.g. config/zenoh-router-secure.json5)"),
+    "watch": Command("cell.cmd_watch", "live terminal dashboard of the cell"),
+}
+"""Every sub-command, in the order ``tracecell --help`` lists them."""
+
+
+def add_command(subparsers: argparse._SubParsersAction, name: str, **kwargs: object) -> argparse.ArgumentParser:
+    """The sub-parser of command ``name`` (a key of :data:`COMMANDS`), with its one-line help."""
+    return subparsers.add_parser(name, help=COMMANDS[name].help, **kwargs)
+
+
+def command_in(argv: Sequence[str]) -> str | None:
+    """The sub-command named in ``argv`` (its first word that is not an option), or None."""
+    return next((word for word in argv if not word.startswith("-")), None)
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser: ``command``'s module registers its sub-commands fully, every other
+    command is a bare sub-parser with its help (None: every module is imported and registered)."""
     parser = argparse.ArgumentParser(
         prog="tracecell",
         description="tracecell robot cell controller: plan drawing/tracing jobs and stream them to a JAKA arm",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     subparsers = parser.add_subparsers(dest="command", required=True)
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(subparsers)
+    wanted = {c.module for c in COMMANDS.values()} if command is None else {
+        COMMANDS[command].module} if command in COMMANDS else set()
+    for name, cmd in COMMANDS.items():
+        if name in subparsers.choices:
+            continue
+        if cmd.module in wanted:
+            importlib.import_module(cmd.module).register(subparsers)
+        else:
+            add_command(subparsers, name, add_help=False)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(command_in(argv) or "").parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         stream=sys.stderr,

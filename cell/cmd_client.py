@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
+from cell.cli import add_command
 from cell.client import CellClient, CellClientError, daemon_endpoints
 from cell.jobs import job_schema
 from cell.keys import CellKeys
@@ -162,7 +163,7 @@ def guarded(run: Any) -> Any:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``submit``, ``jobs``, ``cancel`` and ``schema``."""
-    p = subparsers.add_parser("submit", help="submit a picture (PNG/JPEG, or JSON contours in mm) to the cell")
+    p = add_command(subparsers, "submit")
     p.add_argument("picture")
     p.add_argument("--wait", action="store_true", help="follow the job to its end with a progress bar")
     p.add_argument("--id", help="client-chosen job id")
@@ -178,18 +179,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_connection_options(p)
     p.set_defaults(func=guarded(run_submit))
 
-    p = subparsers.add_parser("jobs", help="list the cell's recent jobs")
+    p = add_command(subparsers, "jobs")
     p.add_argument("--limit", type=int, default=20)
     p.add_argument("--state", action="append", help="only jobs in this state (repeatable)")
     add_connection_options(p)
     p.set_defaults(func=guarded(run_jobs))
 
-    p = subparsers.add_parser("cancel", help="cancel a job (the arm stops in a controlled way)")
+    p = add_command(subparsers, "cancel")
     p.add_argument("id")
     p.add_argument("--wait", action="store_true", help="follow the job to its end")
     p.add_argument("--timeout", type=float, default=120.0)
     add_connection_options(p)
     p.set_defaults(func=guarded(run_cancel))
 
-    p = subparsers.add_parser("schema", help="print the job's JSON Schema")
+    p = add_command(subparsers, "schema")
     p.set_defaults(func=run_schema)

@@ -6,6 +6,7 @@ import argparse
 import logging
 
 from cell import logsetup
+from cell.cli import add_command
 from cell.settings import DEFAULT_CONFIG, SettingsError
 
 log = logging.getLogger(__name__)
@@ -13,7 +14,7 @@ log = logging.getLogger(__name__)
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``daemon`` sub-command."""
-    parser = subparsers.add_parser("daemon", help="run the cell daemon (Zenoh API, queue, planner, executor)")
+    parser = add_command(subparsers, "daemon")
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help=f"cell.toml (default: {DEFAULT_CONFIG})")
     parser.set_defaults(func=run)
 

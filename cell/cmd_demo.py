@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from cell.cli import add_command
 from cell.client import CellClient, CellClientError, daemon_endpoints
 from cell.cmd_client import ProgressPrinter
 from cell.keys import CellKeys
@@ -29,7 +30,7 @@ _START_TIMEOUT_S = 30.0
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``demo`` sub-command."""
-    parser = subparsers.add_parser("demo", help="run the daemon with the simulated arm and draw the bundled logo")
+    parser = add_command(subparsers, "demo")
     parser.add_argument("--picture", default=str(SAMPLE_LOGO), help="picture to draw (default: the bundled logo)")
     parser.add_argument("--width-mm", type=float, default=None, help="picture width on the plane, mm (default: the cell's)")
     parser.add_argument("--speed", type=float, default=None, help="drawing speed, mm/s (default: the cell's)")

@@ -13,6 +13,7 @@ import threading
 import tomllib
 from types import FrameType
 
+from cell.cli import add_command
 from config import config_path
 from drivers.limits import ArmLimits
 from drivers.sim import SimulatedArm
@@ -32,7 +33,7 @@ def load_limits(model: str) -> ArmLimits:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``fake-robot`` sub-command."""
-    parser = subparsers.add_parser("fake-robot", help="run the simulated JAKA arm (TCP ports 10001/10000)")
+    parser = add_command(subparsers, "fake-robot")
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=10001, help="command port (0 = any free port)")
     parser.add_argument("--status-port", type=int, default=10000, help="status port (0 = any free port)")

@@ -1,8 +1,11 @@
 """``tracecell plan PICTURE --out DIR``: plan a picture (or a polylines JSON file) offline.
 
-Writes ``DIR/plan.json``, ``DIR/trajectory.csv`` (and PNG plots with matplotlib) and prints a
-short human summary. A planning error prints its code and message and exits with status 2
-(nothing is written); a plan that fails validation is written (for diagnosis) and exits 3.
+Writes ``DIR/plan.json``, ``DIR/trajectory.csv`` (and, with ``--plots`` and matplotlib, PNG
+plots) and prints a short human summary. Exit status: 0 a valid plan; 2 a planning error (your
+input: its code and message are printed, nothing is written); 3 a plan that failed validation
+(written, for diagnosis, never to be streamed); 4 an internal error (a bug in tracecell:
+``internal_error: <what failed, in which stage, on which contour>`` is printed and the
+traceback is written to ``DIR/internal_error.log``).
 """
 
 from __future__ import annotations
@@ -13,17 +16,28 @@ import logging
 import sys
 from pathlib import Path
 
-from planning.errors import PlanningError
+from cell.cli import add_command
+from planning.errors import InvalidContoursError, PlanningError, UnreadablePictureError
+from planning.internal import InternalError, where
 from planning.ordering import METHODS
-from planning.pipeline import PlanRequest, plan, write_plan
+from planning.pipeline import PlanRequest, PlanResult, plan, write_plan
 from planning.placement import Placement
 from planning.trajectory import TrajectoryParams
 
 log = logging.getLogger(__name__)
 
+EXIT_INPUT_ERROR = 2
+"""A planning error: the picture, the options or the placement (the message says which)."""
+EXIT_VALIDATION_FAILED = 3
+"""The plan was written but failed validation: it must never be streamed."""
+EXIT_INTERNAL_ERROR = 4
+"""A bug in tracecell (an exception that is not a planning error)."""
+TRACEBACK_FILE = "internal_error.log"
+"""Where, in the output folder, an internal error's traceback is written."""
+
 
 def add_plan_options(parser: argparse.ArgumentParser) -> None:
-    """The planning options shared by ``plan`` and ``demo``."""
+    """The planning options of ``plan``."""
     parser.add_argument("--out", default="out", help="output folder for plan.json (default: out)")
     parser.add_argument("--method", default="aco", choices=sorted(METHODS), help="ordering method")
     parser.add_argument("--seed", type=int, default=0, help="random seed (plans are reproducible)")
@@ -32,6 +46,20 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="paper-arm", help="robot preset or robot TOML path (default: paper-arm)")
     parser.add_argument("--speed", type=float, default=TrajectoryParams.draw_speed_mm_s, help="drawing speed, mm/s")
     parser.add_argument("--clearance-mm", type=float, default=TrajectoryParams.clearance_mm, help="travel height above the plane, mm")
+    parser.add_argument("--plots", action="store_true",
+                        help="also write joints.png, tool_path.png, order.png, convergence.png (needs matplotlib; ~1.5 s)")
+
+
+def _read_polylines(path: str) -> object:
+    """The JSON document of a polylines file (its shape is checked by the planner)."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise UnreadablePictureError(f"cannot read {path}: {exc.strerror or exc}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidContoursError(f"{path} is not JSON: {exc}") from None
 
 
 def request_from_args(picture: str, args: argparse.Namespace) -> PlanRequest:
@@ -44,30 +72,79 @@ def request_from_args(picture: str, args: argparse.Namespace) -> PlanRequest:
         trajectory=TrajectoryParams(draw_speed_mm_s=args.speed, clearance_mm=args.clearance_mm),
     )
     if Path(picture).suffix.lower() == ".json":
-        return PlanRequest(polylines=json.loads(Path(picture).read_text()), **common)
+        return PlanRequest(polylines=_read_polylines(picture), **common)
     return PlanRequest(picture=picture, placement=Placement(width_mm=args.width_mm), **common)
 
 
-def run_plan(picture: str, args: argparse.Namespace) -> int:
-    """Plan ``picture``, write plan.json, print the summary; exit code 0, or 2 on a planning error."""
+def write_traceback(exc: InternalError, out_dir: str) -> Path | None:
+    """Log ``exc``'s traceback to ``out_dir/internal_error.log``; its path, or None when the
+    file cannot be written (the traceback then goes to the stderr log)."""
+    path = Path(out_dir) / TRACEBACK_FILE
     try:
-        result = plan(request_from_args(picture, args))
-    except (PlanningError, OSError, ValueError) as exc:
-        code = exc.code if isinstance(exc, PlanningError) else type(exc).__name__
-        print(f"tracecell plan: {code}: {exc}", file=sys.stderr)
-        return 2
-    path = write_plan(result, args.out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handler = logging.FileHandler(path, mode="w")
+    except OSError as err:
+        log.error("cannot write %s (%s); the internal error's traceback:\n%s", path, err, exc.traceback_text)
+        return None
+    traceback_log = log.getChild("traceback")
+    traceback_log.propagate = False
+    traceback_log.addHandler(handler)
+    try:
+        traceback_log.error("internal_error: %s\n%s", exc, exc.traceback_text)
+    finally:
+        traceback_log.removeHandler(handler)
+        handler.close()
+    return path
+
+
+def _internal_error(exc: InternalError, out_dir: str) -> int:
+    print(f"tracecell plan: internal_error: {exc}", file=sys.stderr)
+    path = write_traceback(exc, out_dir)
+    where_ = f"the traceback is in {path}" if path else "the traceback is in the log above"
+    print(f"tracecell plan: this is a bug in tracecell, not a problem with the picture; {where_} "
+          "(attach it to a bug report)", file=sys.stderr)
+    return EXIT_INTERNAL_ERROR
+
+
+def _write(result: PlanResult, args: argparse.Namespace) -> int:
+    """Write the plan and print its summary; the exit code."""
+    try:
+        path = write_plan(result, args.out, plots=args.plots)
+    except OSError as exc:
+        print(f"tracecell plan: cannot write {args.out}: {exc}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
     print(result.summary())
     print(f"wrote {path}")
     if not result.validation.passed:
         print("tracecell plan: validation_failed: this plan must not be streamed", file=sys.stderr)
-        return 3
+        return EXIT_VALIDATION_FAILED
     return 0
+
+
+def run_plan(picture: str, args: argparse.Namespace) -> int:
+    """Plan ``picture``, write plan.json, print the summary; the exit code (see the module)."""
+    try:
+        with where("request"):
+            request = request_from_args(picture, args)
+        result = plan(request)
+        with where("output"):
+            return _write(result, args)
+    except PlanningError as exc:
+        print(f"tracecell plan: {exc.code}: {exc}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
+    except InternalError as exc:
+        return _internal_error(exc, args.out)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``plan`` sub-command."""
-    parser = subparsers.add_parser("plan", help="plan a picture offline and write plan.json")
+    parser = add_command(
+        subparsers, "plan",
+        description="Plan a picture offline and write DIR/plan.json and DIR/trajectory.csv. Exit status: "
+        "0 a valid plan, 2 a planning error in the input (its code and message are printed), "
+        "3 a plan that failed validation (written for diagnosis, never to be streamed), "
+        f"4 an internal error (a bug; the traceback is written to DIR/{TRACEBACK_FILE}).",
+    )
     parser.add_argument("picture", help="PNG/JPEG picture, or a .json file of polylines in mm")
     add_plan_options(parser)
     parser.set_defaults(func=lambda args: run_plan(args.picture, args))

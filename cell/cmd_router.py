@@ -17,6 +17,7 @@ from pathlib import Path
 
 import zenoh
 
+from cell.cli import add_command
 from cell.zenoh_api import load_config
 
 log = logging.getLogger(__name__)
@@ -40,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``router`` sub-command."""
-    parser = subparsers.add_parser("router", help="run a Zenoh router (e.g. config/zenoh-router-secure.json5)")
+    parser = add_command(subparsers, "router")
     parser.add_argument("--config", required=True, help="the router's Zenoh JSON5 file")
     parser.add_argument("--listen", action="append", help="endpoint to listen on instead of the file's (repeatable)")
     parser.set_defaults(func=run)

@@ -13,6 +13,7 @@ import threading
 import time
 from typing import Any
 
+from cell.cli import add_command
 from cell.cmd_client import guarded, add_connection_options, open_client, progress_line
 
 _CLEAR = "\x1b[H\x1b[2J"
@@ -113,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``watch`` sub-command."""
-    parser = subparsers.add_parser("watch", help="live terminal dashboard of the cell")
+    parser = add_command(subparsers, "watch")
     parser.add_argument("--once", action="store_true", help="draw one screen after the first heartbeat and exit")
     add_connection_options(parser)
     parser.set_defaults(func=guarded(run))

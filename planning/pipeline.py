@@ -5,7 +5,10 @@ contours in mm on the work plane), ``ordering`` (drawing order and entry points)
 ``trajectory`` (splines, IK, quintic B-splines, Ruckig transitions: one joint trajectory at the
 servo period) and ``validation`` (the gate: a plan whose report did not pass is never streamed).
 Every stage raises a :class:`~planning.errors.PlanningError` subclass on bad input; the
-validation verdict is returned, not raised (:meth:`PlanResult.require_valid` raises it).
+validation verdict is returned, not raised (:meth:`PlanResult.require_valid` raises it). Any other
+exception is a bug and leaves :func:`plan` as a :class:`~planning.internal.InternalError` naming
+the stage (``robot`` for loading the robot model, then the four above) and, in the trajectory
+stage, the contour.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from planning.contours import (
     contours_from_polylines,
 )
 from planning.errors import InvalidContoursError, ValidationFailedError
+from planning.internal import where
 from planning.kinematics import Kinematics, RobotModel, load_robot
 from planning.ordering import OrderingProblem, Tour, random_baseline, solve
 from planning.placement import Placement
@@ -187,36 +191,46 @@ def home_point_on_plane(kinematics: Kinematics, home_q: np.ndarray, work_plane: 
 
 
 def plan(request: PlanRequest) -> PlanResult:
-    """Run every stage for ``request``; raises a :class:`PlanningError` on bad input."""
+    """Run every stage for ``request``.
+
+    Raises:
+        PlanningError: bad input or an impossible job (its ``code`` says which).
+        InternalError: a bug, with the stage and contour it happened in.
+    """
     timings: dict[str, float] = {}
-    robot = load_robot(request.robot)
-    kinematics = Kinematics(robot)
-    work_plane = request.work_plane or robot.default_work_plane
+    with where("robot"):
+        robot = load_robot(request.robot)
+        kinematics = Kinematics(robot)
+        work_plane = request.work_plane or robot.default_work_plane
 
     t0 = time.perf_counter()
-    contours, report = _contours(request)
+    with where("contours"):
+        contours, report = _contours(request)
     timings["contours"] = time.perf_counter() - t0
 
-    if request.start_mm is None:
-        start = home_point_on_plane(kinematics, robot.home_q, work_plane)
-    else:
-        start = np.asarray(request.start_mm, dtype=float)
-    problem = OrderingProblem(contours=contours, start=start, return_to_start=request.return_to_start)
-    t0 = time.perf_counter()
-    tour = solve(problem, method=request.method, seed=request.seed)
-    timings["ordering"] = time.perf_counter() - t0
-    random_mean, _ = random_baseline(problem, seed=request.seed, shuffles=request.random_shuffles)
+    with where("ordering"):
+        if request.start_mm is None:
+            start = home_point_on_plane(kinematics, robot.home_q, work_plane)
+        else:
+            start = np.asarray(request.start_mm, dtype=float)
+        problem = OrderingProblem(contours=contours, start=start, return_to_start=request.return_to_start)
+        t0 = time.perf_counter()
+        tour = solve(problem, method=request.method, seed=request.seed)
+        timings["ordering"] = time.perf_counter() - t0
+        random_mean, _ = random_baseline(problem, seed=request.seed, shuffles=request.random_shuffles)
 
     t0 = time.perf_counter()
-    trajectory = build_trajectory(
-        contours, tour, kinematics, work_plane, request.trajectory, robot.home_q
-    )
+    with where("trajectory"):
+        trajectory = build_trajectory(
+            contours, tour, kinematics, work_plane, request.trajectory, robot.home_q
+        )
     timings["trajectory"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    validation = validate(
-        trajectory, kinematics, robot.limits, contours, tour, work_plane, request.trajectory
-    )
+    with where("validation"):
+        validation = validate(
+            trajectory, kinematics, robot.limits, contours, tour, work_plane, request.trajectory
+        )
     timings["validation"] = time.perf_counter() - t0
 
     result = PlanResult(

@@ -98,7 +98,7 @@ def build_trajectory(
     planners = JobPlanners(ContourDrawer(kinematics, work_plane, limits, params),
                            TransitPlanner(kinematics, work_plane, limits, params))
     closed = [contours[ci].closed for ci in order]
-    drawings = draw_all(planners, drawn, closed, [f"contour {ci}" for ci in order], home_q, params.workers)
+    drawings = draw_all(planners, drawn, closed, order, home_q, params.workers)
     dt = params.period_s
     parts: list[np.ndarray] = [home_q[None, :]]
     infos: list[SegmentInfo] = []

@@ -32,6 +32,7 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 
 from planning.errors import UnreachableError
+from planning.internal import where
 from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.limits_fit import fit_contour
 from planning.trajectory.transitions import Transit, TransitPlanner
@@ -95,27 +96,34 @@ def draw_one(planners: JobPlanners, points: np.ndarray, closed: bool, q_from: np
     )
 
 
-def draw_run(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool], labels: Sequence[str],
+def contour_label(contour: int) -> str:
+    """How messages name the job's contour with index ``contour``."""
+    return f"contour {contour}"
+
+
+def draw_run(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool], contour_ids: Sequence[int],
              q_from: np.ndarray, xy_from: np.ndarray | None) -> list[DrawnContour]:
     """Contours one after the other from state ``q_from`` (rad) at plane point ``xy_from`` (mm;
-    None: home), each starting where the previous one ends."""
+    None: home), each starting where the previous one ends; ``contour_ids`` are their indices
+    in the job (an unexpected error leaves tagged with the contour it happened on)."""
     out: list[DrawnContour] = []
-    for pts, is_closed, label in zip(drawn, closed, labels):
-        out.append(draw_one(planners, pts, is_closed, q_from, xy_from, label))
+    for pts, is_closed, ci in zip(drawn, closed, contour_ids):
+        with where(contour=ci):
+            out.append(draw_one(planners, pts, is_closed, q_from, xy_from, contour_label(ci)))
         q_from, xy_from = out[-1].q_exit, pts[-1]
     return out
 
 
-def exit_seed(drawer: ContourDrawer, drawn: Sequence[np.ndarray], q_seed: np.ndarray, labels: Sequence[str]) -> np.ndarray:
-    """The joint state the arm leaves the last of ``drawn`` in, by single-pose IK at each
-    contour's last point chained from ``q_seed`` (rad)."""
+def exit_seed(drawer: ContourDrawer, drawn: Sequence[np.ndarray], q_seed: np.ndarray, contour_ids: Sequence[int]) -> np.ndarray:
+    """The joint state the arm leaves the last of ``drawn`` (the job's contours ``contour_ids``)
+    in, by single-pose IK at each contour's last point chained from ``q_seed`` (rad)."""
     ends = np.array([pts[-1] for pts in drawn], dtype=np.float64)
     poses = drawer.plane.tool_poses(ends, drawer.params.draw_height_mm)
     q = np.asarray(q_seed, dtype=np.float64)
-    for pose, label in zip(poses, labels):
+    for pose, ci in zip(poses, contour_ids):
         res = drawer.kin.ik(pose, q)
         if res.first_failure() is not None:
-            raise UnreachableError(0, pose[:3, 3], f"the last point of {label} has no IK solution")
+            raise UnreachableError(0, pose[:3, 3], f"the last point of {contour_label(ci)} has no IK solution")
         q = res.q[0]
     return q
 
@@ -196,28 +204,29 @@ class _Forked(Generic[T]):
         os.waitpid(self.pid, 0)
 
 
-def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool], labels: Sequence[str],
+def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool], contour_ids: Sequence[int],
              q_home: np.ndarray, workers: int) -> list[DrawnContour]:
-    """Every contour of the tour (``drawn`` in drawing order) and the move into it, from rest at
-    ``q_home`` (rad), on ``workers`` (1 or 2) processes (see the module docstring).
+    """Every contour of the tour (``drawn`` in drawing order, the job's contours ``contour_ids``)
+    and the move into it, from rest at ``q_home`` (rad), on ``workers`` (1 or 2) processes (see
+    the module docstring).
 
     Raises:
         UnreachableError, TrajectoryError: the first contour that fails, in tour order.
     """
     sizes = [len(p) for p in drawn]
     if workers < 2 or len(drawn) < 2 or sum(sizes) < MIN_POINTS_TO_SPLIT or not can_fork() or len(os.sched_getaffinity(0)) < 2:
-        return draw_run(planners, drawn, closed, labels, q_home, None)
+        return draw_run(planners, drawn, closed, contour_ids, q_home, None)
     cut = split_index(sizes)
-    seed = exit_seed(planners.drawer, drawn[:cut], q_home, labels[:cut])
-    second = _Forked(draw_run, planners, list(drawn[cut:]), list(closed[cut:]), list(labels[cut:]), seed, drawn[cut - 1][-1])
+    seed = exit_seed(planners.drawer, drawn[:cut], q_home, contour_ids[:cut])
+    second = _Forked(draw_run, planners, list(drawn[cut:]), list(closed[cut:]), list(contour_ids[cut:]), seed, drawn[cut - 1][-1])
     try:
-        first = draw_run(planners, drawn[:cut], closed[:cut], labels[:cut], q_home, None)
+        first = draw_run(planners, drawn[:cut], closed[:cut], contour_ids[:cut], q_home, None)
     except BaseException:
         second.abandon()
         raise
     rest = second.result()
     if not np.array_equal(first[-1].q_exit, seed):
         log.info("the first half ends in another joint state than its IK chain; drawing the second half again")
-        rest = draw_run(planners, drawn[cut:], closed[cut:], labels[cut:], first[-1].q_exit, drawn[cut - 1][-1])
+        rest = draw_run(planners, drawn[cut:], closed[cut:], contour_ids[cut:], first[-1].q_exit, drawn[cut - 1][-1])
     log.debug("drew %d + %d contours on two processes", cut, len(drawn) - cut)
     return first + rest
