@@ -61,7 +61,7 @@ class ErrorCode(str, enum.Enum):
     NOT_CANCELLABLE = "not_cancellable"
     PLANNER_CRASHED = "planner_crashed"
     PLANNING_TIMEOUT = "planning_timeout"
-    PLANNER_ERROR = "planner_error"
+    INTERNAL_ERROR = "internal_error"
     DAEMON_RESTARTED = "daemon_restarted"
     EXECUTOR_ERROR = "executor_error"
 

@@ -3,7 +3,9 @@
 One long-lived worker process (``spawn`` start method, so it shares nothing with the daemon's
 threads) imports the planner once and plans one job at a time. Aborting a plan (a cancel, a
 timeout, shutdown) terminates the process; a fresh one is started for the next job. A worker
-that dies mid-plan (e.g. a crash in a native library) fails that job with ``planner_crashed``.
+that dies mid-plan (e.g. a crash in a native library) fails that job with ``planner_crashed``;
+an exception that is not a planning error (a bug) fails it with ``internal_error``, its stage and
+contour in the error's ``details`` and its traceback in the log.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from cell.jobs import ErrorCode
+from planning.internal import InternalError, where
 
 log = logging.getLogger(__name__)
 
@@ -70,8 +73,15 @@ class PlanFailure:
 PlanOutcome = PlannedJob | PlanFailure
 
 
+def _internal_failure(job_id: str, exc: InternalError) -> PlanFailure:
+    """Log a bug's traceback (the worker's stderr: the daemon's log) and fail the job with
+    ``internal_error``, the stage and contour in its details."""
+    log.error("job %s: internal_error: %s\n%s", job_id, exc, exc.traceback_text)
+    return PlanFailure(job_id, ErrorCode.INTERNAL_ERROR.value, str(exc), exc.details())
+
+
 def _plan_one(job_id: str, spec_json: dict[str, Any], defaults_json: dict[str, Any], robot: str) -> PlanOutcome:
-    """Plan one job (in the worker process); planning errors become :class:`PlanFailure`."""
+    """Plan one job (in the worker process); planning errors and bugs become :class:`PlanFailure`."""
     from cell.jobs import JobSpec
     from cell.plan_request import plan_request
     from cell.settings import PlanningSection
@@ -80,16 +90,21 @@ def _plan_one(job_id: str, spec_json: dict[str, Any], defaults_json: dict[str, A
 
     t0 = time.perf_counter()
     try:
-        request = plan_request(JobSpec.model_validate(spec_json), PlanningSection.model_validate(defaults_json), robot)
+        with where("request"):
+            request = plan_request(JobSpec.model_validate(spec_json), PlanningSection.model_validate(defaults_json), robot)
         result = plan(request)
+        with where("report"):
+            plan_doc = result.to_dict()
     except PlanningError as exc:
         report = getattr(exc, "report", None)
         details = report.to_dict() if report is not None and hasattr(report, "to_dict") else None
         return PlanFailure(job_id, exc.code, str(exc), details)
+    except InternalError as exc:
+        return _internal_failure(job_id, exc)
     traj = result.trajectory
     return PlannedJob(
         job_id=job_id,
-        report=result.to_dict(),
+        report=plan_doc,
         passed=bool(result.validation.passed),
         setpoints=np.ascontiguousarray(traj.q, dtype=np.float64),
         period_s=float(traj.period_s),
@@ -117,9 +132,8 @@ def _worker_main(conn: multiprocessing.connection.Connection, verbose: bool) -> 
         job_id, spec_json, defaults_json, robot = message
         try:
             outcome = _plan_one(job_id, spec_json, defaults_json, robot)
-        except Exception as exc:  # a planner bug must fail the job, not the worker
-            logging.getLogger(__name__).exception("planning job %s crashed", job_id)
-            outcome = PlanFailure(job_id, ErrorCode.PLANNER_ERROR.value, f"{type(exc).__name__}: {exc}")
+        except Exception as exc:  # a bug outside the tagged stages must fail the job, not the worker
+            outcome = _internal_failure(job_id, InternalError.from_exception(exc))
         conn.send(outcome)
 
 

@@ -20,7 +20,19 @@ from typing import Any
 
 from planning.errors import PlanningError
 
-_PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+_REPO_ROOT = Path(__file__).resolve().parents[1]
+_OWN_PACKAGES = ("planning", "cell", "drivers", "config")
+"""tracecell's packages (folders of the repository root): where ``raised_at`` points."""
+
+
+def _own_location(filename: str) -> str | None:
+    """``filename`` relative to the repository if it is in one of tracecell's packages (this
+    module excepted: its :func:`where` frames are on every wrapped traceback)."""
+    path = Path(filename).resolve()
+    if not path.is_relative_to(_REPO_ROOT) or path == Path(__file__).resolve():
+        return None
+    relative = path.relative_to(_REPO_ROOT)
+    return relative.as_posix() if relative.parts[0] in _OWN_PACKAGES else None
 
 
 class InternalError(Exception):
@@ -52,12 +64,9 @@ class InternalError(Exception):
     @classmethod
     def from_exception(cls, exc: BaseException, stage: str | None = None, contour: int | None = None) -> InternalError:
         """Wrap ``exc`` (with its traceback) as raised in ``stage`` on ``contour``."""
-        frames = traceback.extract_tb(exc.__traceback__)
-        ours = [f for f in frames if Path(f.filename).resolve().is_relative_to(_PACKAGE_ROOT)]
-        raised_at = ""
-        if ours:
-            f = ours[-1]
-            raised_at = f"{Path(f.filename).resolve().relative_to(_PACKAGE_ROOT)}:{f.lineno} in {f.name}"
+        ours = [(where_, f) for f in traceback.extract_tb(exc.__traceback__)
+                if (where_ := _own_location(f.filename)) is not None]
+        raised_at = f"{ours[-1][0]}:{ours[-1][1].lineno} in {ours[-1][1].name}" if ours else ""
         text = "".join(traceback.format_exception(exc))
         return cls(type(exc).__name__, str(exc), raised_at, text, stage, contour)
 

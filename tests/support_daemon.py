@@ -80,6 +80,8 @@ class Daemon:
     :param extra: more cell.toml text (whole sections).
     :param state_dir: the state folder (default ``tmp/state``).
     :param driver_extra: more ``[driver]`` lines.
+    :param site_dir: a folder put before the repository on the daemon's ``PYTHONPATH`` (e.g. one
+        with a ``sitecustomize.py``, see :mod:`support_faults`); the planner process inherits it.
     """
 
     def __init__(
@@ -89,6 +91,7 @@ class Daemon:
         extra: str = "",
         state_dir: Path | None = None,
         driver_extra: str = "",
+        site_dir: Path | None = None,
     ) -> None:
         self.tmp = tmp
         self.state_dir = state_dir or tmp / "state"
@@ -108,10 +111,11 @@ class Daemon:
         )
         self.process: subprocess.Popen[bytes] | None = None
         self.log = tmp / "daemon.log"
+        self.pythonpath = os.pathsep.join(str(p) for p in (site_dir, ROOT) if p is not None)
 
     def spawn(self) -> subprocess.Popen[bytes]:
         """Start the process without waiting for its API."""
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        env = {**os.environ, "PYTHONPATH": self.pythonpath}
         with self.log.open("ab") as log:
             self.process = subprocess.Popen(
                 [sys.executable, "-m", "cell.cli", "daemon", "--config", str(self.config)],
@@ -166,13 +170,15 @@ DaemonFactory = Callable[..., Daemon]
 
 
 def daemon_factory(tmp_path: Path) -> tuple[DaemonFactory, list[Daemon]]:
-    """``make(arm=None, extra="", sub="", state_dir=None)`` starting daemons, and the list of them."""
+    """``make(arm=None, extra="", sub="", state_dir=None, site_dir=None)`` starting daemons
+    (:class:`Daemon`'s arguments), and the list of them."""
     started: list[Daemon] = []
 
-    def make(arm: SimulatedArm | None = None, extra: str = "", sub: str = "", state_dir: Path | None = None) -> Daemon:
+    def make(arm: SimulatedArm | None = None, extra: str = "", sub: str = "", state_dir: Path | None = None,
+             site_dir: Path | None = None) -> Daemon:
         folder = tmp_path / sub if sub else tmp_path
         folder.mkdir(exist_ok=True)
-        d = Daemon(folder, arm, extra, state_dir).start()
+        d = Daemon(folder, arm, extra, state_dir, site_dir=site_dir).start()
         started.append(d)
         return d
 
