@@ -33,7 +33,7 @@ from drivers.sim import SimFaults, SimulatedArm, SimVariant
 PERIOD = 0.008
 #: wire resolution: 1e-6 deg
 WIRE_TOL_RAD = math.radians(1e-6)
-#: JAKA Zu7 per the protocol reference (acceleration 720 deg/s^2, jerk 10x of it per second)
+#: JAKA Zu7 per docs/jaka-tcp-protocol.md, "Arm data" (acceleration 720 deg/s^2, jerk 10x of it per second)
 LIMITS = ArmLimits(
     position_min_rad=np.radians([-360, -85, -175, -85, -360, -360]),
     position_max_rad=np.radians([360, 265, 175, 265, 360, 360]),

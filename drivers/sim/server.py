@@ -1,7 +1,7 @@
 """The simulated JAKA arm as real TCP servers: commands (10001) and status stream (10000).
 
 One command client at a time: a newer connection replaces the older one (the older socket is
-closed), as the protocol reference allows. Any number of status clients.
+closed), as the protocol reference (docs/jaka-tcp-protocol.md) allows. Any number of status clients.
 """
 
 from __future__ import annotations

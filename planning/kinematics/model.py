@@ -27,7 +27,7 @@ Standard D-H: link transform A_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i), thet
 theta_offset_i, base->flange = A_1 ... A_6.
 
 Servo velocity cap: the JAKA servo mode (``servo_j``, the only way a plan is streamed) refuses
-joint speeds above 180 deg/s (jaka-tcp-protocol.md, "Servo streaming"), whatever the arm's own
+joint speeds above 180 deg/s (docs/jaka-tcp-protocol.md, "Servo streaming"), whatever the arm's own
 joint speed limit. The loaded ``JointLimits.v_max`` is therefore min(published limit,
 ``[limits] servo_velocity_cap_rad_s``), default pi rad/s, so that planning and validation use
 the stricter value and a plan never fails at streaming time for speed. A driver with a higher

@@ -1,6 +1,6 @@
 """Jerk-limited, time-optimal state-to-state segments with ruckig, evaluated with numpy.
 
-Facts that shape this module (see library-notes): intermediate waypoints need the cloud, so
+Facts that shape this module (docs/library-notes.md, "ruckig"): intermediate waypoints need the cloud, so
 paths are chains of state-to-state segments; ``at_time`` extrapolates past the end, so samples are
 clamped to the duration; position limits are not enforced by ruckig (the validator checks them);
 ``DurationDiscretization.Discrete`` with ``delta_time = period`` makes every duration a whole
