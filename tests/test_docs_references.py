@@ -145,9 +145,8 @@ def broken_paper_references(text: str, rel: str, method: Path) -> list[Broken]:
             for ref in sorted(paper_references(text)) if ref not in sections]
 
 
-def check_file(path: Path, root: Path = ROOT) -> list[Broken]:
-    """Every broken reference of one file."""
-    text = path.read_text(errors="replace")
+def broken_in(text: str, path: Path, root: Path = ROOT) -> list[Broken]:
+    """Every broken reference of ``text``, the content of file ``path`` of the checkout ``root``."""
     rel = path.relative_to(root).as_posix()
     found = broken_paths(text, rel, root) + broken_named_docs(text, path, rel, root)
     found += broken_paper_references(text, rel, root / "docs" / "method.md")
@@ -162,7 +161,7 @@ def check_file(path: Path, root: Path = ROOT) -> list[Broken]:
 def test_every_reference_in_code_and_docs_resolves() -> None:
     files = list(scanned_files())
     assert len(files) > 100 and METHOD in files
-    broken = [b for path in files for b in check_file(path)]
+    broken = [b for path in files for b in broken_in(path.read_text(errors="replace"), path)]
     assert not broken, "\n".join(f"{b.file}: {b.reference} ({b.why})" for b in broken)
 
 
@@ -196,22 +195,23 @@ def test_readme_indexes_the_docs() -> None:
         ('docs/method.md, "No such heading"', 'docs/method.md, "No such heading"'),
         ("as in the paper's Table 9", "Table 9"),
         ("plotted like Figs. 8-10", "Fig. 10"),
-        ("[the API](../docs/zenoh-api.md#no-such-key)", "../docs/zenoh-api.md#no-such-key"),
         ("tests/support_nothing_*.py", "tests/support_nothing_*.py"),
         ("the method (../shared/docs/method.md)", "../shared/docs/method.md"),
     ],
 )
-def test_the_checker_finds_broken_references(tmp_path: Path, text: str, reference: str) -> None:
-    source = ROOT / "planning" / "example.py"  # as if the text were in a module of this repository
-    found = broken_paths(text, "x", ROOT) + broken_named_docs(text, source, "x", ROOT)
-    found += broken_paper_references(text, "x", METHOD) + broken_links(text, source, "x")
+def test_the_checker_finds_broken_references(text: str, reference: str) -> None:
+    found = broken_in(text, ROOT / "planning" / "example.py")  # as if in a module of this repository
     assert [b.reference for b in found] == [reference]
+
+
+def test_the_checker_finds_broken_links_in_docs() -> None:
+    text = "[the API](zenoh-api.md#no-such-key), [gone](nowhere.md), [ok](zenoh-api.md#publications)"
+    found = broken_in(text, ROOT / "docs" / "example.md")
+    assert [(b.reference, b.why) for b in found] == [
+        ("zenoh-api.md#no-such-key", "no heading with this anchor"), ("nowhere.md", "link target does not exist")]
 
 
 def test_the_checker_accepts_what_exists() -> None:
     text = ("docs/method.md, \"Table 4\"; docs/jaka-tcp-protocol.md; [notes](library-notes.md#ruckig-community-edition); "
             "tests/support_*.py; bench/<name>.py; bench/results/cli.json; planning/pipeline.py; Table 4, Figs. 8-9")
-    source = ROOT / "docs" / "example.md"
-    found = broken_paths(text, "x", ROOT) + broken_named_docs(text, source, "x", ROOT)
-    found += broken_paper_references(text, "x", METHOD) + broken_links(text, source, "x")
-    assert found == []
+    assert broken_in(text, ROOT / "docs" / "example.md") == []
