@@ -67,7 +67,10 @@ class InternalError(Exception):
         ours = [(where_, f) for f in traceback.extract_tb(exc.__traceback__)
                 if (where_ := _own_location(f.filename)) is not None]
         raised_at = f"{ours[-1][0]}:{ours[-1][1].lineno} in {ours[-1][1].name}" if ours else ""
-        text = "".join(traceback.format_exception(exc))
+        shown = traceback.TracebackException.from_exception(exc)
+        shown.stack = traceback.StackSummary.from_list(
+            [f for f in shown.stack if Path(f.filename).resolve() != Path(__file__).resolve()])
+        text = "".join(shown.format())
         return cls(type(exc).__name__, str(exc), raised_at, text, stage, contour)
 
     def locate(self, stage: str | None, contour: int | None) -> None:
