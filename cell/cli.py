@@ -13,7 +13,7 @@ import argparse
 import importlib
 import logging
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 
@@ -50,17 +50,18 @@ def command_in(argv: Sequence[str]) -> str | None:
     return next((word for word in argv if not word.startswith("-")), None)
 
 
-def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The argument parser: ``command``'s module registers its sub-commands fully, every other
-    command is a bare sub-parser with its help (None: every module is imported and registered)."""
+def build_parser(full: Iterable[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser: the modules of the commands named in ``full`` register their
+    sub-commands fully, every other command is a bare sub-parser with its one-line help (None:
+    every module is imported and registers its commands)."""
     parser = argparse.ArgumentParser(
         prog="tracecell",
         description="tracecell robot cell controller: plan drawing/tracing jobs and stream them to a JAKA arm",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     subparsers = parser.add_subparsers(dest="command", required=True)
-    wanted = {c.module for c in COMMANDS.values()} if command is None else {
-        COMMANDS[command].module} if command in COMMANDS else set()
+    names = COMMANDS if full is None else [name for name in full if name in COMMANDS]
+    wanted = {COMMANDS[name].module for name in names}
     for name, cmd in COMMANDS.items():
         if name in subparsers.choices:
             continue
@@ -74,7 +75,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
     argv = sys.argv[1:] if argv is None else argv
-    args = build_parser(command_in(argv) or "").parse_args(argv)
+    command = command_in(argv)
+    args = build_parser([command] if command else []).parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         stream=sys.stderr,

@@ -63,7 +63,7 @@ def test_every_command_is_listed_and_parses_its_own_options() -> None:
     full = build_parser()
     assert set(full._subparsers._group_actions[0].choices) == set(COMMANDS)  # type: ignore[union-attr]
     for name in COMMANDS:
-        lazy = build_parser(name)
+        lazy = build_parser([name])
         sub = lazy._subparsers._group_actions[0].choices[name]  # type: ignore[union-attr]
         real = full._subparsers._group_actions[0].choices[name]  # type: ignore[union-attr]
         assert sub.format_help() == real.format_help(), name
