@@ -4,7 +4,10 @@ Raster pictures: grey -> threshold (:mod:`planning.picture`) -> ``cv2.findContou
 ``RETR_CCOMP`` (outer boundaries and holes alike become contours) and ``CHAIN_APPROX_NONE`` (every
 boundary pixel) -> pixel centres mapped to mm by a :class:`~planning.placement.Placement` ->
 contours under a minimum area / length dropped (and counted per reason in the report) ->
-optional Douglas-Peucker simplification with a tolerance in mm.
+optional Douglas-Peucker simplification with a tolerance in mm. Every contour is cleaned
+(:mod:`planning.cleaning`: zero-length steps, one-pixel spurs, out-and-back retraces of
+one-pixel strokes and tiny loops removed, before and after simplification; counted in the
+report's ``cleaned``), so what leaves this module is a chain the trajectory stage can fit.
 
 Polylines are taken as millimetres in the work-plane frame, exactly as given (no placement, no
 size filter: they were drawn on purpose); they are validated, de-duplicated and optionally
@@ -24,8 +27,10 @@ from typing import Any
 import cv2
 import numpy as np
 
+from planning.cleaning import CleaningCounts, clean_chain
 from planning.contour import Contour
 from planning.errors import (
+    FeatureTooSmallError,
     InvalidContoursError,
     InvalidOptionsError,
     NoContoursError,
@@ -47,6 +52,8 @@ DROP_DEGENERATE = "degenerate"
 DROP_AREA = "area_below_min"
 DROP_LENGTH = "length_below_min"
 DROP_COLLAPSED = "collapsed_by_simplification"
+DROP_CLEANED = "collapsed_by_cleaning"
+"""A contour that was nothing but spurs, retraces and tiny loops (:mod:`planning.cleaning`)."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +112,9 @@ class ContourReport:
         dropped: reason -> number of contours dropped for it.
         total_points: points over all kept contours.
         total_length_mm: drawn length over all kept contours (closing segments included), mm.
+        cleaned: points removed from the kept contours by cleaning, by kind
+            (:class:`planning.cleaning.CleaningCounts`: ``repeated_points``, ``retrace_points``,
+            ``loop_points``).
     """
 
     source: str
@@ -116,6 +126,7 @@ class ContourReport:
     dropped: dict[str, int]
     total_points: int
     total_length_mm: float
+    cleaned: dict[str, int] = field(default_factory=lambda: CleaningCounts().to_dict())
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (lists for pairs, plain ints and floats)."""
@@ -129,6 +140,7 @@ class ContourReport:
             "dropped": dict(sorted(self.dropped.items())),
             "total_points": self.total_points,
             "total_length_mm": self.total_length_mm,
+            "cleaned": dict(self.cleaned),
         }
 
 
@@ -200,6 +212,7 @@ def _report(
     found: int,
     contours: Sequence[Contour],
     dropped: Counter[str],
+    cleaned: CleaningCounts,
 ) -> ContourReport:
     return ContourReport(
         source=source,
@@ -211,6 +224,7 @@ def _report(
         dropped=dict(dropped),
         total_points=sum(c.n_points for c in contours),
         total_length_mm=float(sum(c.length_mm for c in contours)),
+        cleaned=cleaned.to_dict(),
     )
 
 
@@ -224,6 +238,40 @@ def _raster_order(chains: Sequence[np.ndarray]) -> list[int]:
         return top, left, -len(chain)
 
     return sorted(range(len(chains)), key=key)
+
+
+class _Largest:
+    """The largest contour dropped for its size (to tell the user how much larger to place the
+    picture)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.area_mm2 = 0.0
+        self.length_mm = 0.0
+        self.extent_mm = (0.0, 0.0)
+
+    def add(self, chain_mm: np.ndarray, area_mm2: float, length_mm: float) -> None:
+        """Count one dropped contour ((n, 2) mm relative to anything, area mm^2, length mm)."""
+        self.count += 1
+        if area_mm2 > self.area_mm2:
+            self.area_mm2, self.length_mm = area_mm2, length_mm
+            extent = np.ptp(chain_mm, axis=0)
+            self.extent_mm = (float(extent[0]), float(extent[1]))
+
+    def advice(self, options: ExtractionOptions, placement: Placement, shape: tuple[int, ...],
+               scale: float) -> str:
+        """What to change so that the largest dropped feature is kept: the width to place the
+        picture at (mm), from how the area and the length grow with the scale."""
+        grow = max(math.sqrt(options.min_area_mm2 / self.area_mm2) if self.area_mm2 > 0 else math.inf,
+                   options.min_length_mm / self.length_mm if self.length_mm > 0 else math.inf)
+        width_now = scale * shape[1]
+        w, h = self.extent_mm
+        return (
+            f"the largest feature, {w:.3g} x {h:.3g} mm ({self.area_mm2:.3g} mm^2, "
+            f"{self.length_mm:.3g} mm round), is below the smallest drawable feature: raise "
+            f"width_mm to at least {math.ceil(width_now * grow * 1.01):g} mm (now {width_now:.4g}) "
+            "or lower min_area_mm2 / min_length_mm"
+        )
 
 
 def contours_from_picture(
@@ -246,7 +294,9 @@ def contours_from_picture(
 
     Raises:
         EmptyPictureError, UnreadablePictureError, PictureTooLargeError: bad picture data.
-        NoContoursError: no foreground at all, or every contour below the minimum sizes.
+        NoContoursError: no foreground at all, or every contour degenerate (one pixel wide).
+        FeatureTooSmallError: every contour is below the minimum sizes (the message says how
+            wide to place the picture).
         TooManyContoursError, TooManyPointsError: over ``max_contours`` / ``max_points``.
     """
     grey = load_grey(source, options.max_pixels)
@@ -263,35 +313,48 @@ def contours_from_picture(
             "threshold level or the inversion"
         )
     dropped: Counter[str] = Counter()
+    cleaned = CleaningCounts()
     contours: list[Contour] = []
+    largest = _Largest()
     for i in _raster_order(chains):
         chain = chains[i]
-        area_mm2 = cv2.contourArea(chain) * scale**2
-        length_mm = cv2.arcLength(chain, True) * scale
-        if len(chain) < 3 or area_mm2 == 0.0:
+        if len(chain) < 3 or cv2.contourArea(chain) == 0.0:
             dropped[DROP_DEGENERATE] += 1
-        elif area_mm2 < options.min_area_mm2:
-            dropped[DROP_AREA] += 1
-        elif length_mm < options.min_length_mm:
-            dropped[DROP_LENGTH] += 1
+            continue
+        chain, counts = clean_chain(chain, True)
+        area_mm2 = abs(cv2.contourArea(chain)) * scale**2 if len(chain) >= 3 else 0.0
+        length_mm = cv2.arcLength(chain, True) * scale if len(chain) >= 3 else 0.0
+        if area_mm2 == 0.0:
+            dropped[DROP_CLEANED] += 1
+        elif area_mm2 < options.min_area_mm2 or length_mm < options.min_length_mm:
+            dropped[DROP_AREA if area_mm2 < options.min_area_mm2 else DROP_LENGTH] += 1
+            largest.add(chain * scale, area_mm2, length_mm)
         else:
             if options.simplify_tol_mm > 0:  # in pixels, where the points are exact integers
                 eps_px = options.simplify_tol_mm / scale
                 chain = cv2.approxPolyDP(chain.reshape(-1, 1, 2), eps_px, True).reshape(-1, 2)
+                chain, again = clean_chain(chain, True)
+                counts += again
             if len(chain) < 3:
                 dropped[DROP_COLLAPSED] += 1
             else:
+                cleaned += counts
                 contours.append(Contour(placement.to_plane(chain, shape), closed=True))
     if not contours:
         reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items()))
+        text = (f"all {len(chains)} contours of the picture were dropped ({reasons}) with "
+                f"min_area_mm2={options.min_area_mm2}, min_length_mm={options.min_length_mm} at "
+                f"{scale:.4g} mm/px")
+        if largest.count:
+            raise FeatureTooSmallError(text + "; " + largest.advice(options, placement, shape, scale))
         raise NoContoursError(
-            f"all {len(chains)} contours of the picture were dropped ({reasons}) with "
-            f"min_area_mm2={options.min_area_mm2}, min_length_mm={options.min_length_mm} at "
-            f"{scale:.4g} mm/px; place the picture larger (width_mm) or lower the minimums"
+            text + "; every contour is a stroke or speck one pixel wide (no area to trace round): "
+            "draw strokes at least 2 px wide, or place the picture larger (width_mm) or lower "
+            "the minimums"
         )
     _check_limits(contours, options)
     report = _report(
-        "picture", (shape[1], shape[0]), scale, size_mm, len(chains), contours, dropped
+        "picture", (shape[1], shape[0]), scale, size_mm, len(chains), contours, dropped, cleaned
     )
     log.info(
         "picture %d x %d px -> %d of %d contours kept (%s dropped), %d points",
@@ -385,25 +448,35 @@ def contours_from_polylines(
             "merge them or raise max_contours"
         )
     dropped: Counter[str] = Counter()
+    cleaned = CleaningCounts()
     contours: list[Contour] = []
     for index, polyline in enumerate(polylines):
         pts, closed = _parse_polyline(index, polyline)
-        pts = simplify(pts, closed, options.simplify_tol_mm)
-        if len(pts) < (3 if closed else 2):
+        need = 3 if closed else 2
+        pts, counts = clean_chain(pts, closed)
+        if len(pts) < need:
+            dropped[DROP_CLEANED] += 1
+            continue
+        pts, again = clean_chain(simplify(pts, closed, options.simplify_tol_mm), closed)
+        if len(pts) < need:
             dropped[DROP_COLLAPSED] += 1
         else:
+            cleaned += counts + again
             contours.append(Contour(pts, closed=closed))
     if not contours:
+        reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items()))
         raise NoContoursError(
-            f"all {len(polylines)} closed polylines collapsed to fewer than 3 points with "
-            f"simplify_tol_mm={options.simplify_tol_mm}; lower the tolerance"
+            f"all {len(polylines)} polylines collapsed to too few points ({reasons}) with "
+            f"simplify_tol_mm={options.simplify_tol_mm}: a polyline that only goes out and back "
+            "over the same points has no path to trace; lower the tolerance or give distinct "
+            "points"
         )
     _check_limits(contours, options)
     every = np.vstack([c.points for c in contours])
     extent = every.max(axis=0) - every.min(axis=0)
     report = _report(
         "polylines", None, None, (float(extent[0]), float(extent[1])), len(polylines),
-        contours, dropped,
+        contours, dropped, cleaned,
     )
     log.info("%d polylines -> %d contours, %d points", report.found, report.kept,
              report.total_points)

@@ -45,6 +45,13 @@ class NoContoursError(PictureError):
     code = "no_contours"
 
 
+class FeatureTooSmallError(NoContoursError):
+    """Every contour of the picture is below the smallest drawable feature (the minimum area /
+    length at the picture's scale); the message says how wide to place the picture instead."""
+
+    code = "feature_too_small"
+
+
 class InvalidContoursError(PlanningError):
     """Contours given directly are malformed (too few points, NaN/inf, wrong shape)."""
 

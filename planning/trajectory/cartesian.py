@@ -14,8 +14,8 @@ dkappa/ds). So:
    runs between corners are smoothed apart (step 2), and each corner is rounded by a quadratic
    Bezier blend: the runs are cut back by T from the corner and joined by the Bezier with the
    corner as control point, whose largest distance from the two legs (at its middle) is
-   T sin(turn) / 4 = the blend's share of the budget (``_BLEND_SHARE`` x ``deviation_budget_mm``,
-   halved corner by corner where step 3 needs it), T at most ``_BLEND_MAX_FRACTION`` of either
+   T sin(turn) / 4 = the blend's share of the budget (``BLEND_SHARE`` x ``deviation_budget_mm``,
+   halved corner by corner where step 3 needs it), T at most ``BLEND_MAX_FRACTION`` of either
    run and ``corner_scale_mm``. An exact corner would make the tool all but stop there; the
    blend lets it turn at a finite speed.
 2. Between corners (the contour's first = last point counts as one) the points are smoothed
@@ -23,57 +23,87 @@ dkappa/ds). So:
    straight right up to the corner), by a bias-corrected Gaussian ("twicing", 2 G - G G: it
    damps the pixel staircase like a Gaussian but hardly shrinks curves). The width is LOCAL:
    the chain is smoothed at a ladder of widths (``smoothing_mm`` halved down to
-   ``_MIN_SMOOTHING_MM``, and none), each point gets a continuous level in that ladder, and its
+   ``MIN_SMOOTHING_MM``, and none), each point gets a continuous level in that ladder, and its
    smoothed point is interpolated between the two neighbouring widths. A point's level starts
    at the widest width whose smoothed point (and every narrower one's) keeps within
-   ``_PRECHECK_SHARE`` of the budget; the level field is then made smooth along the chain (a
-   minimum over +-``_LEVEL_RADIUS_MM``, then a Gaussian truncated there, so it never exceeds
+   ``PRECHECK_SHARE`` of the budget; the level field is then made smooth along the chain (a
+   minimum over +-``LEVEL_RADIUS_MM``, then a Gaussian truncated there, so it never exceeds
    any point's allowance) - wide on straight and gentle runs, narrow only where a corner or a
    tight curve needs it. The blended chain is resampled every ``knot_spacing_mm`` of arc length
    per run and joined by the blends.
 3. The natural cubic spline through those knots must stay within ``deviation_budget_mm`` of
    the ORIGINAL polyline (dense check, refined around its peaks). Where it does not, the levels
-   within ``_VIOLATION_RADIUS_MM`` of the offending points drop by one width (elsewhere the
+   within ``VIOLATION_RADIUS_MM`` of the offending points drop by one width (elsewhere the
    contour keeps its smoothing), and once they are (nearly) unsmoothed the blends of the nearby
-   corners are halved; the knots are rebuilt, at most ``_MAX_REFINEMENTS`` fits, the one with
+   corners are halved; the knots are rebuilt, at most ``MAX_REFINEMENTS`` fits, the one with
    the smallest deviation wins.
+
+The steps, each a function with its guarantee in its docstring (tests/test_cartesian_steps.py
+tests each alone): 1 :func:`clean_points` -> 2 :func:`find_corners` -> 3 smoothing level
+(:func:`smoothing_ladder`, :func:`smoothed_chains`, :func:`level_field`, :func:`blended_chain`)
+-> 4 knots (:func:`corner_cut_backs`, :func:`contour_knots`, :func:`spaced_knots`) -> 5
+:func:`natural_spline` -> 6 deviation refinement (:func:`fit_once`, :func:`narrow_at_violations`,
+:func:`uniform_fallback`, driven by :func:`fit_contour`). The contour arrives cleaned of spurs,
+out-and-back retraces and tiny loops (:mod:`planning.cleaning`); every knot set handed to
+``CubicSpline`` has a strictly increasing chord with steps >= ``MIN_KNOT_STEP_MM``.
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d, minimum_filter1d
 from scipy.spatial import cKDTree
 
-_TABLE_SUBDIVISIONS = 8
-"""Arc-length table points per knot interval (Simpson's rule on each sub-interval)."""
-_CHECK_STEP_MM = 0.1
-"""Spacing of the dense spline samples checked against the deviation budget, mm."""
-_CHECK_REFINE = 5
-"""Around each peak of the dense check, samples this many times denser (twice)."""
-_MIN_SMOOTHING_MM = 0.02
-"""Below this Gaussian width the points are used unsmoothed (and corners kept exactly), mm."""
-_BLEND_SHARE = 0.8
-"""Share of the deviation budget a corner blend may use (before step 3 halves it)."""
-_BLEND_MAX_FRACTION = 0.4
-"""Largest cut-back of a corner blend as a fraction of either adjacent run's length."""
-_LADDER_RATIO = 0.5
-"""Ratio of consecutive widths of the smoothing ladder (widest = ``smoothing_mm``)."""
-_PRECHECK_SHARE = 1.0
+from planning.errors import TrajectoryError
+
+# The tuned constants of the stage, in one place (unit, and why this value).
+TABLE_SUBDIVISIONS = 8
+"""Arc-length table points per knot interval (Simpson's rule on each sub-interval): the table's
+error stays far below what the Newton step in :meth:`ContourPath.parameter` corrects."""
+CHECK_STEP_MM = 0.1
+"""Spacing of the dense spline samples checked against the deviation budget, mm (a third of
+the knot spacing: the spline cannot turn away from the polyline unseen between samples)."""
+CHECK_REFINE = 5
+"""Around each peak of the dense check, samples this many times denser (twice): the distance to
+a polyline peaks sharply where the spline passes a corner's bisector."""
+CHECK_FLOOR_SHARE = 0.5
+"""Share of the budget above which a peak of the dense check is refined (lower peaks cannot
+exceed the budget between samples)."""
+MIN_POINT_STEP_MM = 1e-9
+"""Consecutive contour points closer than this are one point (rounded to the same value), mm."""
+MIN_KNOT_STEP_MM = 0.01
+"""Least distance between consecutive spline knots, mm: keeps the chord parameter strictly
+increasing (``CubicSpline``'s precondition) and the natural spline's second derivative bounded;
+dropping a knot this close to its neighbour moves the spline by far less than the budget."""
+MIN_SMOOTHING_MM = 0.02
+"""Below this Gaussian width the points are used unsmoothed (and corners kept exactly), mm: a
+tenth of a pixel at 0.2 mm/px, where smoothing no longer changes anything visible."""
+LADDER_RATIO = 0.5
+"""Ratio of consecutive widths of the smoothing ladder (widest = ``smoothing_mm``): each level
+halves the width, so a few fits reach the narrowest."""
+PRECHECK_SHARE = 1.0
 """Share of the deviation budget a point smoothed at a width may use for that width to be
-allowed there at first (the spline check decides)."""
-_LEVEL_RADIUS_MM = 0.5
-"""Reach of the level field's minimum filter (and of its Gaussian's truncation), mm."""
-_VIOLATION_RADIUS_MM = 0.25
-"""The smoothing is narrowed within this arc length of a point where the spline is too far, mm."""
-_MAX_REFINEMENTS = 12
-"""Most spline fits per contour."""
-
-
-def _dedupe(points: np.ndarray) -> np.ndarray:
-    keep = np.r_[True, np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9]
-    return points[keep]
+allowed there at first (the spline check of step 6 decides)."""
+LEVEL_RADIUS_MM = 0.5
+"""Reach of the level field's minimum filter (and of its Gaussian's truncation), mm: the
+smoothing width changes over about a millimetre, slower than the pixel staircase."""
+BLEND_SHARE = 0.8
+"""Share of the deviation budget a corner blend may use (before step 6 halves it); the rest is
+left to the spline between knots."""
+BLEND_MAX_FRACTION = 0.4
+"""Largest cut-back of a corner blend as a fraction of either adjacent run's length (the two
+blends of one run never overlap)."""
+BLEND_DROP_SHARE = 0.1
+"""Step 6 removes a corner blend smaller than this share of the budget instead of halving it."""
+VIOLATION_RADIUS_MM = 0.25
+"""The smoothing is narrowed within this arc length of a point where the spline is too far, mm
+(about one knot spacing each side: the knots that shape the spline there)."""
+MAX_REFINEMENTS = 12
+"""Most spline fits per contour in step 6's local narrowing (then the uniform fallback)."""
 
 
 def turn_angles(points: np.ndarray, closed: bool, scale_mm: float) -> np.ndarray:
@@ -221,13 +251,13 @@ class PolylineDistance:
 def _spline_deviation(spline: CubicSpline, end: float, distance: PolylineDistance,
                       floor_mm: float) -> tuple[np.ndarray, np.ndarray]:
     """Distances (mm) of dense samples of ``spline`` (parameter 0 .. ``end``) to the polyline
-    and their nearest segments: every ``_CHECK_STEP_MM``, then around each local maximum above
-    ``floor_mm`` ``_CHECK_REFINE`` times denser, twice (the distance to a polyline peaks sharply
+    and their nearest segments: every ``CHECK_STEP_MM``, then around each local maximum above
+    ``floor_mm`` ``CHECK_REFINE`` times denser, twice (the distance to a polyline peaks sharply
     where the spline passes a corner's bisector)."""
-    u = np.linspace(0.0, end, int(end / _CHECK_STEP_MM) + 2)
+    u = np.linspace(0.0, end, int(end / CHECK_STEP_MM) + 2)
     dev, seg = distance.nearest(spline(u), k=4)
     h = u[1] - u[0]
-    offsets = np.linspace(-1.0, 1.0, 2 * _CHECK_REFINE + 1)
+    offsets = np.linspace(-1.0, 1.0, 2 * CHECK_REFINE + 1)
     peak_u = u[1:-1][(dev[1:-1] > floor_mm) & (dev[1:-1] >= dev[:-2]) & (dev[1:-1] >= dev[2:])]
     out_dev, out_seg = [dev], [seg]
     for _ in range(2):
@@ -238,8 +268,298 @@ def _spline_deviation(spline: CubicSpline, end: float, distance: PolylineDistanc
         out_dev.append(d2)
         out_seg.append(s2)
         peak_u = fine[np.arange(len(fine)), np.argmax(d2.reshape(fine.shape), axis=1)]
-        h /= _CHECK_REFINE
+        h /= CHECK_REFINE
     return np.concatenate(out_dev), np.concatenate(out_seg)
+
+
+@dataclass(frozen=True)
+class Corners:
+    """The real corners of a contour's chain and the runs between them.
+
+    Attributes:
+        indices: (c,) indices of the corner points, sorted, strictly inside (0, n - 1).
+        turns_rad: (c,) turn at each corner (between the chords ``corner_scale_mm`` away), rad.
+        cuts: (c + 2,) 0, the corner indices, n - 1: run r is ``points[cuts[r]:cuts[r + 1] + 1]``.
+    """
+
+    indices: np.ndarray
+    turns_rad: np.ndarray
+    cuts: np.ndarray
+
+
+@dataclass(frozen=True)
+class SmoothedChains:
+    """The chain smoothed at every width of the ladder (step 3's raw material).
+
+    Attributes:
+        widths: (K + 1,) mm: 0 (level 0, unsmoothed), then increasing to the widest.
+        chains: (K + 1, n, 2) mm: the chain smoothed at each width (runs apart, ends pinned).
+        allowed: (n,) the highest level each point may start at (0 .. K), float.
+    """
+
+    widths: np.ndarray
+    chains: np.ndarray
+    allowed: np.ndarray
+
+    @property
+    def top(self) -> int:
+        """The highest level K (0 = no smoothing at all)."""
+        return len(self.widths) - 1
+
+
+@dataclass(frozen=True)
+class KnotFit:
+    """One fit of the spline: its knots and how far it strays from the polyline.
+
+    Attributes:
+        knots: (m, 2) mm, consecutive knots at least ``MIN_KNOT_STEP_MM`` apart.
+        level: (n,) the smoothing level used at each point.
+        cut_back: (c,) corner blends' cut-back along each run, mm (0 = exact corner).
+        deviation: (N,) distances of the dense spline samples to the polyline, mm.
+        segment: (N,) the polyline segment nearest each sample.
+    """
+
+    knots: np.ndarray
+    level: np.ndarray
+    cut_back: np.ndarray
+    deviation: np.ndarray
+    segment: np.ndarray
+
+    @property
+    def worst_mm(self) -> float:
+        """The largest deviation, mm."""
+        return float(self.deviation.max())
+
+
+def clean_points(drawn_points: np.ndarray) -> np.ndarray:
+    """Step 1. Guarantee: (n, 2) float64 mm, consecutive points more than ``MIN_POINT_STEP_MM``
+    apart, n >= 2 (the contour arrives cleaned of spurs, retraces and tiny loops by
+    :mod:`planning.cleaning`; this only drops what rounding made coincide)."""
+    pts = np.asarray(drawn_points, dtype=np.float64)
+    keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > MIN_POINT_STEP_MM]
+    pts = pts[keep]
+    if len(pts) < 2:
+        raise TrajectoryError(
+            f"a contour of {len(drawn_points)} points spans less than {MIN_POINT_STEP_MM:g} mm: "
+            "nothing to draw (it should have been dropped when the contours were extracted)")
+    return pts
+
+
+def find_corners(points: np.ndarray, closed: bool, scale_mm: float, angle_deg: float) -> Corners:
+    """Step 2. Guarantee: corner indices sorted, unique and strictly inside (0, n - 1), so the
+    cuts 0 < corners < n - 1 are strictly increasing and every run has at least one step."""
+    n = len(points)
+    chain = points[:-1] if closed else points
+    corners = corner_indices(chain, closed, scale_mm, angle_deg)
+    turns = turn_angles(chain, closed, scale_mm)[corners] if corners.size else np.zeros(0)
+    inner = (corners > 0) & (corners < n - 1)
+    corners = corners[inner]
+    return Corners(corners, np.radians(turns[inner]), np.r_[0, corners, n - 1])
+
+
+def smoothing_ladder(smoothing_mm: float) -> np.ndarray:
+    """Step 3a. Guarantee: (K + 1,) widths, mm: 0 first, then ``smoothing_mm`` halved
+    (``LADDER_RATIO``) down to no less than ``MIN_SMOOTHING_MM``, increasing (K = 0 when
+    ``smoothing_mm`` < ``MIN_SMOOTHING_MM``)."""
+    ladder = []
+    w = smoothing_mm
+    while w >= MIN_SMOOTHING_MM:
+        ladder.append(w)
+        w *= LADDER_RATIO
+    return np.array([0.0, *ladder[::-1]])
+
+
+def smoothed_chains(points: np.ndarray, cuts: np.ndarray, widths: np.ndarray,
+                    distance: PolylineDistance, budget_mm: float) -> SmoothedChains:
+    """Step 3b. Guarantee: the chain smoothed at each width (each run apart, its ends pinned),
+    and for each point the highest level whose smoothed point, and every narrower one's, lies
+    within ``PRECHECK_SHARE`` x ``budget_mm`` of the polyline (level 0 always does)."""
+    n = len(points)
+    step = float(np.mean(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+    chains = np.stack([_smooth_runs(points, cuts, w / step) for w in widths])  # (K + 1, n, 2)
+    top = len(widths) - 1
+    if top > 0:
+        d = distance(chains[1:].reshape(-1, 2), k=4).reshape(top, n)
+        ok = np.vstack([np.ones((1, n), bool), d <= PRECHECK_SHARE * budget_mm])
+        allowed = np.where(ok.all(axis=0), top, np.argmin(ok, axis=0) - 1).astype(np.float64)
+    else:
+        allowed = np.zeros(n)
+    return SmoothedChains(widths, chains, allowed)
+
+
+def level_field(allowed: np.ndarray, closed: bool, radius: int) -> np.ndarray:
+    """Step 3c. Guarantee: (n,) levels never above ``allowed`` (n,), smooth along the chain:
+    the minimum over +-``radius`` points, then a Gaussian truncated at that radius (a closed
+    chain's first and last values are equal)."""
+    a = allowed[:-1] if closed else allowed
+    mode = "wrap" if closed else "nearest"
+    low = minimum_filter1d(a, 2 * radius + 1, mode=mode)
+    sigma = radius / 3.0
+    out = gaussian_filter1d(low, sigma, mode=mode, truncate=radius / sigma * 0.999) if sigma > 0.3 else low
+    out = np.minimum(out, a)
+    return np.r_[out, out[:1]] if closed else out
+
+
+def blended_chain(smoothed: SmoothedChains, level: np.ndarray) -> np.ndarray:
+    """Step 3d. Guarantee: (n, 2) mm, each point interpolated between its two neighbouring
+    smoothed widths at its (fractional) level; level 0 = the point itself."""
+    top, n = smoothed.top, len(level)
+    if top == 0:
+        return smoothed.chains[0].copy()
+    k0 = np.minimum(np.floor(level).astype(np.intp), top - 1)
+    f = (level - k0)[:, None]
+    idx = np.arange(n)
+    return smoothed.chains[k0, idx] * (1 - f) + smoothed.chains[np.minimum(k0 + 1, top), idx] * f
+
+
+def corner_cut_backs(chain: np.ndarray, corners: Corners, blend_mm: np.ndarray,
+                     corner_scale_mm: float) -> np.ndarray:
+    """Step 4a. Guarantee: (c,) cut-back of each corner's blend along its runs, mm: the
+    Bezier's middle lies ``blend_mm`` from the corner's legs (T sin(turn) / 4), and it is at
+    most ``BLEND_MAX_FRACTION`` of either adjacent run and ``corner_scale_mm`` (0 = exact)."""
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(chain, axis=0), axis=1))]
+    length = np.diff(arc[corners.cuts])
+    reach = np.minimum(BLEND_MAX_FRACTION * np.minimum(length[:-1], length[1:]), corner_scale_mm)
+    return np.minimum(4.0 * blend_mm / np.maximum(np.sin(corners.turns_rad), 1e-9), reach)
+
+
+def spaced_knots(knots: np.ndarray) -> np.ndarray:
+    """Step 4c. Guarantee: the first and last knot kept exactly, and every two consecutive
+    knots at least ``MIN_KNOT_STEP_MM`` apart, so the chord parameter is strictly increasing
+    with steps >= ``MIN_KNOT_STEP_MM`` (what ``CubicSpline`` needs): an interior knot closer
+    than that to the last kept one or to the end is dropped.
+
+    Raises:
+        TrajectoryError: the whole contour spans less than ``MIN_KNOT_STEP_MM``.
+    """
+    if (np.linalg.norm(np.diff(knots, axis=0), axis=1) >= MIN_KNOT_STEP_MM).all():
+        return knots
+    last = len(knots) - 1
+    keep = [0]
+    for i in range(1, last):
+        if (math.dist(knots[i], knots[keep[-1]]) >= MIN_KNOT_STEP_MM
+                and math.dist(knots[i], knots[last]) >= MIN_KNOT_STEP_MM):
+            keep.append(i)
+    if math.dist(knots[keep[-1]], knots[last]) < MIN_KNOT_STEP_MM:
+        raise TrajectoryError(
+            f"a contour spans less than {MIN_KNOT_STEP_MM:g} mm: it is below the smallest drawable "
+            "feature; give it larger or leave it out")
+    return knots[np.asarray(keep + [last], dtype=np.intp)]
+
+
+def contour_knots(chain: np.ndarray, points: np.ndarray, corners: Corners, cut_back: np.ndarray,
+                  spacing_mm: float) -> np.ndarray:
+    """Step 4b. Guarantee: knots (m, 2) mm along the blended ``chain``, about ``spacing_mm``
+    apart between corners, a quadratic Bezier round each blended corner, exactly the first
+    and last of ``points`` at the ends (the closure of a closed contour), consecutive knots
+    at least ``MIN_KNOT_STEP_MM`` apart (:func:`spaced_knots`)."""
+    knots = _assemble_knots(chain, corners.cuts, points[corners.indices], cut_back, spacing_mm)
+    knots[0], knots[-1] = points[0], points[-1]
+    return spaced_knots(knots)
+
+
+def natural_spline(knots: np.ndarray) -> tuple[np.ndarray, CubicSpline]:
+    """Step 5. Guarantee: the chord parameter (m,) mm (0 first, strictly increasing: the
+    knots come from :func:`spaced_knots`) and the natural cubic spline through the knots."""
+    chord = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(knots, axis=0), axis=1))]
+    return chord, CubicSpline(chord, knots, bc_type="natural")
+
+
+@dataclass
+class _Refinement:
+    """What step 6 changes between fits: the allowed levels and the corner blends (mm)."""
+
+    allowed: np.ndarray
+    blend_mm: np.ndarray
+
+
+def narrow_at_violations(state: _Refinement, fit: KnotFit, corners: Corners, closed: bool,
+                         arc_pts: np.ndarray, near: int, budget_mm: float) -> bool:
+    """Step 6a. Guarantee: the allowed levels within ``near`` points of each point where the
+    spline strays beyond ``budget_mm`` drop one width below the level used there, and the
+    blends of corners next to a violation whose smoothing is (nearly) none are halved (or
+    removed below a tenth of the budget); returns whether anything changed (if not, refining
+    further cannot help)."""
+    n, level = len(state.allowed), fit.level
+    bad = np.zeros(n, bool)
+    bad[np.unique(fit.segment[fit.deviation > budget_mm])] = True
+    if closed:
+        bad[0] |= bad[-1]
+    zone = maximum_filter1d(bad[:-1] if closed else bad, 2 * near + 1, mode="wrap" if closed else "nearest")
+    zone = np.r_[zone, zone[:1]] if closed else zone
+    narrowed = np.minimum(state.allowed, np.maximum(np.floor(level) - 1.0, 0.0))
+    changed = zone & (narrowed < state.allowed)
+    state.allowed = np.where(zone, narrowed, state.allowed)
+    bad_arc = arc_pts[bad]
+    blended = np.flatnonzero(state.blend_mm > 0)
+    shrink = np.zeros(len(corners.indices), bool)
+    if blended.size and bad_arc.size:
+        gap = np.abs(arc_pts[corners.indices[blended]][:, None] - bad_arc[None, :])
+        if closed:
+            gap = np.minimum(gap, arc_pts[-1] - gap)
+        hit = (gap <= fit.cut_back[blended, None] + VIOLATION_RADIUS_MM) & (level[bad][None, :] < 1.0)
+        shrink[blended[hit.any(axis=1)]] = True
+        state.blend_mm = np.where(shrink, np.where(state.blend_mm > BLEND_DROP_SHARE * budget_mm, 0.5 * state.blend_mm, 0.0),
+                                  state.blend_mm)
+    return bool(changed.any() or shrink.any())
+
+
+def fit_once(points: np.ndarray, corners: Corners, smoothed: SmoothedChains, level: np.ndarray,
+             blend_mm: np.ndarray, distance: PolylineDistance, *, spacing_mm: float,
+             corner_scale_mm: float, budget_mm: float) -> KnotFit:
+    """Steps 3d-5 and the check. Guarantee: the knots of the chain blended at ``level`` with
+    corner blends of ``blend_mm``, and the dense distances of their spline to the polyline."""
+    chain = blended_chain(smoothed, level)
+    cut_back = corner_cut_backs(chain, corners, blend_mm, corner_scale_mm)
+    knots = contour_knots(chain, points, corners, cut_back, spacing_mm)
+    chord, spline = natural_spline(knots)
+    dev, seg = _spline_deviation(spline, chord[-1], distance, CHECK_FLOOR_SHARE * budget_mm)
+    return KnotFit(knots, level, cut_back, dev, seg)
+
+
+def uniform_fallback(best: KnotFit, points: np.ndarray, corners: Corners, smoothed: SmoothedChains,
+                     distance: PolylineDistance, *, smoothing_mm: float, spacing_mm: float,
+                     corner_scale_mm: float, budget_mm: float) -> KnotFit:
+    """Step 6b. Guarantee: a fit no worse than ``best``: one width for the whole contour,
+    widest first, blends scaled with it, the first within ``budget_mm`` (or the closest)."""
+    n, c = len(points), len(corners.indices)
+    for k in range(smoothed.top, -1, -1):
+        share = smoothed.widths[k] / smoothing_mm if k > 0 else 0.0
+        fit = fit_once(points, corners, smoothed, np.full(n, float(k)), np.full(c, BLEND_SHARE * budget_mm * share),
+                       distance, spacing_mm=spacing_mm, corner_scale_mm=corner_scale_mm, budget_mm=budget_mm)
+        if fit.worst_mm < best.worst_mm:
+            best = fit
+        if fit.worst_mm <= budget_mm:
+            break
+    return best
+
+
+def fit_contour(points: np.ndarray, closed: bool, corners: Corners, smoothed: SmoothedChains,
+                distance: PolylineDistance, *, smoothing_mm: float, spacing_mm: float,
+                corner_scale_mm: float, budget_mm: float) -> KnotFit:
+    """Step 6. Guarantee: the fit with the smallest deviation among at most ``MAX_REFINEMENTS``
+    local narrowings (:func:`narrow_at_violations`) and, if none kept ``budget_mm``, the
+    uniform widths (:func:`uniform_fallback`); the first within the budget ends the search."""
+    step = float(np.mean(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+    radius = max(int(round(LEVEL_RADIUS_MM / step)), 1)
+    near = max(int(round(VIOLATION_RADIUS_MM / step)), 1)
+    arc_pts = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    state = _Refinement(smoothed.allowed,
+                        np.full(len(corners.indices), BLEND_SHARE * budget_mm if smoothed.top > 0 else 0.0))
+    kw = dict(spacing_mm=spacing_mm, corner_scale_mm=corner_scale_mm, budget_mm=budget_mm)
+    best = None
+    for _ in range(MAX_REFINEMENTS):
+        fit = fit_once(points, corners, smoothed, level_field(state.allowed, closed, radius), state.blend_mm,
+                       distance, **kw)
+        if best is None or fit.worst_mm < best.worst_mm:
+            best = fit
+        if fit.worst_mm <= budget_mm:
+            break
+        if not narrow_at_violations(state, fit, corners, closed, arc_pts, near, budget_mm):
+            break
+    if best.worst_mm > budget_mm:
+        best = uniform_fallback(best, points, corners, smoothed, distance, smoothing_mm=smoothing_mm, **kw)
+    return best
 
 
 class ContourPath:
@@ -251,8 +571,7 @@ class ContourPath:
         length_mm: arc length of the whole spline, mm.
         smoothing_mm: the widest smoothing width finally used anywhere along the contour, mm
             (0 = none).
-        smoothing_profile_mm: (n,) the width used at each of the contour's points (consecutive
-            repeats dropped), mm.
+        smoothing_profile_mm: (n,) the width used at each of the contour's points, mm.
         deviation_mm: the spline's largest distance from the original polyline (dense check), mm.
     """
 
@@ -268,124 +587,28 @@ class ContourPath:
         deviation_budget_mm: float,
     ) -> None:
         """Fit the spline to ``drawn_points`` ((n, 2) mm, drawing order; closed ones end on
-        their first point). See the module docstring for the keyword parameters."""
-        pts = _dedupe(np.asarray(drawn_points, dtype=np.float64))
-        n = len(pts)
-        chain = pts[:-1] if closed else pts
-        corners = corner_indices(chain, closed, corner_scale_mm, corner_angle_deg)
-        turns = turn_angles(chain, closed, corner_scale_mm)[corners] if corners.size else np.zeros(0)
-        inner = (corners > 0) & (corners < n - 1)
-        corners, turns = corners[inner], np.radians(turns[inner])
-        cuts = np.r_[0, corners, n - 1]
-        distance = PolylineDistance(pts)
-        step = float(np.mean(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-
-        # The ladder of widths, widest first halved down to _MIN_SMOOTHING_MM, then none (level 0).
-        widths = [0.0]
-        w = smoothing_mm
-        ladder = []
-        while w >= _MIN_SMOOTHING_MM:
-            ladder.append(w)
-            w *= _LADDER_RATIO
-        widths += ladder[::-1]
-        widths = np.array(widths)
-        top = len(widths) - 1
-        levels = np.stack([_smooth_runs(pts, cuts, wk / step) for wk in widths])  # (K + 1, n, 2)
-        # Largest level at each point whose smoothed point (and every narrower one's) keeps the
-        # pre-check share of the budget.
-        if top > 0:
-            d = distance(levels[1:].reshape(-1, 2), k=4).reshape(top, n)
-            ok = np.vstack([np.ones((1, n), bool), d <= _PRECHECK_SHARE * deviation_budget_mm])
-            allowed = np.where(ok.all(axis=0), top, np.argmin(ok, axis=0) - 1).astype(np.float64)
-        else:
-            allowed = np.zeros(n)
-        blend_mm = np.full(len(corners), _BLEND_SHARE * deviation_budget_mm if top > 0 else 0.0)
-        arc_pts = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
-        radius = max(int(round(_LEVEL_RADIUS_MM / step)), 1)
-        near = max(int(round(_VIOLATION_RADIUS_MM / step)), 1)
-        def build(level: np.ndarray, blend_mm: np.ndarray):
-            k0 = np.minimum(np.floor(level).astype(np.intp), max(top - 1, 0))
-            f = (level - k0)[:, None] if top > 0 else np.zeros((n, 1))
-            idx = np.arange(n)
-            blended = levels[k0, idx] * (1 - f) + levels[np.minimum(k0 + 1, top), idx] * f
-            arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(blended, axis=0), axis=1))]
-            length = np.diff(arc[cuts])
-            reach = np.minimum(_BLEND_MAX_FRACTION * np.minimum(length[:-1], length[1:]), corner_scale_mm)
-            cut_back = np.minimum(4.0 * blend_mm / np.maximum(np.sin(turns), 1e-9), reach)
-            knots = _assemble_knots(blended, cuts, pts[corners], cut_back, spacing_mm)
-            knots[0], knots[-1] = pts[0], pts[-1]  # exact ends (and closure)
-            chord = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(knots, axis=0), axis=1))]
-            spline = CubicSpline(chord, knots, bc_type="natural")
-            dev, seg = _spline_deviation(spline, chord[-1], distance, 0.5 * deviation_budget_mm)
-            return knots, cut_back, dev, seg
-
-        best = None  # (deviation, knots, level field)
-        for _ in range(_MAX_REFINEMENTS):
-            level = self._level_field(allowed, closed, radius)
-            knots, cut_back, dev, seg = build(level, blend_mm)
-            worst = float(dev.max())
-            if best is None or worst < best[0]:
-                best = (worst, knots, level)
-            if worst <= deviation_budget_mm:
-                break
-            # Narrow the smoothing around the violations; where it is already (nearly) none,
-            # shrink the blends of the corners they are next to.
-            bad = np.zeros(n, bool)
-            bad[np.unique(seg[dev > deviation_budget_mm])] = True
-            if closed:
-                bad[0] |= bad[-1]
-            zone = maximum_filter1d(bad[:-1] if closed else bad, 2 * near + 1, mode="wrap" if closed else "nearest")
-            zone = np.r_[zone, zone[:1]] if closed else zone
-            narrowed = np.minimum(allowed, np.maximum(np.floor(level) - 1.0, 0.0))
-            changed = zone & (narrowed < allowed)
-            allowed = np.where(zone, narrowed, allowed)
-            bad_arc = arc_pts[bad]
-            lo_blend = np.flatnonzero(blend_mm > 0)
-            shrink = np.zeros(len(corners), bool)
-            if lo_blend.size and bad_arc.size:
-                gap = np.abs(arc_pts[corners[lo_blend]][:, None] - bad_arc[None, :])
-                if closed:
-                    gap = np.minimum(gap, arc_pts[-1] - gap)
-                hit = (gap <= cut_back[lo_blend, None] + _VIOLATION_RADIUS_MM) & (level[bad][None, :] < 1.0)
-                shrink[lo_blend[hit.any(axis=1)]] = True
-                blend_mm = np.where(shrink, np.where(blend_mm > 0.1 * deviation_budget_mm, 0.5 * blend_mm, 0.0), blend_mm)
-            if not changed.any() and not shrink.any():
-                break
-        if best[0] > deviation_budget_mm:
-            # Local narrowing did not converge: one width for the whole contour, widest first,
-            # blends scaled with it (never worse than a global halving).
-            for k in range(top, -1, -1):
-                level = np.full(n, float(k))
-                share = widths[k] / smoothing_mm if k > 0 else 0.0
-                knots, _, dev, _ = build(level, np.full(len(corners), _BLEND_SHARE * deviation_budget_mm * share))
-                worst = float(dev.max())
-                if worst < best[0]:
-                    best = (worst, knots, level)
-                if worst <= deviation_budget_mm:
-                    break
-        self.deviation_mm, knots, level = best
-        used = np.interp(level, np.arange(top + 1), widths) if top > 0 else np.zeros(n)
+        their first point): steps 1-6 of the module docstring, whose keyword parameters these
+        are."""
+        points = clean_points(drawn_points)
+        corners = find_corners(points, closed, corner_scale_mm, corner_angle_deg)
+        distance = PolylineDistance(points)
+        smoothed = smoothed_chains(points, corners.cuts, smoothing_ladder(smoothing_mm), distance,
+                                   deviation_budget_mm)
+        best = fit_contour(points, closed, corners, smoothed, distance, smoothing_mm=smoothing_mm,
+                           spacing_mm=spacing_mm, corner_scale_mm=corner_scale_mm,
+                           budget_mm=deviation_budget_mm)
+        self.deviation_mm = best.worst_mm
+        top = smoothed.top
+        used = np.interp(best.level, np.arange(top + 1), smoothed.widths) if top > 0 else np.zeros(len(points))
         self.smoothing_profile_mm = used
         self.smoothing_mm = float(used.max())
-        self._fit(knots)
-
-    @staticmethod
-    def _level_field(allowed: np.ndarray, closed: bool, radius: int) -> np.ndarray:
-        """Smooth level field (n,) never above ``allowed`` (n,): the minimum over +-``radius``
-        points, then a Gaussian truncated at that radius."""
-        a = allowed[:-1] if closed else allowed
-        mode = "wrap" if closed else "nearest"
-        low = minimum_filter1d(a, 2 * radius + 1, mode=mode)
-        sigma = radius / 3.0
-        out = gaussian_filter1d(low, sigma, mode=mode, truncate=radius / sigma * 0.999) if sigma > 0.3 else low
-        out = np.minimum(out, a)
-        return np.r_[out, out[:1]] if closed else out
+        self._fit(best.knots)
 
     def _fit(self, knots: np.ndarray) -> None:
+        """Spline through ``knots`` (from :func:`contour_knots`) and its arc-length table."""
         self.knots = knots
-        self.chord = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(knots, axis=0), axis=1))]
-        self._spline = CubicSpline(self.chord, knots, bc_type="natural")
-        sub = _TABLE_SUBDIVISIONS
+        self.chord, self._spline = natural_spline(knots)
+        sub = TABLE_SUBDIVISIONS
         h = np.diff(self.chord)
         frac = np.arange(sub) / sub
         u_grid = np.r_[(self.chord[:-1, None] + h[:, None] * frac[None, :]).ravel(), self.chord[-1]]
