@@ -397,6 +397,16 @@ def large_canvas(rng: np.random.Generator) -> np.ndarray:
     return img
 
 
+def dots_2000(rng: np.random.Generator) -> np.ndarray:
+    """1,600 small discs and 200 rings (two contours each) on a 50 x 36 grid: the 2,000-contour
+    picture (at 150 mm wide and more)."""
+    img = canvas(36 * 16, 50 * 16)
+    for k in range(1800):
+        x, y = 8 + 16 * (k % 50), 8 + 16 * (k // 50)
+        cv2.circle(img, (x, y), int(rng.integers(4, 7)), INK, 2 if k % 9 == 0 else -1)
+    return img
+
+
 def wide_strip(rng: np.random.Generator) -> np.ndarray:
     """A 2000 x 60 px strip of text (a banner: extreme aspect ratio)."""
     img = canvas(60, 2000)
@@ -473,6 +483,7 @@ PICTURES: dict[str, Maker] = {
     "tiny_16px": tiny_canvas(16),
     "large_canvas": large_canvas,
     "wide_strip": wide_strip,
+    "dots_2000": dots_2000,
     "jpeg_text_q10": jpeg(_text(cv2.FONT_HERSHEY_SIMPLEX), 10),
     "jpeg_logo_q5": jpeg(logo_like, 5),
     "jpeg_lines_q20": jpeg(lines(2), 20),

@@ -35,6 +35,10 @@ _TURN_PER_SAMPLE_RAD = 0.15
 """Most tangent turn between consecutive raw IK samples (~8.6 deg), rad."""
 _TURN_GRID_MM = 0.02
 """Arc-length step on which the path's curvature is integrated to place the raw samples, mm."""
+MIN_SAMPLE_STEP_MM = 1e-3
+"""Least arc-length step between raw IK samples, mm: the quintic interpolating spline
+(``make_interp_spline``) needs strictly increasing parameters, and two samples closer than this
+(a thirtieth of the finest end spacing) would only make its system ill-conditioned."""
 
 
 @dataclass(frozen=True)
@@ -93,7 +97,10 @@ def raw_arc_lengths(path: ContourPath, spacing_mm: float) -> np.ndarray:
     """Arc lengths (mm) of the raw IK samples along ``path``: every ``spacing_mm`` or less, closer
     where the path turns (at most ``_TURN_PER_SAMPLE_RAD`` of tangent turn between samples, so a
     corner blend of a fraction of a millimetre gets several samples and the quintic through them
-    follows it), and ten times denser within ``_END_REFINE`` spacings of both ends."""
+    follows it), and ten times denser within ``_END_REFINE`` spacings of both ends.
+
+    Guarantee: from 0 to ``path.length_mm`` exactly, strictly increasing by at least
+    ``MIN_SAMPLE_STEP_MM``, at least 5 values (a quintic through them is well posed)."""
     length_mm = path.length_mm
     grid = np.linspace(0.0, length_mm, max(int(np.ceil(length_mm / _TURN_GRID_MM)), 4) + 1)
     u = path.parameter(grid)
@@ -105,7 +112,11 @@ def raw_arc_lengths(path: ContourPath, spacing_mm: float) -> np.ndarray:
     base = np.interp(np.linspace(0.0, measure[-1], n + 1), measure, grid)
     reach = min(_END_REFINE * spacing_mm, length_mm / 4)
     fine = np.linspace(0.0, reach, int(np.ceil(10 * reach / spacing_mm)) + 1)
-    return np.unique(np.r_[base, fine, length_mm - fine, length_mm])
+    s = np.unique(np.r_[base, fine, length_mm - fine, length_mm])
+    keep = np.r_[True, np.diff(s) >= MIN_SAMPLE_STEP_MM]
+    s = s[keep]
+    s[-1] = length_mm  # (the end replaces a sample just before it, keeping the step)
+    return s
 
 
 class ContourDrawer:

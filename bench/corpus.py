@@ -1,0 +1,162 @@
+"""The picture corpus through the real planner: every picture, robot and width, and how it ended.
+
+    python bench/corpus.py [--pictures NAME ...] [--robots paper-arm jaka-zu7]
+        [--widths 60 150 300] [--quick] [--out bench/results/corpus.json]
+
+Each run is one :func:`planning.pipeline.plan` (what ``tracecell plan`` does) of a generated
+picture (:mod:`bench.corpus_pictures`) placed ``width`` mm wide. Its outcome is ``planned`` (a
+plan that passed validation), ``refused:<code>`` (a :class:`~planning.errors.PlanningError`
+with its documented code), ``invalid_plan`` (a plan that FAILED validation) or
+``crash:<exception>`` (anything else: a bug). Prints a table (picture, robot, width, contours,
+outcome, plan time, cycle time, plan time / cycle time, drawing length), the outcome counts, the
+worst plan-time ratio, and how each stage's time grows with the contour count and the drawing
+length (the log-log slope over the planned runs: 1 = linear; above ~1.2 is named as growing
+faster than linearly), and writes it all as JSON to ``--out``. Wall-clock figures: noisy when
+other work shares the cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+import traceback
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.corpus_pictures import NASTY, PICTURES, picture_bytes  # noqa: E402
+from bench.report import report  # noqa: E402
+from planning.errors import PlanningError  # noqa: E402
+from planning.pipeline import PlanRequest, plan  # noqa: E402
+from planning.placement import Placement  # noqa: E402
+
+log = logging.getLogger("bench.corpus")
+ROOT = Path(__file__).resolve().parents[1]
+ROBOTS = ("paper-arm", "jaka-zu7")
+WIDTHS_MM = (60.0, 150.0, 300.0)
+STAGES = ("contours", "ordering", "trajectory", "validation")
+SUPERLINEAR_SLOPE = 1.2
+"""A stage whose log-log slope of time against size exceeds this is reported as growing faster
+than linearly (the fit's noise on a shared machine is about +-0.1)."""
+RATIO_TARGET = 0.03
+"""Target plan time / cycle time per picture (issue 10)."""
+
+
+def plan_picture(name: str, robot: str, width_mm: float) -> dict[str, Any]:
+    """Plan corpus picture ``name`` on ``robot`` placed ``width_mm`` wide; one table row (see
+    the module docstring for ``outcome``; times s, lengths mm)."""
+    data = picture_bytes(name)
+    row: dict[str, Any] = {"picture": name, "robot": robot, "width_mm": width_mm, "contours": None,
+                           "outcome": None, "message": "", "plan_s": None, "cycle_s": None,
+                           "ratio": None, "draw_length_mm": None, "stage_s": {}, "cleaned": None}
+    t0 = time.perf_counter()
+    try:
+        result = plan(PlanRequest(picture=data, placement=Placement(width_mm=width_mm), robot=robot))
+    except PlanningError as exc:
+        row.update(outcome=f"refused:{exc.code}", message=str(exc))
+    except Exception as exc:  # a bug: recorded with its traceback, the corpus goes on
+        row.update(outcome=f"crash:{type(exc).__name__}", message=f"{exc}\n{traceback.format_exc()}")
+    else:
+        row.update(
+            outcome="planned" if result.validation.passed else "invalid_plan",
+            message="" if result.validation.passed else str(dict(result.validation.failure_counts)),
+            contours=len(result.contours), cycle_s=result.trajectory.cycle_time_s,
+            draw_length_mm=float(sum(c.length_mm for c in result.contours)),
+            stage_s=dict(result.timings_s), cleaned=result.contour_report.cleaned,
+            max_deviation_mm=result.validation.max_deviation_mm,
+        )
+    row["plan_s"] = time.perf_counter() - t0
+    if row["cycle_s"]:
+        row["ratio"] = row["plan_s"] / row["cycle_s"]
+    return row
+
+
+def growth(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Log-log slope of each stage's time (and the whole plan's) against the contour count and
+    against the drawing length, over the planned runs (least squares; 1 = linear)."""
+    planned = [r for r in rows if r["outcome"] == "planned" and r["contours"] > 1]
+    out: dict[str, dict[str, float]] = {}
+    if len(planned) < 3:
+        return out
+    for size in ("contours", "draw_length_mm"):
+        x = np.log([r[size] for r in planned])
+        if np.ptp(x) == 0:
+            continue
+        out[size] = {}
+        for stage in (*STAGES, "total"):
+            t = [r["plan_s"] if stage == "total" else r["stage_s"][stage] for r in planned]
+            out[size][stage] = float(np.polyfit(x, np.log(np.maximum(t, 1e-6)), 1)[0])
+    return out
+
+
+def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Outcome counts, the worst plan-time ratio, the 2,000-contour figure and the growth."""
+    planned = [r for r in rows if r["outcome"] == "planned"]
+    worst = max(planned, key=lambda r: r["ratio"], default=None)
+    big = [r for r in planned if r["contours"] >= 1900]
+    slopes = growth(rows)
+    return {
+        "runs": len(rows),
+        "outcomes": dict(sorted(Counter(r["outcome"] for r in rows).items())),
+        "worst_ratio": None if worst is None else
+        {k: worst[k] for k in ("picture", "robot", "width_mm", "contours", "plan_s", "cycle_s", "ratio")},
+        "over_ratio_target": [f"{r['picture']}/{r['robot']}/{r['width_mm']:g}" for r in planned
+                              if r["ratio"] > RATIO_TARGET],
+        "contours_2000": [{k: r[k] for k in ("picture", "robot", "width_mm", "contours", "plan_s", "stage_s")}
+                          for r in big],
+        "growth_slopes": slopes,
+        "superlinear_stages": sorted({f"{stage} vs {size}" for size, st in slopes.items()
+                                      for stage, v in st.items() if v > SUPERLINEAR_SLOPE}),
+    }
+
+
+def print_row(r: dict[str, Any]) -> None:
+    """One line of the table."""
+    def f(v: Any, fmt: str) -> str:
+        width = int("".join(ch for ch in fmt.split(".")[0] if ch.isdigit()))
+        return "-".rjust(width) if v is None else format(v, fmt)
+    print(f"{r['picture']:<22} {r['robot']:<10} {r['width_mm']:5.0f} {f(r['contours'], '6d')} "
+          f"{r['outcome']:<30} {r['plan_s']:7.2f} {f(r['cycle_s'], '8.1f')} {f(r['ratio'], '7.2%')} "
+          f"{f(r['draw_length_mm'], '9.0f')}", flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--pictures", nargs="*", default=None, help="corpus picture names (default all)")
+    parser.add_argument("--robots", nargs="*", default=list(ROBOTS))
+    parser.add_argument("--widths", nargs="*", type=float, default=list(WIDTHS_MM), help="picture widths, mm")
+    parser.add_argument("--quick", action="store_true", help="only the nasty slice the tests plan, at 150 mm")
+    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "corpus.json")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+    names = list(NASTY) if args.quick else (args.pictures or list(PICTURES))
+    widths = [150.0] if args.quick else args.widths
+    print(f"{'picture':<22} {'robot':<10} {'width':>5} {'contours':>6} {'outcome':<30} {'plan s':>7} "
+          f"{'cycle s':>8} {'plan/cyc':>7} {'draw mm':>9}")
+    rows = []
+    for name in names:
+        for robot in args.robots:
+            for width in widths:
+                rows.append(plan_picture(name, robot, width))
+                print_row(rows[-1])
+    figures = summary(rows)
+    print()
+    report({k: v for k, v in figures.items() if k != "contours_2000"} | {
+        "contours_2000": [f"{r['picture']}/{r['robot']}/{r['width_mm']:g}: {r['contours']} contours in "
+                          f"{r['plan_s']:.1f} s" for r in figures["contours_2000"]]},
+           args.out.with_suffix(".summary.json"))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"summary": figures, "runs": rows}, indent=1) + "\n")
+    bad = [r for r in rows if r["outcome"].startswith(("crash", "invalid_plan"))]
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
