@@ -40,7 +40,9 @@ from planning.placement import Placement  # noqa: E402
 log = logging.getLogger("bench.corpus")
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ("paper-arm", "jaka-zu7")
-WIDTHS_MM = (60.0, 150.0, 300.0)
+WIDTHS_MM = (150.0, 60.0, 300.0)
+"""Picture widths, mm, in the order the corpus runs them (the middle one first: a run cut short
+has every picture at one width)."""
 STAGES = ("contours", "ordering", "trajectory", "validation")
 SUPERLINEAR_SLOPE = 1.2
 """A stage whose log-log slope of time against size exceeds this is reported as growing faster
@@ -131,28 +133,32 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--pictures", nargs="*", default=None, help="corpus picture names (default all)")
     parser.add_argument("--robots", nargs="*", default=list(ROBOTS))
-    parser.add_argument("--widths", nargs="*", type=float, default=list(WIDTHS_MM), help="picture widths, mm")
-    parser.add_argument("--quick", action="store_true", help="only the nasty slice the tests plan, at 150 mm")
+    parser.add_argument("--widths", nargs="*", type=float, default=list(WIDTHS_MM),
+                        help="picture widths, mm (each over all pictures in turn)")
+    parser.add_argument("--quick", action="store_true", help="only the nasty slice the tests plan (at each of its widths)")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "corpus.json")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     names = list(NASTY) if args.quick else (args.pictures or list(PICTURES))
-    widths = [150.0] if args.quick else args.widths
+    widths = sorted(set(NASTY.values())) if args.quick else args.widths
     print(f"{'picture':<22} {'robot':<10} {'width':>5} {'contours':>6} {'outcome':<30} {'plan s':>7} "
           f"{'cycle s':>8} {'plan/cyc':>7} {'draw mm':>9}")
     rows = []
-    for name in names:
-        for robot in args.robots:
-            for width in widths:
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    for width in widths:  # every picture at the first width before the next width
+        for name in names:
+            for robot in args.robots:
                 rows.append(plan_picture(name, robot, width))
                 print_row(rows[-1])
+                if not rows[-1]["outcome"].startswith(("planned", "refused")):
+                    print(f"    {rows[-1]['message']}", flush=True)
+                args.out.write_text(json.dumps({"summary": None, "runs": rows}, indent=1) + "\n")
     figures = summary(rows)
     print()
     report({k: v for k, v in figures.items() if k != "contours_2000"} | {
         "contours_2000": [f"{r['picture']}/{r['robot']}/{r['width_mm']:g}: {r['contours']} contours in "
                           f"{r['plan_s']:.1f} s" for r in figures["contours_2000"]]},
            args.out.with_suffix(".summary.json"))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"summary": figures, "runs": rows}, indent=1) + "\n")
     bad = [r for r in rows if r["outcome"].startswith(("crash", "invalid_plan"))]
     return 1 if bad else 0

@@ -493,10 +493,12 @@ PICTURES: dict[str, Maker] = {
 }
 """Every corpus picture by name."""
 
-NASTY = ("text_script_complex", "spiral_tight", "checker_3px", "dithered", "jpeg_hand_q10",
-         "rings_2px_gap1", "curves_1px", "star_zigzag")
-"""The pictures the test suite plans on every run: the ones whose staircase contours (spurs,
-out-and-back strokes, corner-touching pixels, tiny loops) broke the planner."""
+NASTY = {"lines_1px": 60.0, "curves_1px": 150.0, "star_zigzag": 150.0, "hand_drawn": 150.0,
+         "jpeg_hand_q10": 150.0, "dithered": 60.0, "dotted_1px": 150.0, "tiny_3px": 60.0}
+"""The slice the test suite plans on every run, each at the width (mm) where it broke the
+planner before planning.cleaning (one-pixel spurs, out-and-back strokes, corner-touching pixels,
+tiny loops: "`x` must be strictly increasing" from CubicSpline), or is refused (one-pixel
+dots, a 3 x 3 px canvas); all small enough to plan in seconds."""
 
 
 def picture_grey(name: str) -> np.ndarray:
