@@ -7,36 +7,36 @@ any arc length (speed |dP/ds| = 1 mm/mm).
 
 Knots. A picture contour is a chain of pixel centres: a staircase whose every step is a corner.
 A spline through all of them wiggles at pixel frequency, and every wiggle is joint jerk (~ v^3
-dkappa/ds). So:
+dkappa/ds). So (the steps are numbered as the functions below):
 
-1. Corners: a turn of more than ``corner_angle_deg`` between the chords to the points
-   ``corner_scale_mm`` before and after a point (a local maximum) marks a real corner. The
-   runs between corners are smoothed apart (step 2), and each corner is rounded by a quadratic
-   Bezier blend: the runs are cut back by T from the corner and joined by the Bezier with the
-   corner as control point, whose largest distance from the two legs (at its middle) is
-   T sin(turn) / 4 = the blend's share of the budget (``BLEND_SHARE`` x ``deviation_budget_mm``,
-   halved corner by corner where step 3 needs it), T at most ``BLEND_MAX_FRACTION`` of either
-   run and ``corner_scale_mm``. An exact corner would make the tool all but stop there; the
-   blend lets it turn at a finite speed.
-2. Between corners (the contour's first = last point counts as one) the points are smoothed
-   along the chain, each run apart with its ends pinned by point reflection (straight runs stay
-   straight right up to the corner), by a bias-corrected Gaussian ("twicing", 2 G - G G: it
-   damps the pixel staircase like a Gaussian but hardly shrinks curves). The width is LOCAL:
-   the chain is smoothed at a ladder of widths (``smoothing_mm`` halved down to
-   ``MIN_SMOOTHING_MM``, and none), each point gets a continuous level in that ladder, and its
-   smoothed point is interpolated between the two neighbouring widths. A point's level starts
-   at the widest width whose smoothed point (and every narrower one's) keeps within
-   ``PRECHECK_SHARE`` of the budget; the level field is then made smooth along the chain (a
-   minimum over +-``LEVEL_RADIUS_MM``, then a Gaussian truncated there, so it never exceeds
-   any point's allowance) - wide on straight and gentle runs, narrow only where a corner or a
-   tight curve needs it. The blended chain is resampled every ``knot_spacing_mm`` of arc length
-   per run and joined by the blends.
-3. The natural cubic spline through those knots must stay within ``deviation_budget_mm`` of
-   the ORIGINAL polyline (dense check, refined around its peaks). Where it does not, the levels
-   within ``VIOLATION_RADIUS_MM`` of the offending points drop by one width (elsewhere the
-   contour keeps its smoothing), and once they are (nearly) unsmoothed the blends of the nearby
-   corners are halved; the knots are rebuilt, at most ``MAX_REFINEMENTS`` fits, the one with
-   the smallest deviation wins.
+- Corners (step 2; their blends are step 4): a turn of more than ``corner_angle_deg`` between
+  the chords to the points ``corner_scale_mm`` before and after a point (a local maximum) marks
+  a real corner. The runs between corners are smoothed apart (step 3), and each corner is
+  rounded by a quadratic Bezier blend: the runs are cut back by T from the corner and joined by
+  the Bezier with the corner as control point, whose largest distance from the two legs (at its
+  middle) is T sin(turn) / 4 = the blend's share of the budget (``BLEND_SHARE`` x
+  ``deviation_budget_mm``, halved corner by corner where step 6 needs it), T at most
+  ``BLEND_MAX_FRACTION`` of either run and ``corner_scale_mm``. An exact corner would make the
+  tool all but stop there; the blend lets it turn at a finite speed.
+- Smoothing level (step 3): between corners (the contour's first = last point counts as one) the
+  points are smoothed along the chain, each run apart with its ends pinned by point reflection
+  (straight runs stay straight right up to the corner), by a bias-corrected Gaussian ("twicing",
+  2 G - G G: it damps the pixel staircase like a Gaussian but hardly shrinks curves). The width
+  is LOCAL: the chain is smoothed at a ladder of widths (``smoothing_mm`` halved down to
+  ``MIN_SMOOTHING_MM``, and none), each point gets a continuous level in that ladder, and its
+  smoothed point is interpolated between the two neighbouring widths. A point's level starts at
+  the widest width whose smoothed point (and every narrower one's) keeps within
+  ``PRECHECK_SHARE`` of the budget; the level field is then made smooth along the chain (a
+  minimum over +-``LEVEL_RADIUS_MM``, then a Gaussian truncated there, so it never exceeds any
+  point's allowance) - wide on straight and gentle runs, narrow only where a corner or a tight
+  curve needs it. Knots (step 4): the blended chain is resampled every ``knot_spacing_mm`` of
+  arc length per run and joined by the blends.
+- Spline and deviation refinement (steps 5, 6): the natural cubic spline through those knots
+  must stay within ``deviation_budget_mm`` of the ORIGINAL polyline (dense check, refined around
+  its peaks). Where it does not, the levels within ``VIOLATION_RADIUS_MM`` of the offending
+  points drop by one width (elsewhere the contour keeps its smoothing), and once they are
+  (nearly) unsmoothed the blends of the nearby corners are halved; the knots are rebuilt, at
+  most ``MAX_REFINEMENTS`` fits, the one with the smallest deviation wins.
 
 The steps, each a function with its guarantee in its docstring (tests/test_cartesian_steps.py
 tests each alone): 1 :func:`clean_points` -> 2 :func:`find_corners` -> 3 smoothing level
