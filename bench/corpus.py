@@ -8,11 +8,13 @@ picture (:mod:`bench.corpus_pictures`) placed ``width`` mm wide. Its outcome is 
 plan that passed validation), ``refused:<code>`` (a :class:`~planning.errors.PlanningError`
 with its documented code), ``invalid_plan`` (a plan that FAILED validation) or
 ``crash:<exception>`` (anything else: a bug). Prints a table (picture, robot, width, contours,
-outcome, plan time, cycle time, plan time / cycle time, drawing length), the outcome counts, the
+outcome, plan time (wall and CPU), cycle time, plan time / cycle time, drawing length), the
+outcome counts, the
 worst plan-time ratio, and how each stage's time grows with the contour count and the drawing
 length (the log-log slope over the planned runs: 1 = linear; above ~1.2 is named as growing
-faster than linearly), and writes it all as JSON to ``--out``. Wall-clock figures: noisy when
-other work shares the cores.
+faster than linearly), and writes it all as JSON to ``--out`` (after every run, so a run cut
+short keeps what it did). Wall-clock figures are noisy when other work shares the cores; the
+CPU time (this process and the planner's forked worker) is not, and the ratios use it too.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 import time
 import traceback
@@ -51,6 +54,13 @@ RATIO_TARGET = 0.03
 """Target plan time / cycle time per picture (issue 10)."""
 
 
+def _cpu_s() -> float:
+    """CPU seconds used so far by this process and its finished children (the planner's forked
+    worker), s: the plan's cost without the wait for cores other work holds."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def plan_picture(name: str, robot: str, width_mm: float) -> dict[str, Any]:
     """Plan corpus picture ``name`` on ``robot`` placed ``width_mm`` wide; one table row (see
     the module docstring for ``outcome``; times s, lengths mm)."""
@@ -58,7 +68,7 @@ def plan_picture(name: str, robot: str, width_mm: float) -> dict[str, Any]:
     row: dict[str, Any] = {"picture": name, "robot": robot, "width_mm": width_mm, "contours": None,
                            "outcome": None, "message": "", "plan_s": None, "cycle_s": None,
                            "ratio": None, "draw_length_mm": None, "stage_s": {}, "cleaned": None}
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), _cpu_s()
     try:
         result = plan(PlanRequest(picture=data, placement=Placement(width_mm=width_mm), robot=robot))
     except PlanningError as exc:
@@ -75,13 +85,15 @@ def plan_picture(name: str, robot: str, width_mm: float) -> dict[str, Any]:
             max_deviation_mm=result.validation.max_deviation_mm,
         )
     row["plan_s"] = time.perf_counter() - t0
+    row["plan_cpu_s"] = _cpu_s() - cpu0
     if row["cycle_s"]:
         row["ratio"] = row["plan_s"] / row["cycle_s"]
+        row["cpu_ratio"] = row["plan_cpu_s"] / row["cycle_s"]
     return row
 
 
 def growth(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
-    """Log-log slope of each stage's time (and the whole plan's) against the contour count and
+    """Log-log slope of each stage's wall time (and the whole plan's CPU time) against the contour count and
     against the drawing length, over the planned runs (least squares; 1 = linear)."""
     planned = [r for r in rows if r["outcome"] == "planned" and r["contours"] > 1]
     out: dict[str, dict[str, float]] = {}
@@ -93,7 +105,7 @@ def growth(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
             continue
         out[size] = {}
         for stage in (*STAGES, "total"):
-            t = [r["plan_s"] if stage == "total" else r["stage_s"][stage] for r in planned]
+            t = [r["plan_cpu_s"] if stage == "total" else r["stage_s"][stage] for r in planned]
             out[size][stage] = float(np.polyfit(x, np.log(np.maximum(t, 1e-6)), 1)[0])
     return out
 
@@ -102,6 +114,7 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Outcome counts, the worst plan-time ratio, the 2,000-contour figure and the growth."""
     planned = [r for r in rows if r["outcome"] == "planned"]
     worst = max(planned, key=lambda r: r["ratio"], default=None)
+    worst_cpu = max(planned, key=lambda r: r["cpu_ratio"], default=None)
     big = [r for r in planned if r["contours"] >= 1900]
     slopes = growth(rows)
     return {
@@ -109,9 +122,12 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "outcomes": dict(sorted(Counter(r["outcome"] for r in rows).items())),
         "worst_ratio": None if worst is None else
         {k: worst[k] for k in ("picture", "robot", "width_mm", "contours", "plan_s", "cycle_s", "ratio")},
+        "worst_cpu_ratio": None if worst_cpu is None else
+        {k: worst_cpu[k] for k in ("picture", "robot", "width_mm", "contours", "plan_cpu_s", "cycle_s", "cpu_ratio")},
         "over_ratio_target": [f"{r['picture']}/{r['robot']}/{r['width_mm']:g}" for r in planned
-                              if r["ratio"] > RATIO_TARGET],
-        "contours_2000": [{k: r[k] for k in ("picture", "robot", "width_mm", "contours", "plan_s", "stage_s")}
+                              if r["cpu_ratio"] > RATIO_TARGET],
+        "contours_2000": [{k: r[k] for k in ("picture", "robot", "width_mm", "contours", "plan_s", "plan_cpu_s",
+                                             "stage_s")}
                           for r in big],
         "growth_slopes": slopes,
         "superlinear_stages": sorted({f"{stage} vs {size}" for size, st in slopes.items()
@@ -125,7 +141,8 @@ def print_row(r: dict[str, Any]) -> None:
         width = int("".join(ch for ch in fmt.split(".")[0] if ch.isdigit()))
         return "-".rjust(width) if v is None else format(v, fmt)
     print(f"{r['picture']:<22} {r['robot']:<10} {r['width_mm']:5.0f} {f(r['contours'], '6d')} "
-          f"{r['outcome']:<30} {r['plan_s']:7.2f} {f(r['cycle_s'], '8.1f')} {f(r['ratio'], '7.2%')} "
+          f"{r['outcome']:<30} {r['plan_s']:7.2f} {r['plan_cpu_s']:7.2f} {f(r['cycle_s'], '8.1f')} "
+          f"{f(r['ratio'], '7.2%')} {f(r.get('cpu_ratio'), '7.2%')} "
           f"{f(r['draw_length_mm'], '9.0f')}", flush=True)
 
 
@@ -142,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     names = list(NASTY) if args.quick else (args.pictures or list(PICTURES))
     widths = sorted(set(NASTY.values())) if args.quick else args.widths
     print(f"{'picture':<22} {'robot':<10} {'width':>5} {'contours':>6} {'outcome':<30} {'plan s':>7} "
-          f"{'cycle s':>8} {'plan/cyc':>7} {'draw mm':>9}")
+          f"{'cpu s':>7} {'cycle s':>8} {'plan/cyc':>7} {'cpu/cyc':>7} {'draw mm':>9}")
     rows = []
     args.out.parent.mkdir(parents=True, exist_ok=True)
     for width in widths:  # every picture at the first width before the next width
@@ -157,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     report({k: v for k, v in figures.items() if k != "contours_2000"} | {
         "contours_2000": [f"{r['picture']}/{r['robot']}/{r['width_mm']:g}: {r['contours']} contours in "
-                          f"{r['plan_s']:.1f} s" for r in figures["contours_2000"]]},
+                          f"{r['plan_s']:.1f} s wall, {r['plan_cpu_s']:.1f} s CPU" for r in figures["contours_2000"]]},
            args.out.with_suffix(".summary.json"))
     args.out.write_text(json.dumps({"summary": figures, "runs": rows}, indent=1) + "\n")
     bad = [r for r in rows if r["outcome"].startswith(("crash", "invalid_plan"))]
