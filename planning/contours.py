@@ -258,8 +258,7 @@ class _Largest:
             extent = np.ptp(chain_mm, axis=0)
             self.extent_mm = (float(extent[0]), float(extent[1]))
 
-    def advice(self, options: ExtractionOptions, placement: Placement, shape: tuple[int, ...],
-               scale: float) -> str:
+    def advice(self, options: ExtractionOptions, shape: tuple[int, ...], scale: float) -> str:
         """What to change so that the largest dropped feature is kept: the width to place the
         picture at (mm), from how the area and the length grow with the scale."""
         grow = max(math.sqrt(options.min_area_mm2 / self.area_mm2) if self.area_mm2 > 0 else math.inf,
@@ -322,7 +321,7 @@ def contours_from_picture(
             dropped[DROP_DEGENERATE] += 1
             continue
         chain, counts = clean_chain(chain, True)
-        area_mm2 = abs(cv2.contourArea(chain)) * scale**2 if len(chain) >= 3 else 0.0
+        area_mm2 = cv2.contourArea(chain) * scale**2 if len(chain) >= 3 else 0.0
         length_mm = cv2.arcLength(chain, True) * scale if len(chain) >= 3 else 0.0
         if area_mm2 == 0.0:
             dropped[DROP_CLEANED] += 1
@@ -346,7 +345,7 @@ def contours_from_picture(
                 f"min_area_mm2={options.min_area_mm2}, min_length_mm={options.min_length_mm} at "
                 f"{scale:.4g} mm/px")
         if largest.count:
-            raise FeatureTooSmallError(text + "; " + largest.advice(options, placement, shape, scale))
+            raise FeatureTooSmallError(text + "; " + largest.advice(options, shape, scale))
         raise NoContoursError(
             text + "; every contour is a stroke or speck one pixel wide (no area to trace round): "
             "draw strokes at least 2 px wide, or place the picture larger (width_mm) or lower "
