@@ -154,6 +154,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="picture widths, mm (each over all pictures in turn)")
     parser.add_argument("--quick", action="store_true", help="only the nasty slice the tests plan (at each of its widths)")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "corpus.json")
+    parser.add_argument("--merge", nargs="*", type=Path, default=None,
+                        help="plan nothing: table and summary of the runs saved in these JSON files")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     names = list(NASTY) if args.quick else (args.pictures or list(PICTURES))
@@ -162,7 +164,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{'cpu s':>7} {'cycle s':>8} {'plan/cyc':>7} {'cpu/cyc':>7} {'draw mm':>9}")
     rows = []
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    for width in widths:  # every picture at the first width before the next width
+    if args.merge is not None:
+        rows = [row for path in args.merge for row in json.loads(path.read_text())["runs"]]
+        for row in rows:
+            print_row(row)
+    for width in [] if args.merge is not None else widths:  # each width over all pictures in turn
         for name in names:
             for robot in args.robots:
                 rows.append(plan_picture(name, robot, width))

@@ -494,11 +494,13 @@ PICTURES: dict[str, Maker] = {
 """Every corpus picture by name."""
 
 NASTY = {"lines_1px": 60.0, "curves_1px": 150.0, "star_zigzag": 150.0, "hand_drawn": 150.0,
-         "jpeg_hand_q10": 150.0, "dithered": 60.0, "dotted_1px": 150.0, "tiny_3px": 60.0}
+         "jpeg_hand_q10": 150.0, "dithered": 60.0, "spiral_2px": 150.0, "dotted_1px": 150.0,
+         "tiny_3px": 60.0}
 """The slice the test suite plans on every run, each at the width (mm) where it broke the
 planner before planning.cleaning (one-pixel spurs, out-and-back strokes, corner-touching pixels,
-tiny loops: "`x` must be strictly increasing" from CubicSpline), or is refused (one-pixel
-dots, a 3 x 3 px canvas); all small enough to plan in seconds."""
+tiny loops: "`x` must be strictly increasing" from CubicSpline; the long spiral: the joint
+limits fit ran out of iterations), or is refused (one-pixel dots, a 3 x 3 px canvas); all small
+enough to plan in seconds."""
 
 
 def picture_grey(name: str) -> np.ndarray:

@@ -6,7 +6,11 @@ samples the contour, takes the finite-difference ratios |v|/v_max, |a|/a_max, |j
 sample (the validator's definition), finds the windows the offending samples (and their
 difference stencils) fall in, with one neighbour on each side, and scales those windows' speed caps and tangential limits by
 ``limit_margin * min(1 / r_v, 1 / sqrt(r_a), 1 / cbrt(r_j))`` (at least by the margin), until
-nothing exceeds. Only this contour changes; the caller reports its speed factor (nominal
+nothing exceeds. Each new law shifts the sampling phase along the whole contour, so on a long
+contour every fit can reveal a few new samples a per cent over a limit elsewhere; from the
+second half of ``max_fit_iterations`` on, the margin is therefore applied once more per
+iteration (``limit_margin ** 2``, ``** 3``, ...), so that the fit converges within its
+budget. Only this contour changes; the caller reports its speed factor (nominal
 rest-to-rest duration at the requested speed / actual duration).
 """
 
@@ -55,7 +59,8 @@ def fit_contour(
     scale = np.ones(len(prepared.caps))
     floor = params.min_speed_factor
     edges = prepared.edges
-    for _ in range(params.max_fit_iterations):
+    half = params.max_fit_iterations // 2
+    for iteration in range(params.max_fit_iterations):
         sampled = drawer.sample(prepared, scale)
         ratio = sample_ratios(sampled.q, params.period_s, limits.v_max, limits.a_max, limits.j_max)
         over = np.flatnonzero(ratio.max(axis=1) > 1.0)
@@ -66,7 +71,8 @@ def fit_contour(
             usage = limit_ratios(sampled.q, params.period_s, limits.v_max, limits.a_max, limits.j_max)
             return FittedContour(sampled, sampled.caps, min(factor, 1.0), usage)
         r = ratio[over]
-        step = params.limit_margin * np.minimum.reduce([1.0 / np.maximum(r[:, 0], 1.0),
+        margin = params.limit_margin ** (1 + max(iteration - half, 0))
+        step = margin * np.minimum.reduce([1.0 / np.maximum(r[:, 0], 1.0),
                                                         np.maximum(r[:, 1], 1.0) ** -0.5,
                                                         np.maximum(r[:, 2], 1.0) ** (-1.0 / 3.0)])
         # every window touched by the offending sample's stencil (samples k .. k + 3), and one
