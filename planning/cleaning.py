@@ -50,10 +50,10 @@ class CleaningCounts:
                 "loop_points": self.loop_points}
 
 
-def _cut_loops(rows: list[bytes]) -> tuple[list[int], CleaningCounts]:
+def _cut_loops(rows: list[bytes], max_steps: int) -> tuple[list[int], CleaningCounts]:
     """One pass along ``rows`` (points as bytes): the indices kept and what was removed. A point
-    equal to the last kept one is dropped; a point equal to a kept one at most
-    ``MAX_LOOP_STEPS`` back cuts the loop after that one. Cuts only shorten the kept tail, so
+    equal to the last kept one is dropped; a point equal to a kept one at most ``max_steps``
+    back cuts the loop after that one. Cuts only shorten the kept tail, so
     two kept points never come closer than they were when the later one was kept."""
     kept: list[int] = []
     where: dict[bytes, list[int]] = {}  # point -> its positions in ``kept``
@@ -64,7 +64,7 @@ def _cut_loops(rows: list[bytes]) -> tuple[list[int], CleaningCounts]:
         if at >= 0 and at == len(kept) - 1:
             repeated += 1
             continue
-        if at >= 0 and len(kept) - at <= MAX_LOOP_STEPS:
+        if at >= 0 and len(kept) - at <= max_steps:
             steps = len(kept) - at  # the loop closes here after this many steps
             for j in kept[at + 1:]:
                 where[rows[j]].pop()
@@ -79,13 +79,15 @@ def _cut_loops(rows: list[bytes]) -> tuple[list[int], CleaningCounts]:
     return kept, CleaningCounts(repeated, retrace, loop)
 
 
-def clean_chain(points: np.ndarray, closed: bool) -> tuple[np.ndarray, CleaningCounts]:
+def clean_chain(points: np.ndarray, closed: bool,
+                max_loop_steps: int = MAX_LOOP_STEPS) -> tuple[np.ndarray, CleaningCounts]:
     """``points`` (n, 2) in drawing order without zero-length steps, spurs, out-and-back retraces
-    and loops of at most :data:`MAX_LOOP_STEPS` steps (exact comparison: integer pixel centres
-    or given coordinates).
+    and loops of at most ``max_loop_steps`` steps (exact comparison: integer pixel centres or
+    given coordinates). Pixel chains use :data:`MAX_LOOP_STEPS`; given polylines 2 (their steps
+    can be long: only exact retraces, which are cusps, go).
 
     Guarantee: in the result no point equals the one before it (nor, closed, the last the
-    first), and no point recurs within ``MAX_LOOP_STEPS`` steps (cyclically when ``closed``).
+    first), and no point recurs within ``max_loop_steps`` steps (cyclically when ``closed``).
     The result is a subsequence of ``points`` in their order, starting at the first surviving
     point; it may have fewer than 3 points (the caller drops such a contour).
     """
@@ -95,7 +97,7 @@ def clean_chain(points: np.ndarray, closed: bool) -> tuple[np.ndarray, CleaningC
     total = CleaningCounts()
     quiet = 0  # consecutive passes (each from another start) that removed nothing
     while order:
-        kept, counts = _cut_loops([rows[i] for i in order])
+        kept, counts = _cut_loops([rows[i] for i in order], max_loop_steps)
         order = [order[k] for k in kept]
         if closed:
             while len(order) > 1 and rows[order[-1]] == rows[order[0]]:
@@ -106,7 +108,7 @@ def clean_chain(points: np.ndarray, closed: bool) -> tuple[np.ndarray, CleaningC
         quiet = 0 if removed else quiet + 1
         # Open: one pass sees every pair. Closed: a loop across the seam is inside the chain
         # once it starts half-way round (a short chain: from each of its points in turn).
-        starts = 1 if not closed else (2 if len(order) > 2 * MAX_LOOP_STEPS + 1 else len(order))
+        starts = 1 if not closed else (2 if len(order) > 2 * max_loop_steps + 1 else len(order))
         if quiet >= starts:
             break
         if closed:

@@ -52,6 +52,9 @@ DROP_DEGENERATE = "degenerate"
 DROP_AREA = "area_below_min"
 DROP_LENGTH = "length_below_min"
 DROP_COLLAPSED = "collapsed_by_simplification"
+POLYLINE_LOOP_STEPS = 2
+"""Given polylines lose only exact out-and-back retraces (A B A: a cusp no spline can follow);
+their steps can be long, so a loop of a few of them is a real shape (a figure eight's lobe)."""
 DROP_CLEANED = "collapsed_by_cleaning"
 """A contour that was nothing but spurs, retraces and tiny loops (:mod:`planning.cleaning`)."""
 
@@ -452,11 +455,11 @@ def contours_from_polylines(
     for index, polyline in enumerate(polylines):
         pts, closed = _parse_polyline(index, polyline)
         need = 3 if closed else 2
-        pts, counts = clean_chain(pts, closed)
+        pts, counts = clean_chain(pts, closed, POLYLINE_LOOP_STEPS)
         if len(pts) < need:
             dropped[DROP_CLEANED] += 1
             continue
-        pts, again = clean_chain(simplify(pts, closed, options.simplify_tol_mm), closed)
+        pts, again = clean_chain(simplify(pts, closed, options.simplify_tol_mm), closed, POLYLINE_LOOP_STEPS)
         if len(pts) < need:
             dropped[DROP_COLLAPSED] += 1
         else:

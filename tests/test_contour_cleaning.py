@@ -18,15 +18,15 @@ from planning.placement import Placement
 STEPS = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1), (0, 0)]
 
 
-def recurrences(points: np.ndarray, closed: bool) -> list[tuple[int, int]]:
-    """Brute force: pairs (i, j), i < j, of equal points at most MAX_LOOP_STEPS steps apart
-    along the chain (either way round when closed)."""
+def recurrences(points: np.ndarray, closed: bool, limit: int = MAX_LOOP_STEPS) -> list[tuple[int, int]]:
+    """Brute force: pairs (i, j), i < j, of equal points at most ``limit`` steps apart along
+    the chain (either way round when closed)."""
     n = len(points)
     out = []
     for i in range(n):
         for j in range(i + 1, n):
             gap = j - i if not closed else min(j - i, n - (j - i))
-            if gap <= MAX_LOOP_STEPS and (points[i] == points[j]).all():
+            if gap <= limit and (points[i] == points[j]).all():
                 out.append((i, j))
     return out
 
@@ -40,18 +40,18 @@ def is_subsequence(sub: np.ndarray, seq: np.ndarray) -> bool:
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.sampled_from(STEPS), min_size=1, max_size=60), st.booleans())
-def test_clean_chain_guarantee_on_random_pixel_walks(steps: list[tuple[int, int]], closed: bool) -> None:
+@given(st.lists(st.sampled_from(STEPS), min_size=1, max_size=60), st.booleans(), st.sampled_from([2, MAX_LOOP_STEPS]))
+def test_clean_chain_guarantee_on_random_pixel_walks(steps: list[tuple[int, int]], closed: bool, limit: int) -> None:
     """Random 8-connected walks (with repeats, spurs, retraces and loops): the result meets the
     docstring's guarantee, checked by brute force, and is an in-order subsequence."""
     pts = np.cumsum(np.array([(0, 0), *steps], dtype=np.int32), axis=0)
-    out, counts = clean_chain(pts, closed)
+    out, counts = clean_chain(pts, closed, limit)
     removed = counts.repeated_points + counts.retrace_points + counts.loop_points
     assert len(out) == len(pts) - removed
     assert is_subsequence(out, pts)
     if len(out) >= 3 or not closed:
-        assert not recurrences(out, closed)
-    if len(pts) and not recurrences(pts, closed) and not (closed and len(pts) > 1 and (pts[0] == pts[-1]).all()):
+        assert not recurrences(out, closed, limit)
+    if len(pts) and not recurrences(pts, closed, limit) and not (closed and len(pts) > 1 and (pts[0] == pts[-1]).all()):
         np.testing.assert_array_equal(out, pts)  # nothing to clean: unchanged, same start
 
 
@@ -116,6 +116,14 @@ def test_feature_too_small_names_a_width_that_works() -> None:
     assert width > 40.0
     contours, report = contours_from_picture(png(img), Placement(width_mm=width))
     assert report.kept == 1
+
+
+def test_polyline_loops_are_shapes_and_are_kept() -> None:
+    """A figure eight through a shared vertex: its lobes (3 steps each) are real shapes."""
+    eight = [[0, 0], [10, 5], [10, -5], [0, 0], [-10, 5], [-10, -5]]
+    contours, report = contours_from_polylines([eight])
+    np.testing.assert_array_equal(contours[0].points, eight)
+    assert report.cleaned == {"repeated_points": 0, "retrace_points": 0, "loop_points": 0}
 
 
 def test_polylines_that_only_go_out_and_back_are_dropped_or_refused() -> None:
