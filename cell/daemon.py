@@ -6,6 +6,12 @@ and exit 0. SIGHUP reloads ``cell.toml``: planning defaults, job limits, shutdow
 driver retry/reposition settings and publication rates apply at once; the cell id, Zenoh
 endpoints, robot and driver connection are read only at start (a restart applies them).
 systemd: READY=1 once the API is up, WATCHDOG=1 from the main loop, STOPPING=1 on shutdown.
+
+One cell id, one daemon (cell/holder.py): before it opens its state folder or touches the arm,
+the daemon checks on the network that no other daemon serves its cell id; if one does, it exits
+with status 1 naming it (systemd's ``Restart=on-failure`` retries until the other is gone). A
+daemon that, while serving, meets one that holds the cell first stops serving at once, brings a
+running job to a controlled stop and exits 1 too.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from cell import notify
 from cell.board import JobBoard
 from cell.cmd_fake_robot import load_limits
 from cell.executor import Executor
+from cell.instance import Instance
 from cell.intake import Intake, Refusal, reply_for
 from cell.jobs import ErrorCode, JobState
 from cell.keys import CellKeys
@@ -39,6 +46,8 @@ log = logging.getLogger(__name__)
 
 _RESTART_ONLY = ("cell", "sim")
 _DRIVER_AT_START = {"kind", "host", "command_port", "status_port", "status_timeout_s"}
+# zenoh settings a SIGHUP needs no restart for: the publication rates apply at once, the claim is made only at start
+_ZENOH_NOT_PENDING = {"heartbeat_period_s", "joints_period_s", "claim_settle_s", "connect_wait_s"}
 
 
 class Daemon:
@@ -59,6 +68,8 @@ class Daemon:
         self._state = "starting"
         self._started = time.monotonic()
         self._seq = 0
+        self._displaced_by: Instance | None = None
+        self._arm: SimulatedArm | None = None
 
     # -- publisher for the board (publications start once the API is up) ---------------------
 
@@ -70,19 +81,51 @@ class Daemon:
     # -- run ------------------------------------------------------------------------------------
 
     def run(self) -> int:
-        """Serve until SIGTERM/SIGINT; returns the exit code."""
-        s = self.settings
+        """Serve until SIGTERM/SIGINT (exit code 0); 1 if another daemon holds the cell."""
+        previous = self._install_signals()
+        try:
+            s = self.settings
+            api = CellApi(daemon_config(s.zenoh.config, s.zenoh.listen, s.zenoh.connect), self.keys)
+            try:
+                refusal = api.claim(s.zenoh.claim_settle_s, s.zenoh.connect_wait_s, self._stop)
+                if refusal is not None or self._stop.is_set():
+                    if refusal is not None:
+                        log.error("%s: not serving it (exit status 1; systemd retries while it runs)", refusal)
+                    api.close()
+                    return 0 if refusal is None else 1
+            except BaseException:
+                api.close()
+                raise
+            return self._serve(api)
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+    def _serve(self, api: CellApi) -> int:
+        """Open the state folder and the arm, serve on ``api`` until told to stop; exit code."""
+        self.api = api
+        try:
+            self._start(self.settings)
+            self._main_loop()
+        finally:
+            self._shutdown()
+        return 0 if self._displaced_by is None else 1
+
+    def _start(self, s: CellSettings) -> None:
+        """Open the state folder, start the arm (if simulated), planner, executor, scheduler and
+        serve the API."""
+        assert self.api is not None
         store = JobStore(s.cell.state_dir)
+        self.store = store
         recovered = store.recover()
         for record in recovered:
             log.info("restart: job %s is now %s", record.id, record.state.value)
         robot = load_robot(s.cell.robot)
         limits = load_limits(s.cell.robot)
-        arm = None
         if s.driver.kind == "sim":
             if not self.verbose:
                 logging.getLogger("drivers.sim").setLevel(logging.WARNING)  # it logs every request
-            arm = SimulatedArm(
+            self._arm = arm = SimulatedArm(
                 limits, command_port=s.sim.command_port, status_port=s.sim.status_port,
                 status_period_s=s.sim.status_period_s, power_on_delay_s=s.sim.power_on_delay_s,
                 initial_joints_rad=robot.home_q, record=False,
@@ -103,25 +146,21 @@ class Daemon:
         executor = Executor(JakaDriver(limits, jaka), limits, lambda: self.settings.driver, board, lambda: self.scheduler.wake())
         self.executor = executor
         self.scheduler = Scheduler(board, planner, executor, lambda: self.settings)
-        self.store = store
         handlers = Handlers(self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list)
-        previous = self._install_signals()
-        try:
-            self.api = CellApi(daemon_config(s.zenoh.config, s.zenoh.listen, s.zenoh.connect), self.keys, handlers)
-            for record in recovered:
-                board.announce(record)
-            executor.start()
-            self.scheduler.start()
-            self._state = "running"
-            notify.notify("READY=1")
-            log.info("daemon ready: cell %s, robot %s, driver %s, state in %s",
-                     s.cell.id, s.cell.robot, s.driver.kind, s.cell.state_dir)
-            self._main_loop()
-        finally:
-            self._shutdown(arm)
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
-        return 0
+        self.api.serve(handlers, self._on_displaced)
+        for record in recovered:
+            board.announce(record)
+        executor.start()
+        self.scheduler.start()
+        self._state = "running"
+        notify.notify("READY=1")
+        log.info("daemon ready: cell %s, robot %s, driver %s, state in %s, instance %s",
+                 s.cell.id, s.cell.robot, s.driver.kind, s.cell.state_dir, self.api.instance)
+
+    def _on_displaced(self, winner: Instance) -> None:
+        """Another daemon holds the cell (Zenoh thread): stop serving (the main loop withdraws)."""
+        self._displaced_by = winner
+        self._stop.set()
 
     def _install_signals(self) -> dict[int, Any]:
         def on_stop(signum: int, _frame: FrameType | None) -> None:
@@ -157,24 +196,28 @@ class Daemon:
                 self._reload_settings()
             self._stop.wait(max(0.0, min(next_beat, next_joints, next_dog) - time.monotonic()))
 
-    def _shutdown(self, arm: SimulatedArm | None) -> None:
+    def _shutdown(self) -> None:
         self._state = "stopping"
         notify.notify("STOPPING=1")
         intake = getattr(self, "intake", None)
         if intake is not None:
             intake.accepting = False
-        if self.api is not None:
-            self._heartbeat()
+        if self._displaced_by is not None and self.api is not None:
+            self.api.withdraw()  # the cell is the other daemon's: not one more reply or publication
+            log.error("cell %s is held by %s: stopped serving it; stopping (exit status 1)",
+                      self.settings.cell.id, self._displaced_by.describe())
+        self._heartbeat()
         s = self.settings.shutdown
         if hasattr(self, "scheduler"):
-            self.scheduler.shutdown(finish=s.on_sigterm == "finish", finish_timeout_s=s.finish_timeout_s)
+            finish = s.on_sigterm == "finish" and self._displaced_by is None
+            self.scheduler.shutdown(finish=finish, finish_timeout_s=s.finish_timeout_s)
         self._state = "stopped"
+        self._heartbeat()
         if self.api is not None:
-            self._heartbeat()
             self.api.close()
             self.api = None
-        if arm is not None:
-            arm.close()
+        if self._arm is not None:
+            self._arm.close()
         if hasattr(self, "store"):
             self.store.close()
         log.info("daemon stopped")
@@ -187,8 +230,7 @@ class Daemon:
             return
         old = self.settings
         pending = [name for name in _RESTART_ONLY if getattr(old, name) != getattr(new, name)]
-        if (old.zenoh.model_dump(exclude={"heartbeat_period_s", "joints_period_s"})
-                != new.zenoh.model_dump(exclude={"heartbeat_period_s", "joints_period_s"})):
+        if old.zenoh.model_dump(exclude=_ZENOH_NOT_PENDING) != new.zenoh.model_dump(exclude=_ZENOH_NOT_PENDING):
             pending.append("zenoh endpoints/prefix")
         if old.driver.model_dump(include=_DRIVER_AT_START) != new.driver.model_dump(include=_DRIVER_AT_START):
             pending.append("driver connection")
@@ -203,7 +245,8 @@ class Daemon:
     # -- publications ---------------------------------------------------------------------------
 
     def _heartbeat(self) -> None:
-        assert self.api is not None
+        if self.api is None or not self.api.serving:
+            return
         self._seq += 1
         self.api.heartbeat({
             "cell": self.settings.cell.id,

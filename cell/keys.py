@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
-
 @dataclass(frozen=True)
 class CellKeys:
     """Key expressions of one cell; ``root`` is ``<prefix>/<cell id>``."""
@@ -49,8 +48,26 @@ class CellKeys:
 
     @property
     def alive(self) -> str:
-        """Liveliness token of the daemon."""
+        """Liveliness token of the daemon serving the cell."""
         return f"{self.root}/alive"
+
+    @property
+    def alive_all(self) -> str:
+        """Every ``alive`` token: the plain one and ``alive/<identity>``."""
+        return f"{self.root}/alive/**"
+
+    def alive_of(self, chunks: str) -> str:
+        """Liveliness token naming the serving daemon: ``alive/<host>/<pid>/<started_at>/<id>``."""
+        return f"{self.root}/alive/{chunks}"
+
+    @property
+    def claims(self) -> str:
+        """Every ``claim`` token (daemons starting for this cell)."""
+        return f"{self.root}/claim/**"
+
+    def claim_of(self, chunks: str) -> str:
+        """Liveliness token of a daemon checking, at start-up, that no other serves the cell."""
+        return f"{self.root}/claim/{chunks}"
 
     def job(self, job_id: str, leaf: str) -> str:
         """``<root>/jobs/<job_id>/<leaf>``; ``job_id="*"`` gives the wildcard over every job."""

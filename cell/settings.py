@@ -41,6 +41,14 @@ class ZenohSection(_Section):
     connect: list[str] = Field(default_factory=list)
     heartbeat_period_s: float = Field(default=1.0, gt=0, le=60)
     joints_period_s: float = Field(default=0.1, gt=0, le=10)
+    claim_settle_s: float = Field(
+        default=1.0, gt=0, le=60,
+        description="at start, how long the daemon waits after announcing itself for another daemon of its cell id, s",
+    )
+    connect_wait_s: float = Field(
+        default=5.0, ge=0, le=300,
+        description="at start (peer mode), how long to wait for the connect endpoints before that check, s",
+    )
 
 
 class JobsSection(_Section):

@@ -1,8 +1,9 @@
-"""The daemon's Zenoh interface: queryables, subscribers, publications, liveliness token.
+"""The daemon's Zenoh interface: queryables, subscribers, publications, liveliness tokens.
 
 Payloads are JSON text both ways (see docs/zenoh-api.md). Handlers run on Zenoh's threads and
 never raise into Zenoh: a handler bug is logged and answered with ``{"error": "internal_error"}``.
-This module and the client code are the only ones touching Zenoh.
+Every publication carries the daemon's instance identity (``instance``). This module, the
+holder protocol (cell/holder.py) and the client code are the only ones touching Zenoh.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +19,8 @@ from typing import Any
 
 import zenoh
 
+from cell.holder import CellHolder, connect_endpoints, wait_connected
+from cell.instance import Instance
 from cell.keys import CellKeys
 
 log = logging.getLogger(__name__)
@@ -97,21 +101,49 @@ class Handlers:
 class CellApi:
     """One Zenoh session of the daemon with every declaration on it (context manager).
 
+    Opening it joins the network and declares nothing of the cell yet: :meth:`claim` checks
+    that no other daemon serves the cell (cell/holder.py), :meth:`serve` then declares the
+    queryables, subscriber, publishers and ``alive`` tokens.
+
     :param config: the session config (:func:`daemon_config`).
     :param keys: the cell's keys.
-    :param handlers: the daemon's request handlers.
     """
 
-    def __init__(self, config: zenoh.Config, keys: CellKeys, handlers: Handlers) -> None:
+    def __init__(self, config: zenoh.Config, keys: CellKeys) -> None:
         self.keys = keys
-        self._handlers = handlers
+        self._connect = connect_endpoints(config)
         self._session = zenoh.open(config)
         self._declared: list[Any] = []
+        self._serving = False
+        self.instance: Instance | None = None
         try:
-            self._declare()
+            self._holder = CellHolder(self._session, keys)
         except BaseException:
-            self.close()
+            self._session.close()
             raise
+
+    def claim(self, settle_s: float, connect_wait_s: float, stop: threading.Event) -> str | None:
+        """Look for another daemon of the cell (sets :attr:`instance`); why this one must not
+        serve, or None. Waits up to ``connect_wait_s`` for the connect endpoints first."""
+        if not wait_connected(self._session, self._connect, connect_wait_s, stop) and not stop.is_set():
+            log.warning("not connected to all of %s after %.1f s: a daemon of this cell behind them is not seen "
+                        "now (it will be when they connect)", self._connect, connect_wait_s)
+        refusal = self._holder.claim(settle_s, stop)
+        self.instance = self._holder.me
+        return refusal
+
+    def serve(self, handlers: Handlers, on_displaced: Callable[[Instance], None]) -> None:
+        """Serve the cell after a successful :meth:`claim`; ``on_displaced(winner)`` is called
+        (on a Zenoh thread) if another daemon turns out to hold the cell."""
+        self._handlers = handlers
+        self._declare()
+        self._serving = True
+        self._holder.serve(on_displaced)
+
+    @property
+    def serving(self) -> bool:
+        """Between :meth:`serve` and :meth:`withdraw`."""
+        return self._serving
 
     def _declare(self) -> None:
         s, k, h = self._session, self.keys, self._handlers
@@ -124,7 +156,7 @@ class CellApi:
         ]
         self._heartbeat = s.declare_publisher(k.status)
         self._joints = s.declare_publisher(k.joints)
-        self._token = s.liveliness().declare_token(k.alive)
+        self._declared += [self._heartbeat, self._joints]
         log.info("zenoh API up under %s/ (session %s, routers %s)", k.root, self._session.zid(),
                  [str(z) for z in self._session.info.routers_zid()] or "none")
 
@@ -148,33 +180,40 @@ class CellApi:
         except Exception:
             log.exception("handling a put on %s failed", sample.key_expr)
 
+    def _put(self, put: Callable[[str], None], what: str, doc: dict[str, Any]) -> None:
+        """``doc`` with the instance identity, as JSON; nothing unless serving; never raises."""
+        if not self._serving or self.instance is None:
+            return
+        try:
+            put(encode({**doc, "instance": self.instance.doc()}))
+        except zenoh.ZError as exc:
+            log.warning("cannot publish %s: %s", what, exc)
+
     def publish(self, key: str, doc: dict[str, Any]) -> None:
         """Publish ``doc`` as JSON on ``key``; failures are logged, never raised."""
-        try:
-            self._session.put(key, encode(doc))
-        except zenoh.ZError as exc:
-            log.warning("cannot publish on %s: %s", key, exc)
+        self._put(lambda payload: self._session.put(key, payload), f"on {key}", doc)
 
     def heartbeat(self, doc: dict[str, Any]) -> None:
         """Publish the heartbeat."""
-        try:
-            self._heartbeat.put(encode(doc))
-        except zenoh.ZError as exc:
-            log.warning("cannot publish the heartbeat: %s", exc)
+        self._put(lambda payload: self._heartbeat.put(payload), "the heartbeat", doc)
 
     def joints(self, doc: dict[str, Any]) -> None:
         """Publish the robot's joints."""
-        try:
-            self._joints.put(encode(doc))
-        except zenoh.ZError as exc:
-            log.warning("cannot publish the joints: %s", exc)
+        self._put(lambda payload: self._joints.put(payload), "the joints", doc)
+
+    def withdraw(self) -> None:
+        """Stop serving: undeclare the liveliness tokens, then everything else; publications
+        stop (idempotent; the session stays open)."""
+        self._serving = False
+        self._holder.withdraw()
+        for entity in self._declared:
+            entity.undeclare()
+        self._declared = []
 
     def close(self) -> None:
-        """Undeclare everything (the liveliness token first) and close the session."""
-        for entity in [getattr(self, "_token", None), *self._declared]:
-            if entity is not None:
-                entity.undeclare()
-        self._declared = []
+        """Withdraw, undeclare the holder's subscribers and close the session."""
+        self.withdraw()
+        self._holder.close()
         self._session.close()
 
     def __enter__(self) -> CellApi:

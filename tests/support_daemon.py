@@ -104,7 +104,7 @@ class Daemon:
         self.config.write_text(
             f'[cell]\nstate_dir = "{self.state_dir}"\nrobot = "{ROBOT}"\n'
             f'[zenoh]\nconfig = "{ROOT / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
-            "heartbeat_period_s = 0.2\n" + driver + extra
+            "heartbeat_period_s = 0.2\nclaim_settle_s = 0.3\n" + driver + extra
         )
         self.process: subprocess.Popen[bytes] | None = None
         self.log = tmp / "daemon.log"
