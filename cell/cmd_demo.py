@@ -1,8 +1,13 @@
 """``tracecell demo``: the whole cell on the embedded defaults with the bundled sample logo.
 
-Starts ``tracecell daemon`` (simulated arm, Zenoh peer on loopback, a throw-away state folder),
-submits ``config/samples/logo.png`` over Zenoh, follows it with a progress bar, prints the plan
-and execution summary, then stops the daemon (SIGTERM). Exit code 0 if the job ended ``done``.
+Starts a private ``tracecell daemon``: cell id ``demo-<pid>`` (no real cell's), its simulated
+arm, a throw-away state folder, a Zenoh peer on a free loopback port that connects nowhere
+(no multicast or gossip scouting), so it can never reach, or be reached by, a cell service
+running on the same PC. Before submitting ``config/samples/logo.png`` it waits for that
+daemon's heartbeat (its pid, the demo cell id); it follows the job with a progress bar (every
+status must come from that daemon), prints the plan and execution summary, then stops the
+daemon (SIGTERM). Exit code 0 if the job ended ``done``; 1 otherwise, or if the daemon did not
+start (the reason and its log are printed, nothing is submitted).
 """
 
 from __future__ import annotations
@@ -10,6 +15,9 @@ from __future__ import annotations
 import argparse
 import base64
 import json
+import os
+import queue
+import socket
 import subprocess
 import sys
 import tempfile
@@ -17,14 +25,28 @@ import time
 from pathlib import Path
 from typing import Any
 
-from cell.client import CellClient, CellClientError, daemon_endpoints
+from cell.client import CellClient, CellClientError
 from cell.cmd_client import ProgressPrinter
+from cell.instance import host_name
 from cell.keys import CellKeys
-from cell.settings import DEFAULT_CONFIG, load_settings
+from cell.settings import load_settings
 from config import config_path
 
 SAMPLE_LOGO = config_path("samples", "logo.png")
 _START_TIMEOUT_S = 30.0
+# The demo daemon's Zenoh session: a peer on loopback that dials nothing and finds nobody.
+_PRIVATE_ZENOH = """{{
+  mode: "peer",
+  listen: {{ endpoints: [{endpoint}] }},
+  connect: {{ endpoints: [] }},
+  scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},
+  open: {{ return_conditions: {{ declares: false }} }},
+}}
+"""
+
+
+class DemoError(Exception):
+    """The demo's own daemon did not start, or something else than it answered."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,30 +56,61 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--width-mm", type=float, default=None, help="picture width on the plane, mm (default: the cell's)")
     parser.add_argument("--speed", type=float, default=None, help="drawing speed, mm/s (default: the cell's)")
     parser.add_argument("--dry-run", action="store_true", help="plan only, do not stream")
-    parser.add_argument("--listen", default=None, help="daemon endpoint (default: the shipped zenoh.json5's)")
+    parser.add_argument("--listen", default=None, help="the demo daemon's endpoint (default: a free loopback port)")
     parser.set_defaults(func=run)
 
 
+def _free_loopback_endpoint() -> str:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{probe.getsockname()[1]}"
+
+
 def _start_daemon(folder: Path, listen: str | None, verbose: bool) -> tuple[subprocess.Popen[bytes], Path]:
-    listen_line = f'listen = ["{listen}"]\n' if listen else ""
+    """The private daemon (see the module's docstring) and its cell.toml."""
+    endpoint = listen or _free_loopback_endpoint()
+    (folder / "zenoh.json5").write_text(_PRIVATE_ZENOH.format(endpoint=json.dumps(endpoint)))
     config = folder / "cell.toml"
     config.write_text(
-        f'[cell]\nstate_dir = "{folder / "state"}"\n'
-        f'[zenoh]\nconfig = "{DEFAULT_CONFIG.parent / "zenoh.json5"}"\n{listen_line}'
+        f'[cell]\nid = "demo-{os.getpid()}"\nstate_dir = "{folder / "state"}"\n'
+        f'[zenoh]\nconfig = "{folder / "zenoh.json5"}"\nlisten = [{json.dumps(endpoint)}]\n'
+        '[driver]\nkind = "sim"\n'
     )
     command = [sys.executable, "-m", "cell.cli", *(["-v"] if verbose else []), "daemon", "--config", str(config)]
     return subprocess.Popen(command, stderr=(folder / "daemon.log").open("wb")), config
 
 
-def _wait_up(client: CellClient, daemon: subprocess.Popen[bytes]) -> None:
+def _wait_up(client: CellClient, daemon: subprocess.Popen[bytes], cell_id: str) -> dict[str, Any]:
+    """The first heartbeat of ``daemon`` itself (its pid on this host, the demo's cell id,
+    serving); raises DemoError if it exits or stays silent for ``_START_TIMEOUT_S``."""
+    beats: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
+    client.subscribe(client.keys.status, lambda _k, doc: beats.put(doc))
     deadline = time.monotonic() + _START_TIMEOUT_S
     while True:
+        if daemon.poll() is not None:
+            raise DemoError(f"its daemon exited with status {daemon.returncode} before it was up")
+        if time.monotonic() > deadline:
+            raise DemoError(f"its daemon did not come up within {_START_TIMEOUT_S:.0f} s")
         try:
-            client.list(1)
-            return
-        except CellClientError:
-            if daemon.poll() is not None or time.monotonic() > deadline:
-                raise
+            beat = beats.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        instance = beat.get("instance") or {}
+        mine = (instance.get("pid"), instance.get("host"), beat.get("cell")) == (daemon.pid, host_name(), cell_id)
+        if not mine:
+            raise DemoError(f"a daemon other than its own answered on {client.keys.status}: {beat}")
+        if beat.get("daemon") == "running":
+            return instance
+
+
+def _from(instance: dict[str, Any], show: ProgressPrinter) -> Any:
+    """``show`` for status publications that come from ``instance``; DemoError for others."""
+    def on_status(doc: dict[str, Any]) -> None:
+        if doc.get("instance") != instance:
+            raise DemoError(f"a job status came from another daemon than its own: {doc.get('instance')}")
+        show(doc)
+
+    return on_status
 
 
 def _summary(info: dict[str, Any], submitted_at: float) -> str:
@@ -104,8 +157,10 @@ def run(args: argparse.Namespace) -> int:
         daemon, config = _start_daemon(Path(tmp), args.listen, args.verbose)
         try:
             settings = load_settings(config)
-            with CellClient(CellKeys(settings.key_prefix), daemon_endpoints(settings)) as client:
-                _wait_up(client, daemon)
+            with CellClient(CellKeys(settings.key_prefix), settings.zenoh.listen) as client:
+                instance = _wait_up(client, daemon, settings.cell.id)
+                print(f"demo daemon: cell {settings.cell.id}, pid {daemon.pid}, {settings.zenoh.listen[0]}, "
+                      f"simulated arm, state in a throw-away folder")
                 submitted_at = time.time()
                 reply = client.submit(job)
                 if reply.get("state") != "queued":
@@ -113,12 +168,12 @@ def run(args: argparse.Namespace) -> int:
                     return 1
                 print(f"submitted {picture.name} as job {reply['id']}")
                 show = ProgressPrinter(stream=sys.stdout)
-                client.follow(reply["id"], show)
+                client.follow(reply["id"], _from(instance, show))
                 show.close()
                 info = client.info(reply["id"])
             print(_summary(info, submitted_at))
             return 0 if info["state"] == "done" else 1
-        except CellClientError as exc:
+        except (CellClientError, DemoError) as exc:
             print(f"tracecell demo: {exc}; daemon log:\n{(Path(tmp) / 'daemon.log').read_text()}", file=sys.stderr)
             return 1
         finally:

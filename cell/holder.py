@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import logging
+import socket
 import threading
 import time
 from collections.abc import Callable
@@ -49,22 +50,30 @@ def connect_endpoints(config: zenoh.Config) -> list[str]:
     return [str(e) for e in endpoints]
 
 
-def _locator(endpoint: str) -> str:
-    """``proto/address`` of an endpoint (without its ``?metadata`` and ``#config`` parts)."""
-    return endpoint.split("#", 1)[0].split("?", 1)[0]
+def _locators(endpoint: str) -> set[str]:
+    """What a link dialled to ``endpoint`` shows as its remote locator: ``proto/ip:port`` for
+    each address its host resolves to (or the endpoint's ``proto/address`` as written)."""
+    locator = endpoint.split("#", 1)[0].split("?", 1)[0]
+    proto, _, address = locator.partition("/")
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit():
+        return {locator}
+    try:
+        infos = socket.getaddrinfo(host.strip("[]"), int(port), proto=socket.IPPROTO_TCP)
+    except OSError:
+        return {locator}
+    ips = {info[4][0] for info in infos}
+    return {locator} | {f"{proto}/{f'[{ip}]' if ':' in ip else ip}:{port}" for ip in ips}
 
 
 def wait_connected(session: zenoh.Session, endpoints: list[str], timeout_s: float, stop: threading.Event) -> bool:
-    """Wait until ``session`` has a link to each of ``endpoints`` (or, for host names, as many
-    remote sessions as endpoints), at most ``timeout_s``; False if it gave up."""
-    if not endpoints:
-        return True
-    wanted = {_locator(e) for e in endpoints}
+    """Wait until ``session`` has a link dialled to each of ``endpoints``, at most
+    ``timeout_s``; False if it gave up."""
+    wanted = [_locators(e) for e in endpoints]
     deadline = time.monotonic() + timeout_s
     while True:
         reached = {str(link.dst) for link in session.info.links()}
-        remotes = {str(z) for z in [*session.info.peers_zid(), *session.info.routers_zid()]}
-        if wanted <= reached or len(remotes) >= len(endpoints):
+        if all(candidates & reached for candidates in wanted):
             return True
         if time.monotonic() >= deadline or stop.wait(_CONNECT_POLL_S):
             return False
@@ -98,6 +107,7 @@ class CellHolder:
 
     def _track(self, sample: zenoh.Sample, into: dict[str, Instance]) -> Instance | None:
         key = str(sample.key_expr)
+        log.debug("liveliness %s %s", sample.kind, key)
         instance = Instance.from_chunks(key)
         if instance is None:
             return None
@@ -146,16 +156,34 @@ class CellHolder:
         self._claim_token = self._session.liveliness().declare_token(self._keys.claim_of(me.chunks))
         log.info("claiming cell %s as %s; waiting %.2f s for another daemon of it", self._keys.root, me.describe(), settle_s)
         stop.wait(settle_s)
+        serving, claiming, anonymous = self._tokens_now(settle_s)
         with self._lock:
-            blocker = blocking_holder(me, self._serving.values(), self._claiming.values())
-            serving = blocker is not None and blocker in self._serving.values()
+            serving.update(self._serving)
+            claiming.update(self._claiming)
+        blocker = blocking_holder(me, serving.values(), claiming.values())
         if blocker is not None:
-            what = "served by" if serving else "claimed at the same time, and first, by"
+            what = "served by" if blocker in serving.values() else "claimed at the same time, and first, by"
             return f"cell {self._keys.root} is already {what} {blocker.describe()}"
-        anonymous = list(self._session.liveliness().get(self._keys.alive, timeout=settle_s))
-        if any(reply.ok is not None for reply in anonymous):
+        if anonymous:
             return f"cell {self._keys.root} is already served by a daemon that does not name itself (an older tracecell)"
         return None
+
+    def _tokens_now(self, timeout_s: float) -> tuple[dict[str, Instance], dict[str, Instance], bool]:
+        """The ``alive/<identity>`` and ``claim/<identity>`` tokens on the network now, asked
+        afresh (the subscriber's view may miss a token declared at the very moment it was
+        declared itself), and whether a plain ``alive`` token is there."""
+        found: tuple[dict[str, Instance], dict[str, Instance]] = ({}, {})
+        anonymous = False
+        for into, key in zip(found, (self._keys.alive_all, self._keys.claims)):
+            for reply in self._session.liveliness().get(key, timeout=timeout_s):
+                if reply.ok is None:
+                    continue
+                token = str(reply.ok.key_expr)
+                anonymous = anonymous or token == self._keys.alive
+                instance = Instance.from_chunks(token)
+                if instance is not None:
+                    into[token] = instance
+        return found[0], found[1], anonymous
 
     def serve(self, on_displaced: Callable[[Instance], None]) -> None:
         """Hold the cell: declare ``alive/<identity>`` and ``alive``, drop the claim, and call

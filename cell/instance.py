@@ -72,6 +72,12 @@ class Instance:
         except ValueError:
             return None
 
+    @classmethod
+    def from_doc(cls, doc: dict[str, Any]) -> Instance:
+        """The instance of a publication's ``instance`` object (:meth:`doc`); raises KeyError,
+        TypeError or ValueError if it is not one."""
+        return cls(str(doc["id"]), str(doc["host"]), int(doc["pid"]), float(doc["started_at"]))
+
     def doc(self) -> dict[str, Any]:
         """The identity as carried by publications: ``id``, ``host``, ``pid``, ``started_at``."""
         return {"id": self.id, "host": self.host, "pid": self.pid, "started_at": self.started_at}

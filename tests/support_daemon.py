@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import os
 import signal
 import socket
@@ -80,6 +81,11 @@ class Daemon:
     :param extra: more cell.toml text (whole sections).
     :param state_dir: the state folder (default ``tmp/state``).
     :param driver_extra: more ``[driver]`` lines.
+    :param cell_id: ``cell.id``.
+    :param connect: ``zenoh.connect`` endpoints (other daemons, a router).
+    :param zenoh_extra: more ``[zenoh]`` lines.
+    :param claim_settle_s: ``zenoh.claim_settle_s`` (short: loopback delivers in ms).
+    :param endpoint: the listen endpoint (default: a free port on 127.0.0.1).
     """
 
     def __init__(
@@ -89,11 +95,16 @@ class Daemon:
         extra: str = "",
         state_dir: Path | None = None,
         driver_extra: str = "",
+        cell_id: str = "cell1",
+        connect: tuple[str, ...] = (),
+        zenoh_extra: str = "",
+        claim_settle_s: float = 0.3,
+        endpoint: str | None = None,
     ) -> None:
         self.tmp = tmp
         self.state_dir = state_dir or tmp / "state"
-        self.port = free_port()
-        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
+        self.keys = CellKeys(f"tracecell/{cell_id}")
         driver = (
             f'[driver]\nkind = "jaka"\ncommand_port = {arm.command_port}\nstatus_port = {arm.status_port}\n'
             f"reconnect_period_s = 0.3\nstatus_timeout_s = 1.0\n{driver_extra}"
@@ -102,9 +113,10 @@ class Daemon:
         )
         self.config = tmp / "cell.toml"
         self.config.write_text(
-            f'[cell]\nstate_dir = "{self.state_dir}"\nrobot = "{ROBOT}"\n'
+            f'[cell]\nid = "{cell_id}"\nstate_dir = "{self.state_dir}"\nrobot = "{ROBOT}"\n'
             f'[zenoh]\nconfig = "{ROOT / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
-            "heartbeat_period_s = 0.2\nclaim_settle_s = 0.3\n" + driver + extra
+            f"connect = {json.dumps(list(connect))}\n"
+            f"heartbeat_period_s = 0.2\nclaim_settle_s = {claim_settle_s}\n{zenoh_extra}" + driver + extra
         )
         self.process: subprocess.Popen[bytes] | None = None
         self.log = tmp / "daemon.log"
@@ -114,7 +126,7 @@ class Daemon:
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
         with self.log.open("ab") as log:
             self.process = subprocess.Popen(
-                [sys.executable, "-m", "cell.cli", "daemon", "--config", str(self.config)],
+                [sys.executable, "-m", "cell.cli", *(["-v"] if os.environ.get("TRACECELL_TEST_VERBOSE") else []), "daemon", "--config", str(self.config)],
                 cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
             )
         return self.process
@@ -134,7 +146,7 @@ class Daemon:
 
     def client(self, timeout_s: float = 10.0) -> CellClient:
         """A client session on this daemon (close it: use ``with``)."""
-        return CellClient(KEYS, [self.endpoint], timeout_s)
+        return CellClient(self.keys, [self.endpoint], timeout_s)
 
     def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 30.0) -> int:
         """Signal the process and wait for its exit code."""

@@ -133,14 +133,13 @@ class SecureDaemon(Daemon):
     its own clients are operator sessions."""
 
     def __init__(self, folder: Path, router: Router, operator_password: str, arm: SimulatedArm | None = None) -> None:
-        super().__init__(folder, arm)
+        super().__init__(folder, arm, connect=(router.endpoint,))
         self.endpoint = router.endpoint
         self._operator = lambda: client_config(folder, router.endpoint, "operator", operator_password)
         toml = self.config.read_text()
         zenoh_lines = re.compile(r'^config = ".*"\nlisten = \[.*\]$', re.M)
         assert zenoh_lines.search(toml), toml
-        self.config.write_text(zenoh_lines.sub(
-            f'config = "{folder / "zenoh-secure.json5"}"\nconnect = ["{router.endpoint}"]', toml))
+        self.config.write_text(zenoh_lines.sub(f'config = "{folder / "zenoh-secure.json5"}"', toml))
 
     def client(self, timeout_s: float = 10.0) -> CellClient:
         """An operator session on the cell (close it: use ``with``)."""
