@@ -126,7 +126,7 @@ class Daemon:
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
         with self.log.open("ab") as log:
             self.process = subprocess.Popen(
-                [sys.executable, "-m", "cell.cli", *(["-v"] if os.environ.get("TRACECELL_TEST_VERBOSE") else []), "daemon", "--config", str(self.config)],
+                [sys.executable, "-m", "cell.cli", "daemon", "--config", str(self.config)],
                 cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
             )
         return self.process
