@@ -24,10 +24,15 @@ _UNSAFE_IN_CHUNK = re.compile(r"[^A-Za-z0-9._-]")
 _IDENTITY_CHUNKS = 4
 
 
+def key_chunk(text: str) -> str:
+    """``text`` usable as one Zenoh key chunk: characters other than letters, digits, ``.``,
+    ``_`` and ``-`` become ``_`` (never empty: ``unknown`` for an empty text)."""
+    return _UNSAFE_IN_CHUNK.sub("_", text) or "unknown"
+
+
 def host_name() -> str:
-    """This PC's host name, usable as one key chunk (characters other than letters, digits,
-    ``.``, ``_`` and ``-`` become ``_``)."""
-    return _UNSAFE_IN_CHUNK.sub("_", socket.gethostname()) or "unknown-host"
+    """This PC's host name as one key chunk (:func:`key_chunk`)."""
+    return key_chunk(socket.gethostname())
 
 
 @dataclass(frozen=True)
