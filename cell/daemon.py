@@ -154,8 +154,9 @@ class Daemon:
         self.scheduler.start()
         self._state = "running"
         notify.notify("READY=1")
-        log.info("daemon ready: cell %s, robot %s, driver %s, state in %s, instance %s",
-                 s.cell.id, s.cell.robot, s.driver.kind, s.cell.state_dir, self.api.instance)
+        assert self.api.instance is not None
+        log.info("daemon ready: cell %s, robot %s, driver %s, state in %s; %s",
+                 s.cell.id, s.cell.robot, s.driver.kind, s.cell.state_dir, self.api.instance.describe())
 
     def _on_displaced(self, winner: Instance) -> None:
         """Another daemon holds the cell (Zenoh thread): stop serving (the main loop withdraws)."""

@@ -161,9 +161,10 @@ class CellHolder:
             serving.update(self._serving)
             claiming.update(self._claiming)
         blocker = blocking_holder(me, serving.values(), claiming.values())
+        if blocker is not None and blocker in serving.values():
+            return f"cell {self._keys.root} is already served by {blocker.describe()}"
         if blocker is not None:
-            what = "served by" if blocker in serving.values() else "claimed at the same time, and first, by"
-            return f"cell {self._keys.root} is already {what} {blocker.describe()}"
+            return f"cell {self._keys.root} is being claimed by a daemon that announced itself first: {blocker.describe()}"
         if anonymous:
             return f"cell {self._keys.root} is already served by a daemon that does not name itself (an older tracecell)"
         return None
