@@ -103,12 +103,16 @@ class CellHolder:
             liveliness.declare_subscriber(keys.claims, self._on_claim, history=True),
         ]
 
+    def _instance_of(self, key: str) -> Instance | None:
+        identity = self._keys.identity_of(key)
+        return None if identity is None else Instance.from_chunks(identity)
+
     # -- liveliness samples (Zenoh threads) ------------------------------------------------------
 
     def _track(self, sample: zenoh.Sample, into: dict[str, Instance]) -> Instance | None:
         key = str(sample.key_expr)
         log.debug("liveliness %s %s", sample.kind, key)
-        instance = Instance.from_chunks(key)
+        instance = self._instance_of(key)
         if instance is None:
             return None
         with self._lock:
@@ -181,7 +185,7 @@ class CellHolder:
                     continue
                 token = str(reply.ok.key_expr)
                 anonymous = anonymous or token == self._keys.alive
-                instance = Instance.from_chunks(token)
+                instance = self._instance_of(token)
                 if instance is not None:
                     into[token] = instance
         return found[0], found[1], anonymous

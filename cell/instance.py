@@ -67,11 +67,11 @@ class Instance:
 
     @classmethod
     def from_chunks(cls, text: str) -> Instance | None:
-        """The instance named by the last four chunks of a key (None if they do not parse)."""
+        """The instance named by :attr:`chunks` (None if ``text`` is not four such chunks)."""
         parts = text.split("/")
-        if len(parts) < _IDENTITY_CHUNKS:
+        if len(parts) != _IDENTITY_CHUNKS:
             return None
-        host, pid, started_at, instance_id = parts[-_IDENTITY_CHUNKS:]
+        host, pid, started_at, instance_id = parts
         try:
             return cls(instance_id, host, int(pid), float(started_at))
         except ValueError:

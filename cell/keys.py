@@ -69,6 +69,14 @@ class CellKeys:
         """Liveliness token of a daemon checking, at start-up, that no other serves the cell."""
         return f"{self.root}/claim/{chunks}"
 
+    def identity_of(self, key: str) -> str | None:
+        """The ``<identity>`` chunks of an ``alive/<identity>`` or ``claim/<identity>`` key."""
+        for kind in ("alive", "claim"):
+            head = f"{self.root}/{kind}/"
+            if key.startswith(head):
+                return key[len(head):]
+        return None
+
     def job(self, job_id: str, leaf: str) -> str:
         """``<root>/jobs/<job_id>/<leaf>``; ``job_id="*"`` gives the wildcard over every job."""
         return f"{self.root}/jobs/{job_id}/{leaf}"

@@ -29,7 +29,8 @@ groups = st.lists(instances, min_size=1, max_size=8, unique_by=lambda i: i.id)
 def test_the_identity_survives_its_token_key(instance: Instance) -> None:
     for key in (KEYS.alive_of(instance.chunks), KEYS.claim_of(instance.chunks)):
         zenoh.KeyExpr(key)  # a valid key expression, whatever the host name was
-        assert Instance.from_chunks(key) == instance
+        identity = KEYS.identity_of(key)
+        assert identity is not None and Instance.from_chunks(identity) == instance
     assert Instance.from_doc(instance.doc()) == instance
 
 
@@ -41,8 +42,10 @@ def test_any_text_becomes_one_key_chunk(text: str) -> None:
 
 
 def test_keys_that_do_not_name_an_instance_are_ignored() -> None:
-    assert Instance.from_chunks(KEYS.alive) is None
-    assert Instance.from_chunks(KEYS.alive_of("host/notapid/1.0/abc")) is None
+    assert KEYS.identity_of(KEYS.alive) is None and KEYS.identity_of(KEYS.status) is None
+    assert CellKeys("a/5/7/1e9").identity_of("a/5/7/1e9/alive") is None  # a plain token, whatever the root
+    for identity in ("host/notapid/1.0/abc", "host/1/2.0", "host/1/2.0/abc/extra", "host/1/soon/abc"):
+        assert Instance.from_chunks(identity) is None, identity
 
 
 @settings(max_examples=300)
