@@ -144,6 +144,11 @@ def test_a_second_daemon_of_a_served_cell_exits_1_serves_nothing_and_takes_over_
         assert all(doc["instance"]["pid"] == first.process.pid for doc in observer.publications())
         assert len({b["instance"]["id"] for b in beats}) == 1
         assert first.alive() and len(observer.list_replies()) == 1
+        tokens = {str(r.ok.key_expr) for r in observer.session.liveliness().get(KEYS.alive_all, timeout=5)}
+        identity = beats[0]["instance"]
+        assert tokens == {KEYS.alive, KEYS.alive_of(f"{identity['host']}/{first.process.pid}/"
+                                                    f"{identity['started_at']:.6f}/{identity['id']}")}, tokens
+        assert not list(observer.session.liveliness().get(KEYS.claims, timeout=5))  # the second's claim is gone
 
         # the first goes away; the second, restarted as systemd would, takes over with its own queue
         assert first.stop() == 0

@@ -15,6 +15,7 @@ import socket
 import subprocess
 import sys
 import threading
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -90,6 +91,8 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
         # the shipped zenoh.json5's endpoint and cell id, as an installed service has them
         daemon.config.write_text(re.sub(r'^listen = \[.*\]\n', "", toml, flags=re.M))
         daemon.start()
+    else:
+        warnings.warn(f"{DEFAULT_ENDPOINT} is taken by another program: the tests watch it instead of a service of their own")
     watcher = Service(daemon)
     try:
         yield watcher
