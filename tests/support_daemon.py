@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import os
 import signal
 import socket
@@ -82,6 +83,11 @@ class Daemon:
     :param driver_extra: more ``[driver]`` lines.
     :param site_dir: a folder put before the repository on the daemon's ``PYTHONPATH`` (e.g. one
         with a ``sitecustomize.py``, see :mod:`support_faults`); the planner process inherits it.
+    :param cell_id: ``cell.id``.
+    :param connect: ``zenoh.connect`` endpoints (other daemons, a router).
+    :param zenoh_extra: more ``[zenoh]`` lines.
+    :param claim_settle_s: ``zenoh.claim_settle_s`` (short: loopback delivers in ms).
+    :param endpoint: the listen endpoint (default: a free port on 127.0.0.1).
     """
 
     def __init__(
@@ -92,11 +98,16 @@ class Daemon:
         state_dir: Path | None = None,
         driver_extra: str = "",
         site_dir: Path | None = None,
+        cell_id: str = "cell1",
+        connect: tuple[str, ...] = (),
+        zenoh_extra: str = "",
+        claim_settle_s: float = 0.3,
+        endpoint: str | None = None,
     ) -> None:
         self.tmp = tmp
         self.state_dir = state_dir or tmp / "state"
-        self.port = free_port()
-        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
+        self.keys = CellKeys(f"tracecell/{cell_id}")
         driver = (
             f'[driver]\nkind = "jaka"\ncommand_port = {arm.command_port}\nstatus_port = {arm.status_port}\n'
             f"reconnect_period_s = 0.3\nstatus_timeout_s = 1.0\n{driver_extra}"
@@ -105,9 +116,10 @@ class Daemon:
         )
         self.config = tmp / "cell.toml"
         self.config.write_text(
-            f'[cell]\nstate_dir = "{self.state_dir}"\nrobot = "{ROBOT}"\n'
+            f'[cell]\nid = "{cell_id}"\nstate_dir = "{self.state_dir}"\nrobot = "{ROBOT}"\n'
             f'[zenoh]\nconfig = "{ROOT / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
-            "heartbeat_period_s = 0.2\n" + driver + extra
+            f"connect = {json.dumps(list(connect))}\n"
+            f"heartbeat_period_s = 0.2\nclaim_settle_s = {claim_settle_s}\n{zenoh_extra}" + driver + extra
         )
         self.process: subprocess.Popen[bytes] | None = None
         self.log = tmp / "daemon.log"
@@ -138,7 +150,7 @@ class Daemon:
 
     def client(self, timeout_s: float = 10.0) -> CellClient:
         """A client session on this daemon (close it: use ``with``)."""
-        return CellClient(KEYS, [self.endpoint], timeout_s)
+        return CellClient(self.keys, [self.endpoint], timeout_s)
 
     def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 30.0) -> int:
         """Signal the process and wait for its exit code."""
