@@ -155,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="only the nasty slice the tests plan (at each of its widths)")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "corpus.json")
     parser.add_argument("--merge", nargs="*", type=Path, default=None,
-                        help="plan nothing: table and summary of the runs saved in these JSON files")
+                        help="plan nothing: table and summary of the runs saved in these JSON files (a run in a "
+                             "later file replaces the same picture, robot and width in an earlier one)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     names = list(NASTY) if args.quick else (args.pictures or list(PICTURES))
@@ -165,7 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if args.merge is not None:
-        rows = [row for path in args.merge for row in json.loads(path.read_text())["runs"]]
+        latest = {(r["picture"], r["robot"], r["width_mm"]): r  # a later file's rerun wins
+                  for path in args.merge for r in json.loads(path.read_text())["runs"]}
+        rows = list(latest.values())
         for row in rows:
             print_row(row)
     for width in [] if args.merge is not None else widths:  # each width over all pictures in turn
