@@ -1,12 +1,13 @@
 """How instant the command line feels: wall time of ``tracecell --help`` and of planning a
 one-contour icon, against baselines measured in the same run.
 
-    python bench/cli.py [--runs 7] [--root DIR] [--json bench/results/cli.json]
+    python bench/cli.py [--runs 7] [--root DIR] [--compare DIR] [--json bench/results/cli.json]
 
 Each command runs ``--runs`` times as a fresh process (``python -m cell.cli ...`` with the
-checkout ``--root`` first on PYTHONPATH, default this one; ``--root`` may be another checkout,
-e.g. an older commit unpacked with ``git archive``, to compare before / after in one run). The
-commands, in rounds (one run of each per round, so machine noise hits them alike):
+checkout ``--root`` first on PYTHONPATH, default this one). ``--compare DIR`` times the two
+tracecell commands of another checkout too, in the same rounds (e.g. an older commit unpacked
+with ``git archive REV | tar -x -C DIR``), and reports root / compared ratios. The commands, in
+rounds (one run of each per round, so machine noise hits them alike):
 
 - ``python -c pass``: the interpreter's own start-up (the floor of any command);
 - ``import deps``: importing what planning cannot do without (numpy, scipy.interpolate,
@@ -53,16 +54,26 @@ def write_icon(path: Path) -> Path:
     return path
 
 
-def commands(root: Path, work: Path) -> dict[str, list[str]]:
-    """The timed commands (argv), by name."""
+COMPARED = " (compared)"
+"""Suffix of the names of the compared checkout's commands."""
+
+
+def commands(root: Path, work: Path, compare: Path | None) -> dict[str, tuple[list[str], Path]]:
+    """The timed commands (argv, checkout), by name."""
     icon = write_icon(work / "icon.png")
     cli = [sys.executable, "-m", "cell.cli"]
-    return {
-        "python -c pass": [sys.executable, "-c", "pass"],
-        "import deps": [sys.executable, "-c", f"import {PLANNING_DEPS}"],
+    tracecell = {
         "tracecell --help": [*cli, "--help"],
         "tracecell plan icon.png": [*cli, "plan", str(icon), "--out", str(work / "out"), "--width-mm", "40"],
     }
+    out = {
+        "python -c pass": ([sys.executable, "-c", "pass"], root),
+        "import deps": ([sys.executable, "-c", f"import {PLANNING_DEPS}"], root),
+        **{name: (argv, root) for name, argv in tracecell.items()},
+    }
+    if compare is not None:
+        out |= {name + COMPARED: (argv, compare) for name, argv in tracecell.items()}
+    return out
 
 
 def time_once(argv: list[str], root: Path) -> float:
@@ -76,24 +87,26 @@ def time_once(argv: list[str], root: Path) -> float:
     return elapsed
 
 
-def measure(runs: int, root: Path) -> dict[str, list[float]]:
+def measure(runs: int, root: Path, compare: Path | None) -> dict[str, list[float]]:
     """Wall times (s) of every command, ``runs`` rounds after one untimed warm-up round (file
     caches, compiled bytecode)."""
     with tempfile.TemporaryDirectory(prefix="bench-cli-") as tmp:
-        argvs = commands(root, Path(tmp))
-        for argv in argvs.values():
-            time_once(argv, root)
-        times: dict[str, list[float]] = {name: [] for name in argvs}
+        timed = commands(root, Path(tmp), compare)
+        for argv, checkout in timed.values():
+            time_once(argv, checkout)
+        times: dict[str, list[float]] = {name: [] for name in timed}
         for _ in range(runs):
-            for name, argv in argvs.items():
-                times[name].append(time_once(argv, root))
+            for name, (argv, checkout) in timed.items():
+                times[name].append(time_once(argv, checkout))
     return times
 
 
-def figures(times: dict[str, list[float]], root: Path, runs: int) -> dict[str, Any]:
-    """The table: per command median / min / max (s), ratios to the baselines, target verdicts."""
+def figures(times: dict[str, list[float]], root: Path, compare: Path | None, runs: int) -> dict[str, Any]:
+    """The table: per command median / min / max (s), ratios to the baselines (and to the
+    compared checkout), target verdicts."""
     median = {name: statistics.median(t) for name, t in times.items()}
-    out: dict[str, Any] = {"root": str(root), "runs": runs, "cpus": os.cpu_count()}
+    out: dict[str, Any] = {"root": str(root), "compared": str(compare) if compare else None,
+                           "runs": runs, "cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 1)}
     for name, t in times.items():
         out[f"{name}: median_s"] = round(median[name], 3)
         out[f"{name}: min_s"] = round(min(t), 3)
@@ -103,6 +116,8 @@ def figures(times: dict[str, list[float]], root: Path, runs: int) -> dict[str, A
         out[f"{name}: x import deps"] = round(median[name] / median["import deps"], 2)
         out[f"{name}: target_s"] = TARGETS_S[name]
         out[f"{name}: meets target"] = median[name] < TARGETS_S[name]
+        if name + COMPARED in median:
+            out[f"{name}: x compared"] = round(median[name] / median[name + COMPARED], 3)
     return out
 
 
@@ -110,11 +125,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=7, help="timed runs of each command (default 7)")
     parser.add_argument("--root", type=Path, default=ROOT, help="checkout to time (default: this one)")
+    parser.add_argument("--compare", type=Path, default=None, help="another checkout to time in the same rounds")
     parser.add_argument("--json", type=Path, default=None, help="output (default bench/results/cli.json)")
     args = parser.parse_args()
     root = args.root.resolve()
-    times = measure(args.runs, root)
-    report(figures(times, root, args.runs), args.json or ROOT / "bench" / "results" / "cli.json")
+    compare = args.compare.resolve() if args.compare else None
+    times = measure(args.runs, root, compare)
+    report(figures(times, root, compare, args.runs), args.json or ROOT / "bench" / "results" / "cli.json")
 
 
 if __name__ == "__main__":
