@@ -31,14 +31,15 @@ from cell.scheduler import Scheduler
 from cell.settings import CellSettings, SettingsError, load_settings
 from cell.store import JobRecord, JobStore
 from cell.zenoh_api import CellApi, Handlers, daemon_config
-from drivers.jaka import JakaConfig, JakaDriver
+from drivers.jaka import JakaConfig
 from drivers.sim import SimulatedArm
+from drivers.stream_process import ProcessDriver
 from planning.kinematics.model import load_robot
 
 log = logging.getLogger(__name__)
 
 _RESTART_ONLY = ("cell", "sim")
-_DRIVER_AT_START = {"kind", "host", "command_port", "status_port", "status_timeout_s"}
+_DRIVER_AT_START = {"kind", "host", "command_port", "status_port", "status_timeout_s", "stream_silence_s"}
 
 
 class Daemon:
@@ -100,7 +101,11 @@ class Daemon:
         planner = PlannerWorker(self.verbose)
         planner.start()
         self.scheduler: Scheduler
-        executor = Executor(JakaDriver(limits, jaka), limits, lambda: self.settings.driver, board, lambda: self.scheduler.wake())
+        # the arm's driver and its send loop live in a stream process of their own
+        self.stream_driver = ProcessDriver(
+            limits, jaka, s.driver.stream_silence_s, log_level=logging.DEBUG if self.verbose else logging.INFO
+        )
+        executor = Executor(self.stream_driver, limits, lambda: self.settings.driver, board, lambda: self.scheduler.wake())
         self.executor = executor
         self.scheduler = Scheduler(board, planner, executor, lambda: self.settings)
         self.store = store
@@ -168,6 +173,8 @@ class Daemon:
         s = self.settings.shutdown
         if hasattr(self, "scheduler"):
             self.scheduler.shutdown(finish=s.on_sigterm == "finish", finish_timeout_s=s.finish_timeout_s)
+        if hasattr(self, "stream_driver"):
+            self.stream_driver.close()
         self._state = "stopped"
         if self.api is not None:
             self._heartbeat()

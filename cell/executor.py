@@ -1,5 +1,11 @@
 """Streams validated plans to the arm, one job at a time, on the executor's own thread.
 
+The executor decides; the setpoints are sent by the driver, which in the daemon is a
+:class:`~drivers.stream_process.ProcessDriver`: the send loop runs in a stream process of its
+own, which gets each whole plan before its stream starts, so nothing the daemon does delays a
+setpoint. That process dying or hanging mid-stream fails the job ``stream_process_died`` /
+``stream_process_hung``; the next job starts a fresh one.
+
 For each job: bring the arm to ready (connect, power, enable, servo mode; retried every
 ``driver.reconnect_period_s`` while it is unavailable — the job stays ``ready`` meanwhile), move
 it to the plan's first setpoint if it is elsewhere (a jerk-limited joint move at

@@ -86,6 +86,9 @@ class DriverSection(_Section):
     reconnect_period_s: float = Field(default=2.0, gt=0)
     reposition_speed_fraction: float = Field(default=0.25, gt=0, le=1)
     reposition_tolerance_rad: float = Field(default=1e-3, gt=0)
+    stream_silence_s: float = Field(
+        default=1.0, gt=0, description="a stream process silent this long (no liveness beat) is hung and killed, s"
+    )
 
 
 class SimSection(_Section):

@@ -46,6 +46,11 @@ class StopReason(enum.Enum):
     PRODUCER_LATE = "producer_late"
     #: a setpoint failed the pre-send check; it and everything after it were not sent.
     LIMIT_VIOLATION = "limit_violation"
+    #: the stream process died (killed, crashed) mid-stream: nothing more was sent; the arm holds
+    #: its last target (see drivers/stream_process.py).
+    STREAM_PROCESS_DIED = "stream_process_died"
+    #: the stream process stopped reporting (stopped, hung) and was killed: as above.
+    STREAM_PROCESS_HUNG = "stream_process_hung"
 
 
 @dataclass(frozen=True)

@@ -138,3 +138,15 @@ class LimitViolationError(DriverError):
     def __init__(self, violation: object) -> None:
         super().__init__(str(violation))
         self.violation = violation
+
+
+class StreamProcessError(DriverError):
+    """The stream process (drivers/stream_process.py) is gone or does not answer."""
+
+
+class StreamProcessDiedError(StreamProcessError):
+    """The stream process exited (killed, crashed); the message says how."""
+
+
+class StreamProcessHungError(StreamProcessError):
+    """The stream process sent nothing, not even its liveness beat, for too long; it was killed."""

@@ -124,6 +124,11 @@ class JakaDriver(Driver):
         """Latest robot state from the status stream (joints in rad)."""
         return self._status.state
 
+    def wait_state(self, after: float, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` (s) for a status packet received after ``after`` (monotonic s);
+        False on timeout, and at once if the status connection has failed."""
+        return self._status.wait_packet(after, timeout_s)
+
     def connect(self) -> None:
         """Open both ports and wait for the first status packet."""
         if self._connected:
