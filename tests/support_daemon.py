@@ -224,6 +224,47 @@ def at_rest(arm: SimulatedArm, within_s: float = 2.0) -> bool:
     return False
 
 
+def _proc_stat(pid: int) -> tuple[str, int] | None:
+    """(state letter, parent pid) of a process from /proc, or None if it does not exist."""
+    try:
+        fields = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return fields[0], int(fields[1])
+
+
+def stream_process_pid(daemon: Daemon, other_than: int | None = None, timeout_s: float = 20.0) -> int:
+    """The pid of the daemon's stream process (its child running ``drivers.stream_host``), other
+    than ``other_than`` (a replaced one); waits up to ``timeout_s`` for it to appear."""
+    assert daemon.process is not None
+    deadline = time.monotonic() + timeout_s
+    while True:
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit() or int(entry.name) == other_than:
+                continue
+            stat = _proc_stat(int(entry.name))
+            try:
+                cmdline = (entry / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if stat is not None and stat[1] == daemon.process.pid and b"drivers.stream_host" in cmdline:
+                return int(entry.name)
+        assert time.monotonic() < deadline, "no stream process appeared"
+        time.sleep(0.05)
+
+
+def process_gone(pid: int, within_s: float) -> bool:
+    """The process exits (gone, or a zombie nobody reaped) within ``within_s``."""
+    deadline = time.monotonic() + within_s
+    while True:
+        stat = _proc_stat(pid)
+        if stat is None or stat[0] in "ZX":
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.02)
+
+
 class Published:
     """The board's publisher: keeps what would go on Zenoh."""
 
