@@ -103,8 +103,13 @@ class CellClient:
         return self.query(self.keys.job_cancel(job_id))
 
     def info(self, job_id: str) -> dict[str, Any]:
-        """A job's full record."""
+        """A job's record: state, request, events, plan summary (no contours, no trajectory
+        summary: see :meth:`plan`), execution."""
         return self.query(self.keys.job_info(job_id))
+
+    def plan(self, job_id: str) -> dict[str, Any]:
+        """A job's whole plan report: ``{"id", "plan"}`` (``plan`` null until planned)."""
+        return self.query(self.keys.job_plan(job_id))
 
     def list(self, limit: int | None = None, states: tuple[str, ...] = ()) -> dict[str, Any]:
         """Recent jobs (newest first) and the counts per state."""

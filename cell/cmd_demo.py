@@ -60,8 +60,7 @@ def _wait_up(client: CellClient, daemon: subprocess.Popen[bytes]) -> None:
                 raise
 
 
-def _summary(info: dict[str, Any], submitted_at: float) -> str:
-    plan = info.get("plan") or {}
+def _summary(info: dict[str, Any], plan: dict[str, Any], submitted_at: float) -> str:
     metrics = plan.get("metrics", {})
     traj = plan.get("trajectory", {})
     validation = plan.get("validation", {})
@@ -116,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
                 client.follow(reply["id"], show)
                 show.close()
                 info = client.info(reply["id"])
-            print(_summary(info, submitted_at))
+                plan = client.plan(reply["id"]).get("plan") or {}
+            print(_summary(info, plan, submitted_at))
             return 0 if info["state"] == "done" else 1
         except CellClientError as exc:
             print(f"tracecell demo: {exc}; daemon log:\n{(Path(tmp) / 'daemon.log').read_text()}", file=sys.stderr)

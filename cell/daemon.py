@@ -29,8 +29,8 @@ from cell.keys import CellKeys
 from cell.planner_worker import PlannerWorker
 from cell.scheduler import Scheduler
 from cell.settings import CellSettings, SettingsError, load_settings
-from cell.store import JobRecord, JobStore
-from cell.zenoh_api import CellApi, Handlers, daemon_config
+from cell.store import JobRecord, JobStore, plan_summary
+from cell.zenoh_api import CellApi, Handlers, daemon_config, encode
 from drivers.jaka import JakaConfig
 from drivers.sim import SimulatedArm
 from drivers.stream_process import ProcessDriver
@@ -109,7 +109,7 @@ class Daemon:
         self.executor = executor
         self.scheduler = Scheduler(board, planner, executor, lambda: self.settings)
         self.store = store
-        handlers = Handlers(self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list)
+        handlers = Handlers(self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list, self._plan)
         previous = self._install_signals()
         try:
             self.api = CellApi(daemon_config(s.zenoh.config, s.zenoh.listen, s.zenoh.connect), self.keys, handlers)
@@ -255,14 +255,24 @@ class Daemon:
     def _info(self, job_id: str) -> dict[str, Any]:
         record = self.store.get(job_id)
         if record is None:
-            return {"error": ErrorCode.UNKNOWN_JOB.value, "details": f"no job {job_id!r}", "id": job_id}
+            return _unknown_job(job_id)
         return {
             **record.summary(),
             "request": record.request,
             "events": self.store.events(job_id),
-            "plan": record.plan,
+            "plan": None if record.plan is None else plan_summary(record.plan),
             "execution": record.execution,
         }
+
+    def _plan(self, job_id: str) -> str:
+        """The reply of ``jobs/<id>/plan``: the stored report's text inserted as it is (never
+        decoded and encoded again: a picture's report is hundreds of kB)."""
+        text = self.store.plan_text(job_id)
+        record = self.store.get(job_id) if text is None else None
+        if text is None and record is None:
+            return encode(_unknown_job(job_id))
+        head = encode({"id": job_id})[:-1]
+        return f'{head},"plan":{text or "null"}}}'
 
     def _list(self, params: dict[str, str]) -> dict[str, Any]:
         cap = self.settings.jobs.list_limit
@@ -275,3 +285,7 @@ class Daemon:
             "jobs": [r.summary() for r in self.store.list(limit, states)],
             "counts": {state.value: self.store.count(state) for state in JobState},
         }
+
+
+def _unknown_job(job_id: str) -> dict[str, Any]:
+    return {"error": ErrorCode.UNKNOWN_JOB.value, "details": f"no job {job_id!r}", "id": job_id}

@@ -69,8 +69,12 @@ class CellKeys:
         return self.job(job_id, "cancel")
 
     def job_info(self, job_id: str) -> str:
-        """Queryable: the job's full record (request, events, plan report, execution)."""
+        """Queryable: the job's record (request, events, plan summary, execution)."""
         return self.job(job_id, "info")
+
+    def job_plan(self, job_id: str) -> str:
+        """Queryable: the job's whole plan report (contours, trajectory summary, ...)."""
+        return self.job(job_id, "plan")
 
     @staticmethod
     def job_id_of(key: str) -> str:

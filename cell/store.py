@@ -2,7 +2,10 @@
 
 It holds each job's full request, its current state, every state change with its time (UNIX
 time, s), the plan report, the execution summary and errors. Every change is committed before
-the call returns, so callers publish only what is already on disk.
+the call returns, so callers publish only what is already on disk. A plan report is kept twice:
+its summary (:func:`plan_summary`: no contour points, no per-segment trajectory summary, a few
+kB) with the job, which every read of a job decodes, and the whole report as standard JSON text
+in a table of its own, read only by :meth:`JobStore.plan_text` (hundreds of kB for a picture).
 
 Restart rules (:meth:`JobStore.recover`): a job that was ``running`` becomes ``interrupted``
 (the arm is never resumed mid-motion by itself); a job that was ``planning`` or ``ready`` goes
@@ -27,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cell import jsontext
 from cell.jobs import ErrorCode, JobState
 
 DB_FILE = "jobs.sqlite3"
@@ -54,7 +58,15 @@ CREATE TABLE IF NOT EXISTS events (
     detail TEXT
 );
 CREATE INDEX IF NOT EXISTS events_job ON events (job_id, n);
+CREATE TABLE IF NOT EXISTS plans (
+    job_id TEXT PRIMARY KEY REFERENCES jobs (id),
+    report TEXT NOT NULL
+);
 """
+
+#: The parts of a plan report left out of its summary: the contour points and the trajectory's
+#: per-segment summary (together ~99 % of a picture's report).
+PLAN_DETAIL_KEYS = ("contours", "trajectory")
 
 ALLOWED: dict[JobState, frozenset[JobState]] = {
     JobState.QUEUED: frozenset({JobState.PLANNING, JobState.FAILED, JobState.CANCELLED}),
@@ -93,6 +105,11 @@ def _loads(text: str | None) -> Any:
     return None if text is None else json.loads(text)
 
 
+def plan_summary(report: dict[str, Any]) -> dict[str, Any]:
+    """A plan report without :data:`PLAN_DETAIL_KEYS`."""
+    return {k: v for k, v in report.items() if k not in PLAN_DETAIL_KEYS}
+
+
 @dataclass(frozen=True)
 class JobRecord:
     """One job as stored. Times are UNIX time, s; JSON columns are decoded."""
@@ -125,6 +142,8 @@ class JobRecord:
 
 
 _COLUMNS = "seq, id, priority, dry_run, state, request, submitted_at, updated_at, error, plan, execution"
+#: The same columns with the request, plan and execution left out (None): a job's summary only.
+_SUMMARY_COLUMNS = "seq, id, priority, dry_run, state, NULL, submitted_at, updated_at, error, NULL, NULL"
 
 
 def _record(row: tuple[Any, ...]) -> JobRecord:
@@ -234,6 +253,8 @@ class JobStore:
     ) -> JobRecord:
         """Move a job to ``state`` (recording the event), optionally storing error/plan/execution.
 
+        ``plan``: the whole plan report (its summary goes with the job, all of it to the plans table).
+
         Raises:
             UnknownJobError: no such job.
             TransitionError: the current state does not allow ``state``.
@@ -248,11 +269,16 @@ class JobStore:
                 raise TransitionError(f"job {job_id!r} is {current.state.value}, cannot become {state.value}")
             sets = ["state = ?", "updated_at = ?"]
             args: list[Any] = [state.value, now]
-            for column, value in (("error", error), ("plan", plan), ("execution", execution)):
+            summary = None if plan is None else plan_summary(plan)
+            for column, value in (("error", error), ("plan", summary), ("execution", execution)):
                 if value is not None:
                     sets.append(f"{column} = ?")
                     args.append(_dumps(value))
             self._db.execute(f"UPDATE jobs SET {', '.join(sets)} WHERE id = ?", (*args, job_id))
+            if plan is not None:
+                self._db.execute(
+                    "INSERT OR REPLACE INTO plans (job_id, report) VALUES (?, ?)", (job_id, jsontext.dumps(plan))
+                )
             self._db.execute(
                 "INSERT INTO events (job_id, state, at, detail) VALUES (?, ?, ?, ?)",
                 (job_id, state.value, now, _dumps(error)),
@@ -264,6 +290,18 @@ class JobStore:
         """The job, or None."""
         with self._lock:
             return self._get(job_id)
+
+    def plan_text(self, job_id: str) -> str | None:
+        """The job's whole plan report as standard JSON text (not decoded), or None if not planned.
+
+        Jobs stored before the plans table existed keep their whole report with the job."""
+        with self._lock:
+            row = self._db.execute(
+                "SELECT COALESCE(plans.report, jobs.plan) FROM jobs LEFT JOIN plans ON plans.job_id = jobs.id"
+                " WHERE jobs.id = ?",
+                (job_id,),
+            ).fetchone()
+        return None if row is None else row[0]
 
     def _get(self, job_id: str) -> JobRecord | None:
         row = self._db.execute(f"SELECT {_COLUMNS} FROM jobs WHERE id = ?", (job_id,)).fetchone()
@@ -288,11 +326,12 @@ class JobStore:
         return int(n)
 
     def list(self, limit: int, states: tuple[JobState, ...] = ()) -> list[JobRecord]:
-        """The newest ``limit`` jobs (optionally only those in ``states``), newest first."""
+        """The newest ``limit`` jobs (optionally only those in ``states``), newest first: their
+        summaries (``request``, ``plan`` and ``execution`` are None)."""
         where = f"WHERE state IN ({', '.join('?' * len(states))})" if states else ""
         with self._lock:
             rows = self._db.execute(
-                f"SELECT {_COLUMNS} FROM jobs {where} ORDER BY seq DESC LIMIT ?",
+                f"SELECT {_SUMMARY_COLUMNS} FROM jobs {where} ORDER BY seq DESC LIMIT ?",
                 (*[s.value for s in states], limit),
             ).fetchall()
         return [_record(r) for r in rows]

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 
 import zenoh
 
+from cell import jsontext
 from cell.keys import CellKeys
 
 log = logging.getLogger(__name__)
@@ -63,19 +63,9 @@ def client_config(connect: list[str]) -> zenoh.Config:
     return config
 
 
-def _finite(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
-
-
 def encode(doc: dict[str, Any]) -> str:
     """A document as compact, standard JSON text (NaN and infinities become null)."""
-    return json.dumps(_finite(doc), separators=(",", ":"), allow_nan=False, default=str)
+    return jsontext.dumps(doc)
 
 
 def decode(payload: zenoh.ZBytes | None) -> bytes:
@@ -92,6 +82,8 @@ class Handlers:
     cancel: Callable[[str], dict[str, Any]]
     info: Callable[[str], dict[str, Any]]
     list_jobs: Callable[[dict[str, str]], dict[str, Any]]
+    #: the JSON text of a job's full plan reply, built from stored text (no parsing)
+    plan: Callable[[str], str]
 
 
 class CellApi:
@@ -120,6 +112,7 @@ class CellApi:
             s.declare_queryable(k.list, self._queryable(lambda q: h.list_jobs(dict(q.parameters)))),
             s.declare_queryable(k.job_cancel("*"), self._queryable(lambda q: h.cancel(k.job_id_of(str(q.key_expr))))),
             s.declare_queryable(k.job_info("*"), self._queryable(lambda q: h.info(k.job_id_of(str(q.key_expr))))),
+            s.declare_queryable(k.job_plan("*"), self._queryable(lambda q: h.plan(k.job_id_of(str(q.key_expr))))),
             s.declare_subscriber(k.enqueue, self._on_enqueue),
         ]
         self._heartbeat = s.declare_publisher(k.status)
@@ -128,7 +121,8 @@ class CellApi:
         log.info("zenoh API up under %s/ (session %s, routers %s)", k.root, self._session.zid(),
                  [str(z) for z in self._session.info.routers_zid()] or "none")
 
-    def _queryable(self, handle: Callable[[zenoh.Query], dict[str, Any]]) -> Callable[[zenoh.Query], None]:
+    def _queryable(self, handle: Callable[[zenoh.Query], dict[str, Any] | str]) -> Callable[[zenoh.Query], None]:
+        """A query callback replying the handler's document (or ready JSON text) as JSON."""
         def on_query(query: zenoh.Query) -> None:
             try:
                 doc = handle(query)
@@ -136,7 +130,7 @@ class CellApi:
                 log.exception("handling a query on %s failed", query.key_expr)
                 doc = {"error": "internal_error", "details": "see the daemon's log"}
             try:
-                query.reply(query.key_expr, encode(doc))
+                query.reply(query.key_expr, doc if isinstance(doc, str) else encode(doc))
             except zenoh.ZError as exc:
                 log.warning("cannot reply on %s: %s", query.key_expr, exc)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from cell.jobs import JobState
@@ -86,3 +88,24 @@ def test_list_newest_first_with_state_filter(store):
     assert [r.id for r in store.list(10)] == ["c", "b", "a"]
     assert [r.id for r in store.list(10, (JobState.CANCELLED,))] == ["b"]
     assert [r.id for r in store.list(1)] == ["c"]
+
+
+def test_plan_summary_with_the_job_whole_report_apart(store):
+    report = {
+        "contours": [{"points": [[0.0, 0.0], [1.0, 2.0]], "closed": True}],
+        "trajectory": {"samples": 3, "segments": [{"label": "draw:0"}]},
+        "metrics": {"draw_length_mm": 2.2, "max_deviation_mm": float("nan")},
+        "validation": {"passed": True},
+    }
+    store.insert("p", {"id": "p"})
+    assert store.plan_text("p") is None and store.plan_text("nobody") is None
+    store.transition("p", JobState.PLANNING)
+    store.transition("p", JobState.READY, plan=report)
+    record = store.get("p")
+    assert set(record.plan) == {"metrics", "validation"}  # no contours, no trajectory
+    assert record.plan["validation"] == {"passed": True}
+    whole = json.loads(store.plan_text("p"))  # standard JSON: NaN became null
+    assert whole["contours"] == report["contours"] and whole["trajectory"] == report["trajectory"]
+    assert whole["metrics"]["max_deviation_mm"] is None
+    listed = store.list(10)[0]
+    assert listed.id == "p" and listed.plan is None and listed.request is None  # summaries only

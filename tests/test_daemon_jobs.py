@@ -47,6 +47,8 @@ def test_submit_to_done_streams_exactly_the_validated_plan(daemons, arm):
         final = c.follow("square-1", statuses.append, timeout_s=60)
         assert final["state"] == "done", final
         info = c.info("square-1")
+        whole = c.plan("square-1")
+        assert c.plan("no-such-job")["error"] == "unknown_job"
     states = [e["state"] for e in info["events"]]
     assert states == ["queued", "planning", "ready", "running", "done"]
     recorded = arm.recorded_joints_rad()
@@ -55,6 +57,13 @@ def test_submit_to_done_streams_exactly_the_validated_plan(daemons, arm):
     progress = [s["progress"] for s in statuses if "progress" in s]
     assert progress and progress[-1]["fraction"] == pytest.approx(1.0)
     assert info["plan"]["validation"]["passed"] and info["execution"]["sent"] == len(expected.trajectory.q)
+    # info carries the plan's summary; the contours and the trajectory summary are on jobs/<id>/plan
+    assert "contours" not in info["plan"] and "trajectory" not in info["plan"]
+    report = expected.to_dict()
+    assert whole["id"] == "square-1"
+    assert whole["plan"]["contours"] == json.loads(json.dumps(report["contours"]))
+    assert whole["plan"]["trajectory"]["samples"] == len(expected.trajectory.q)
+    assert {k: v for k, v in whole["plan"].items() if k not in ("contours", "trajectory")} == info["plan"]
 
 
 def test_bad_jobs_fail_with_their_error_and_the_next_job_completes(daemons):
