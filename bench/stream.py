@@ -110,9 +110,10 @@ def sleep_loop_baseline(seconds: float, priority: int | None) -> dict[str, float
 
 
 def start_fake_robot(
-    model: str, log_path: Path, priority: int | None
+    model: str, log_path: Path, priority: int | None, extra: tuple[str, ...] = ()
 ) -> tuple[subprocess.Popen[bytes], int, int]:
-    """Start ``tracecell fake-robot`` on free ports (log to ``log_path``); return it and its ports.
+    """Start ``tracecell fake-robot`` on free ports (log to ``log_path``, ``extra`` arguments);
+    return it and its ports.
 
     ``priority``: SCHED_FIFO priority for it (set before it starts its threads, which inherit
     it), as it stands for a controller that has a machine of its own.
@@ -120,7 +121,7 @@ def start_fake_robot(
     with log_path.open("wb") as log_file:
         proc = subprocess.Popen(
             [sys.executable, "-m", "cell.cli", "fake-robot", "--port", "0", "--status-port", "0",
-             "--model", model, "--power-on-delay", "0.1"],
+             "--model", model, "--power-on-delay", "0.1", *extra],
             cwd=ROOT, stderr=log_file,
         )
     if priority is not None:

@@ -2,6 +2,9 @@
 
 Any JAKA TCP client (this project's driver or another) can connect to it. Requests are logged
 (servo_j at debug level, with a count every 1000); Ctrl-C or SIGTERM closes it cleanly.
+``--record FILE`` keeps every accepted setpoint and its arrival time (benches measure the send
+timing where it matters: at the arm). Like a real controller, it holds the last target when
+servo_j commands stop arriving.
 """
 
 from __future__ import annotations
@@ -11,7 +14,10 @@ import logging
 import signal
 import threading
 import tomllib
+from pathlib import Path
 from types import FrameType
+
+import numpy as np
 
 from config import config_path
 from drivers.limits import ArmLimits
@@ -39,6 +45,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--model", default="jaka-zu7", help="robot model in config/robots (default jaka-zu7)")
     parser.add_argument("--status-period", type=float, default=0.03, help="status stream period, s")
     parser.add_argument("--power-on-delay", type=float, default=1.0, help="time power-on takes, s")
+    parser.add_argument(
+        "--record", type=Path, default=None,
+        help="on exit, write every accepted servo_j to this .npz file: arrival times (monotonic s) "
+             "'times_s' and targets (rad) 'joints_rad' (memory grows with the setpoints)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -63,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         status_port=args.status_port,
         status_period_s=args.status_period,
         power_on_delay_s=args.power_on_delay,
-        record=False,
+        record=args.record is not None,
     )
     try:
         arm.start()
@@ -77,5 +88,8 @@ def run(args: argparse.Namespace) -> int:
         arm.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+    if args.record is not None:
+        recorded = arm.recorded_setpoints()
+        np.savez(args.record, times_s=np.array([r.time_s for r in recorded]), joints_rad=arm.recorded_joints_rad())
     log.info("fake-robot closed after %d accepted setpoints", arm.accepted_setpoints)
     return 0

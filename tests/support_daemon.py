@@ -17,7 +17,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import pytest
@@ -72,25 +72,37 @@ def power_cycle(arm: SimulatedArm, faults: SimFaults | None = None) -> Simulated
     return make_arm(arm.command_port, arm.status_port, faults)
 
 
+class ArmPorts(Protocol):
+    """Where an arm listens: a SimulatedArm, or the ports of a ``tracecell fake-robot``."""
+
+    command_port: int
+    status_port: int
+
+
 class Daemon:
     """``python -m cell.cli daemon`` with its own cell.toml, state folder and Zenoh port.
 
     :param tmp: folder for cell.toml, the log and (unless ``state_dir``) the state folder.
-    :param arm: a simulated arm to connect to as ``driver.kind = "jaka"``; None: the daemon's own.
+    :param arm: an arm to connect to as ``driver.kind = "jaka"``; None: the daemon's own.
     :param extra: more cell.toml text (whole sections).
     :param state_dir: the state folder (default ``tmp/state``).
     :param driver_extra: more ``[driver]`` lines.
+    :param robot: the robot model.
+    :param root: the source tree to run the daemon from (benches run an older checkout too).
     """
 
     def __init__(
         self,
         tmp: Path,
-        arm: SimulatedArm | None = None,
+        arm: ArmPorts | None = None,
         extra: str = "",
         state_dir: Path | None = None,
         driver_extra: str = "",
+        robot: str = ROBOT,
+        root: Path = ROOT,
     ) -> None:
         self.tmp = tmp
+        self.root = root
         self.state_dir = state_dir or tmp / "state"
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
@@ -102,8 +114,8 @@ class Daemon:
         )
         self.config = tmp / "cell.toml"
         self.config.write_text(
-            f'[cell]\nstate_dir = "{self.state_dir}"\nrobot = "{ROBOT}"\n'
-            f'[zenoh]\nconfig = "{ROOT / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
+            f'[cell]\nstate_dir = "{self.state_dir}"\nrobot = "{robot}"\n'
+            f'[zenoh]\nconfig = "{root / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
             "heartbeat_period_s = 0.2\n" + driver + extra
         )
         self.process: subprocess.Popen[bytes] | None = None
@@ -111,11 +123,11 @@ class Daemon:
 
     def spawn(self) -> subprocess.Popen[bytes]:
         """Start the process without waiting for its API."""
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        env = {**os.environ, "PYTHONPATH": str(self.root)}
         with self.log.open("ab") as log:
             self.process = subprocess.Popen(
                 [sys.executable, "-m", "cell.cli", "daemon", "--config", str(self.config)],
-                cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+                cwd=self.root, env=env, stdout=log, stderr=subprocess.STDOUT,
             )
         return self.process
 
