@@ -17,15 +17,16 @@ Send timing is measured twice: by the stream's own send log (the job's ``executi
 between sends, lateness past each deadline) and at the arm (arrival time of every accepted
 servo_j, recorded by the fake robot: ``--record``): intervals, and lateness against the 8 ms
 grid that fits the arrivals best (the earliest arrival sets the grid). A late cycle is a setpoint
-more than 4 ms late. Next to them, the machine's own pause floor (``bench.pauses``, the same
-machine in the same run, measured first for ``--floor-seconds``), scaled to the stream's length.
+more than 4 ms late. Next to them, the machine's own pause floor (``bench.pauses``, measured
+right before each variant for ``--floor-seconds``: pauses of at least 4 ms), scaled to the
+stream's length.
 
 "before" is the base commit (in-process streaming thread), checked out in a temporary
 ``git worktree`` and run by the same bench (same fake robot, same load); "after" is this tree.
 
 Run from the repository root:
     python -m bench.isolation [--quick] [--before a942963 | --no-before] [--json PATH]
-``--quick`` measures the floor for 10 s instead of 30 s (the streams keep their length).
+``--quick`` measures each floor for 10 s instead of 30 s (the streams keep their length).
 """
 
 from __future__ import annotations
@@ -224,10 +225,11 @@ def own_timing(execution: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def run_variant(name: str, root: Path, tmp: Path, poll_plan: bool) -> dict[str, Any]:
-    """Stream the logo under load with the daemon of ``root``; the figures."""
+def run_variant(name: str, root: Path, tmp: Path, poll_plan: bool, floor_s: float) -> dict[str, Any]:
+    """The pause floor, then the logo streamed under load by the daemon of ``root``; the figures."""
     folder = tmp / name
     folder.mkdir()
+    floor = pause_floor(floor_s, folder)
     record = folder / "arm.npz"
     robot, command_port, status_port = start_fake_robot(MODEL, folder / "arm.log", 40, ("--record", str(record)))
     load_before = os.getloadavg()[0]
@@ -265,6 +267,8 @@ def run_variant(name: str, root: Path, tmp: Path, poll_plan: bool) -> dict[str, 
         "load": load_figures,
         "loadavg_1min_before": load_before,
         "loadavg_1min_after": os.getloadavg()[0],
+        "floor": floor,
+        "floor_late_cycles": floor["gaps_at_least_ms"]["4.0"] * sent * PERIOD_S / floor["seconds_spun"],
     }
     return figures
 
@@ -287,7 +291,6 @@ def checkout(rev: str, where: Path) -> Path:
 def print_table(figures: dict[str, Any]) -> None:
     """The comparison as a table."""
     variants = [v for v in ("before", "after") if v in figures]
-    floor = figures["floor"]
     rows: list[tuple[str, list[str]]] = []
 
     def row(label: str, fmt: Any) -> None:
@@ -301,8 +304,8 @@ def print_table(figures: dict[str, Any]) -> None:
             lambda f, w=where: f"{f[w].get('interval_p50_ms', float('nan')):.2f} / {f[w].get('interval_p99_ms', float('nan')):.2f} / {f[w].get('interval_max_ms', float('nan')):.1f}")
         row(f"{label}: max lateness ms", lambda f, w=where: f"{f[w].get('lateness_max_ms', float('nan')):.1f}")
     row("floor: pauses >= 4 ms in a stream this long",
-        lambda f: f"{floor['gaps_at_least_ms']['4.0'] * f['stream_s'] / floor['seconds_spun']:.1f} "
-                  f"({floor['gaps_at_least_ms']['4.0']} in {floor['seconds_spun']:.0f} s, largest {floor['max_gap_ms']:.1f} ms)")
+        lambda f: f"{f['floor_late_cycles']:.1f} ({f['floor']['gaps_at_least_ms']['4.0']} in "
+                  f"{f['floor']['seconds_spun']:.0f} s, largest {f['floor']['max_gap_ms']:.1f} ms)")
     row("info polls (10 Hz): replies, p50/max ms, kB",
         lambda f: f"{f['load'].get('info_replies')}, {f['load'].get('info_latency_p50_ms', float('nan')):.0f}/"
                   f"{f['load'].get('info_latency_max_ms', float('nan')):.0f}, {f['load'].get('info_reply_kb', float('nan')):.1f}")
@@ -339,21 +342,19 @@ def main(argv: list[str] | None = None) -> int:
     figures: dict[str, Any] = {"cores": os.cpu_count(), "before_rev": None if args.no_before else args.before}
     with tempfile.TemporaryDirectory(prefix="tracecell-isolation-") as tmp_name:
         tmp = Path(tmp_name)
-        figures["floor"] = pause_floor(floor_s, tmp)
         if not args.no_before:
             base = checkout(args.before, tmp / "base-tree")
             try:
-                figures["before"] = run_variant("before", base, tmp, poll_plan=False)
+                figures["before"] = run_variant("before", base, tmp, False, floor_s)
             finally:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
-        figures["after"] = run_variant("after", ROOT, tmp, poll_plan=True)
-    after, floor = figures["after"], figures["floor"]
-    allowed = floor["gaps_at_least_ms"]["4.0"] * after["stream_s"] / floor["seconds_spun"]
+        figures["after"] = run_variant("after", ROOT, tmp, True, floor_s)
+    after = figures["after"]
     figures["targets_met"] = bool(
         after["every_contour_drawn"]
         and after["arm"].get("interval_p99_ms", 1e9) <= TARGET_P99_S * 1e3
         and after["own"].get("interval_p99_ms", 1e9) <= TARGET_P99_S * 1e3
-        and after["arm"].get("late_cycles", 1e9) <= math.ceil(allowed)
+        and after["arm"].get("late_cycles", 1e9) <= math.ceil(after["floor_late_cycles"])
     )
     print_table(figures)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -2,7 +2,7 @@
 
 One long-lived worker process (``spawn`` start method, so it shares nothing with the daemon's
 threads) imports the planner once and plans one job at a time. Aborting a plan (a cancel, a
-timeout, shutdown) terminates the process; a fresh one is started for the next job. A worker
+timeout, shutdown) kills the process; a fresh one is started for the next job. A worker
 that dies mid-plan (e.g. a crash in a native library) fails that job with ``planner_crashed``.
 """
 
@@ -12,9 +12,12 @@ import logging
 import multiprocessing
 import multiprocessing.connection
 import os
+import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -98,8 +101,20 @@ def _plan_one(job_id: str, spec_json: dict[str, Any], defaults_json: dict[str, A
     )
 
 
+def _exit_if_orphaned(parent_pid: int) -> Callable[[int, FrameType | None], None]:
+    """SIGTERM handler of the worker: ignored while the daemon lives (it ends the worker itself, in
+    order: systemd's stop signals every process of the service at once), exit if it is gone."""
+
+    def on_sigterm(_signum: int, _frame: FrameType | None) -> None:
+        if os.getppid() != parent_pid:
+            os._exit(0)
+
+    return on_sigterm
+
+
 def _worker_main(conn: multiprocessing.connection.Connection, verbose: bool) -> None:
     """Entry point of the worker process: plan each request received until told to stop."""
+    signal.signal(signal.SIGTERM, _exit_if_orphaned(os.getppid()))
     logging.basicConfig(
         level=logging.DEBUG if verbose else logging.INFO,
         stream=sys.stderr,
@@ -204,11 +219,8 @@ class PlannerWorker:
         if conn is not None:
             conn.close()
         if process is not None:
-            process.terminate()
-            process.join(_JOIN_S)
-            if process.is_alive():
-                os.kill(process.pid, 9)  # type: ignore[arg-type]
-                process.join()
+            process.kill()  # SIGKILL: the worker ignores SIGTERM while the daemon lives
+            process.join()
 
     def close(self) -> None:
         """Stop the worker process (aborting any plan)."""

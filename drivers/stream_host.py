@@ -6,7 +6,9 @@ It imports only :mod:`drivers` (numpy, ruckig): no Zenoh, no SQLite, no job docu
 nothing a client does to the daemon can take this interpreter's lock or its CPU time. At start
 it freezes what the imports left to the garbage collector, locks its memory
 (:func:`~drivers.realtime.lock_memory`) and keeps thread stacks small (locked pages are
-resident); the driver's send and reader threads ask for SCHED_FIFO (``JakaConfig``).
+resident); every one of its threads runs under SCHED_FIFO at ``JakaConfig.realtime_priority``
+where allowed (see :func:`main`), so none holding the interpreter lock is preempted by ordinary
+load while the send thread waits for it.
 
 Threads: the *command reader* reads the command pipe (a :class:`~drivers.stream_messages.Cancel`
 or :class:`~drivers.stream_messages.Stop` sets the stream's cancel token at once, even while the
@@ -22,7 +24,8 @@ only a command's reply and a stream's outcome wait for room, and only after the 
 The daemon gone (command pipe at EOF, or this process's parent changed — checked every cycle by
 the stream's cancel token): a running stream is brought to the controlled stop (deceleration to
 rest along the commanded motion), the arm leaves servo mode, the connections close and the
-process exits. It never keeps streaming for a dead daemon.
+process exits. It never keeps streaming for a dead daemon. SIGTERM and SIGINT are ignored (it
+runs in a session of its own, away from a terminal's Ctrl-C): they would cut that stop short.
 """
 
 from __future__ import annotations
@@ -34,12 +37,13 @@ import logging
 import os
 import pickle
 import queue
+import signal
 import sys
 import threading
 import time
 
 from drivers.jaka import JakaDriver
-from drivers.realtime import lock_memory
+from drivers.realtime import lock_memory, set_thread_realtime
 from drivers.stream_messages import (
     ATOMIC_FRAME_BYTES,
     BEAT_S,
@@ -283,6 +287,14 @@ def main(argv: list[str] | None = None) -> int:
         level=configure.log_level, stream=sys.stderr,
         format="%(levelname)s stream[%(process)d] %(name)s: %(message)s",
     )
+    # the daemon ends this process (Exit), or its death does: a terminal's Ctrl-C or systemd's stop
+    # (which signals every process of the service at once) must not cut a controlled stop short
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    # every thread of this process runs under SCHED_FIFO (threads inherit it from this one): a
+    # thread of normal priority holding the interpreter lock could be preempted by ordinary load
+    # while the send thread waits for that lock (priority inversion)
+    set_thread_realtime(configure.config.realtime_priority)
     threading.stack_size(_STACK_BYTES)
     gc.collect()
     gc.freeze()  # what the imports left is never scanned again

@@ -106,7 +106,7 @@ class _Child:
             self.process = subprocess.Popen(
                 [sys.executable, "-m", "drivers.stream_host", "--command-fd", str(command_r),
                  "--report-fd", str(report_w)],
-                pass_fds=(command_r, report_w), stdin=subprocess.DEVNULL, env=env,
+                pass_fds=(command_r, report_w), stdin=subprocess.DEVNULL, env=env, start_new_session=True,
             )
         except OSError:
             for fd in (command_r, command_w, report_r, report_w):
