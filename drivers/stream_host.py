@@ -79,11 +79,13 @@ class ReportWriter:
     """The report pipe's writing end, set non-blocking; safe from any thread.
 
     :param fd: the pipe's writing end.
+    :param deliver_timeout_s: longest wait of :meth:`deliver` for room in the pipe, s.
     """
 
-    def __init__(self, fd: int) -> None:
+    def __init__(self, fd: int, deliver_timeout_s: float = _DELIVER_TIMEOUT_S) -> None:
         os.set_blocking(fd, False)
         self._fd = fd
+        self._deliver_timeout_s = deliver_timeout_s
         self._lock = threading.Lock()
         self._gone = False
         self.dropped = 0
@@ -108,17 +110,17 @@ class ReportWriter:
             self._lock.release()
 
     def deliver(self, message: object) -> bool:
-        """Write a message, waiting for room up to ``_DELIVER_TIMEOUT_S``; False if it could not."""
+        """Write a message, waiting for room up to ``deliver_timeout_s``; False if it could not."""
         with self._lock:
             if self._gone:
                 return False
             try:
-                if write_all(self._fd, frame(message), _DELIVER_TIMEOUT_S):
+                if write_all(self._fd, frame(message), self._deliver_timeout_s):
                     return True
             except OSError:
                 self._gone = True
                 return False
-        log.error("the daemon read no report for %.0f s: %s dropped", _DELIVER_TIMEOUT_S, type(message).__name__)
+        log.error("the daemon read no report for %.1f s: %s dropped", self._deliver_timeout_s, type(message).__name__)
         return False
 
 
@@ -153,7 +155,6 @@ class StreamHost:
         self._cancels: dict[int, threading.Event] = {}
         self._cancels_lock = threading.Lock()
         self._closing = threading.Event()
-        self._connected = False
 
     def run(self, memory_lock: str) -> int:
         """Serve; returns the exit code (0)."""
@@ -214,13 +215,11 @@ class StreamHost:
         try:
             if isinstance(command, Connect):
                 self._driver.connect()
-                self._connected = True
             elif isinstance(command, Prepare):
                 self._driver.prepare()
             elif isinstance(command, Stop):
                 self._driver.stop()
             elif isinstance(command, Disconnect):
-                self._connected = False
                 self._driver.disconnect()
         except Exception as exc:  # every failure goes back to the daemon, which decides
             log.warning("%s failed: %s: %s", type(command).__name__, type(exc).__name__, exc)
@@ -266,7 +265,7 @@ class StreamHost:
             fresh = self._driver.wait_state(last, BEAT_S)
             state = self._driver.state
             last = state.received_at
-            self._reports.offer(StateReport(state, self._connected))
+            self._reports.offer(StateReport(state))
             if not fresh:
                 self._closing.wait(max(0.0, BEAT_S - (time.monotonic() - started)))
 

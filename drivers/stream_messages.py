@@ -166,7 +166,6 @@ class StateReport:
     """The arm's latest state as the stream process sees it (``received_at`` monotonic s)."""
 
     state: RobotState
-    connected: bool
 
 
 @dataclass(frozen=True)

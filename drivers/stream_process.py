@@ -195,7 +195,9 @@ class ProcessDriver(Driver):
         self._child: _Child | None = None
         self._state = RobotState(joints_rad=np.zeros(limits.n_joints))
         self._seq = itertools.count(1)
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # one command or stream at a time
+        self._send_lock = threading.Lock()  # one writer of the command pipe at a time
+        self._streaming: int | None = None  # seq of the running stream
         self._connected = False
         self.memory_lock = "none"
 
@@ -250,6 +252,7 @@ class ProcessDriver(Driver):
             seq = next(self._seq)
             last: StreamProgress | None = None
             try:
+                self._streaming = seq
                 self._send(StreamOrder(seq, q, period_s))
                 cancelled = False
                 while True:
@@ -266,16 +269,20 @@ class ProcessDriver(Driver):
                         raise _rebuilt(message)
             except StreamProcessError as exc:
                 return self._lost(exc, last)
+            finally:
+                self._streaming = None
 
     def stop(self) -> None:
-        """Controlled stop of a running stream, then leave servo mode (in the stream process)."""
+        """Controlled stop of a running stream (waits for it), then leave servo mode."""
+        self._cancel_running()
         with self._lock:
             if self._running():
                 self._call(Stop(next(self._seq)))
 
     def disconnect(self) -> None:
-        """Leave servo mode where possible and close the arm's connections; the stream process
-        stays up for the next :meth:`connect` (a dead or hung one is reaped/killed)."""
+        """Stop a running stream (waits for it), leave servo mode where possible and close the
+        arm's connections; the stream process stays up for the next :meth:`connect`."""
+        self._cancel_running()
         with self._lock:
             self._connected = False
             if self._running():
@@ -302,6 +309,15 @@ class ProcessDriver(Driver):
             log.info("stream process %d ended (%s)", child.pid, describe_exit(child.process.returncode))
 
     # -- process -------------------------------------------------------------------------------
+
+    def _cancel_running(self) -> None:
+        """Cancel the stream another thread is running, if any (it decelerates to rest)."""
+        seq, child = self._streaming, self._child
+        if seq is not None and child is not None and not child.gone.is_set():
+            try:
+                self._send_to(child, Cancel(seq))
+            except StreamProcessError as exc:
+                log.warning("cannot cancel the stream: %s", exc)
 
     def _running(self) -> bool:
         return self._child is not None and not self._child.gone.is_set()
@@ -331,8 +347,9 @@ class ProcessDriver(Driver):
     def _send_to(self, child: _Child, command: Configure | Command) -> None:
         """Write one command; a process that takes nothing for ``silence_timeout_s`` is hung."""
         try:
-            if write_all(child.command_fd, frame(command), self.silence_timeout_s):
-                return
+            with self._send_lock:
+                if write_all(child.command_fd, frame(command), self.silence_timeout_s):
+                    return
         except OSError as exc:
             raise self._died(child, f"cannot send {type(command).__name__}: {exc}") from None
         raise self._hung(child, f"it took no {type(command).__name__} for {self.silence_timeout_s:.1f} s")

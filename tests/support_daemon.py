@@ -236,6 +236,47 @@ def at_rest(arm: SimulatedArm, within_s: float = 2.0) -> bool:
     return False
 
 
+class ArmCell:
+    """A daemon driving a simulated arm of this process (replaced on a power cycle), one client,
+    and every job id submitted; module-scoped fixtures of the fault matrices hold one.
+
+    :param tmp: the daemon's folder.
+    :param job_doc: the job document submitted under a given id.
+    :param follow_s: how long :meth:`run` follows a job, s.
+    """
+
+    def __init__(self, tmp: Path, job_doc: Callable[[str], dict[str, Any]], follow_s: float = 40.0) -> None:
+        self.arm = make_arm()
+        self.daemon = Daemon(tmp, self.arm, driver_extra="reposition_speed_fraction = 1.0\n").start()
+        self.client: CellClient = self.daemon.client()
+        self.submitted: list[str] = []
+        self._job_doc = job_doc
+        self._follow_s = follow_s
+
+    def submit(self, job_id: str) -> None:
+        """Submit the job as ``job_id``; it must be queued."""
+        reply = self.client.submit(self._job_doc(job_id))
+        assert reply == {"id": job_id, "state": "queued"}, reply
+        self.submitted.append(job_id)
+
+    def run(self, job_id: str) -> dict[str, Any]:
+        """Submit and follow to the end; the final status document."""
+        self.submit(job_id)
+        return self.client.follow(job_id, timeout_s=self._follow_s)
+
+    def power_cycle(self, faults: SimFaults | None = None) -> None:
+        """Replace the arm by a fresh one on the same ports (optionally born with ``faults``)."""
+        self.arm = power_cycle(self.arm, faults)
+
+    def close(self) -> None:
+        """Close the client, stop the daemon (exit 0), close the arm."""
+        self.client.close()
+        try:
+            assert self.daemon.stop() == 0, self.daemon.log.read_text()
+        finally:
+            self.arm.close()
+
+
 def _proc_stat(pid: int) -> tuple[str, int] | None:
     """(state letter, parent pid) of a process from /proc, or None if it does not exist."""
     try:

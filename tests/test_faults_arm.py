@@ -13,56 +13,22 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Iterator
-from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import pytest
 
-from cell.client import CellClient
 from drivers.sim import SimFaults, SimulatedArm
-from support_daemon import Daemon, at_rest, job, make_arm, power_cycle, wait_state
+from support_daemon import ArmCell as Cell
+from support_daemon import at_rest, job, wait_state
 
 TINY = [[-3.0, -3.0], [3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]]  # ~300 setpoints (2.4 s) per job
 MID = 60  # mid-stream: this many setpoints into the job's stream (~0.5 s)
 FOLLOW_S = 40.0
 
 
-class Cell:
-    """The daemon, its arm (replaced on a power cycle) and one client; every job id submitted."""
-
-    def __init__(self, tmp: Path) -> None:
-        self.arm = make_arm()
-        self.daemon = Daemon(tmp, self.arm, driver_extra="reposition_speed_fraction = 1.0\n").start()
-        self.client: CellClient = self.daemon.client()
-        self.submitted: list[str] = []
-
-    def submit(self, job_id: str) -> None:
-        """Submit the tiny job as ``job_id``; it must be queued."""
-        reply = self.client.submit(job(TINY, id=job_id, drawing_speed_mm_s=60.0))
-        assert reply == {"id": job_id, "state": "queued"}, reply
-        self.submitted.append(job_id)
-
-    def run(self, job_id: str) -> dict[str, Any]:
-        """Submit and follow to the end; the final status document."""
-        self.submit(job_id)
-        return self.client.follow(job_id, timeout_s=FOLLOW_S)
-
-    def power_cycle(self, faults: SimFaults | None = None) -> None:
-        """Replace the arm by a fresh one on the same ports (optionally born with ``faults``)."""
-        self.arm = power_cycle(self.arm, faults)
-
-    def close(self) -> None:
-        """Close the client, stop the daemon (exit 0), close the arm."""
-        self.client.close()
-        try:
-            assert self.daemon.stop() == 0, self.daemon.log.read_text()
-        finally:
-            self.arm.close()
-
-
 @pytest.fixture(scope="module")
 def cell(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cell]:
-    c = Cell(tmp_path_factory.mktemp("faults-arm"))
+    c = Cell(tmp_path_factory.mktemp("faults-arm"), lambda job_id: job(TINY, id=job_id, drawing_speed_mm_s=60.0), FOLLOW_S)
     try:
         yield c
     finally:

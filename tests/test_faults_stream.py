@@ -14,17 +14,15 @@ import resource
 import signal
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cell.client import CellClient
 from cell.cmd_fake_robot import load_limits
 from drivers.sim import SimulatedArm
+from support_daemon import ArmCell as Cell
 from support_daemon import (  # noqa: F401  (daemons: fixture)
     ROBOT,
-    Daemon,
     at_rest,
     daemons,
     job,
@@ -49,29 +47,9 @@ def no_core_files() -> Iterator[None]:
     resource.setrlimit(resource.RLIMIT_CORE, before)
 
 
-class Cell:
-    """One daemon and its arm, a client, and the jobs submitted."""
-
-    def __init__(self, tmp: Path) -> None:
-        self.arm = make_arm()
-        self.daemon = Daemon(tmp, self.arm, driver_extra="reposition_speed_fraction = 1.0\n").start()
-        self.client: CellClient = self.daemon.client()
-
-    def submit(self, job_id: str, **fields: object) -> None:
-        reply = self.client.submit(job(id=job_id, **fields))
-        assert reply == {"id": job_id, "state": "queued"}, reply
-
-    def close(self) -> None:
-        self.client.close()
-        try:
-            assert self.daemon.stop() == 0, self.daemon.log.read_text()
-        finally:
-            self.arm.close()
-
-
 @pytest.fixture(scope="module")
 def cell(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cell]:
-    c = Cell(tmp_path_factory.mktemp("faults-stream"))
+    c = Cell(tmp_path_factory.mktemp("faults-stream"), lambda job_id: job(id=job_id), FOLLOW_S)
     try:
         yield c
     finally:
