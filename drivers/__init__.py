@@ -13,7 +13,11 @@ Modules
     clock         absolute-time periodic deadlines
     stop_profile  ruckig deceleration to rest from the commanded motion
     streamer      the send loop (on its own thread) shared by drivers
-    realtime      optional SCHED_FIFO for driver threads
+    realtime      optional SCHED_FIFO for driver threads, locked memory (mlockall)
+    stream_process  ProcessDriver: the JAKA driver and its send loop in a stream process of its own
+    stream_host   that process (python -m drivers.stream_host): serves one daemon, stops the arm
+                  in a controlled way when its daemon dies
+    stream_messages  the messages and framing between the two (pipes, non-blocking reports)
     jaka/         JakaDriver: command channel (10001), status channel (10000), start-up, streaming
     sim/          SimulatedArm: the protocol served on real TCP ports, variants and fault switches
 

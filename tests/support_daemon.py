@@ -32,8 +32,9 @@ from cell.plan_request import plan_request
 from cell.planner_worker import PlannedJob
 from cell.settings import DriverSection, PlanningSection
 from cell.store import JobStore
-from drivers.jaka import JakaConfig, JakaDriver
+from drivers.jaka import JakaConfig
 from drivers.sim import SimFaults, SimulatedArm
+from drivers.stream_process import ProcessDriver
 from planning.kinematics.model import load_robot
 from planning.pipeline import PlanResult, plan
 
@@ -345,15 +346,17 @@ def run_job(ex: Executor, store: JobStore, job_id: str, setpoints: np.ndarray, p
 
 @contextlib.contextmanager
 def running_executor(tmp_path: Path, arm: SimulatedArm, settings: DriverSection) -> Iterator[tuple[Executor, JobStore]]:
-    """The daemon's executor on a real job store and JAKA driver, connected to ``arm``; closed after."""
+    """The daemon's executor on a real job store and, as in the daemon, the JAKA driver in a stream
+    process of its own, connected to ``arm``; all closed after."""
     limits = load_limits(ROBOT)
     store = JobStore(tmp_path)
     board = JobBoard(store, Published(), KEYS)
-    driver = JakaDriver(limits, JakaConfig(command_port=arm.command_port, status_port=arm.status_port))
+    driver = ProcessDriver(limits, JakaConfig(command_port=arm.command_port, status_port=arm.status_port))
     ex = Executor(driver, limits, lambda: settings, board, threading.Event().set)
     ex.start()
     try:
         yield ex, store
     finally:
         ex.close()
+        driver.close()
         store.close()

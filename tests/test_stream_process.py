@@ -5,13 +5,18 @@ hung, daemon gone) are in tests/test_faults_stream.py."""
 from __future__ import annotations
 
 import os
+import signal
+import sys
 import threading
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from bench.stream import start_fake_robot
+from cell.cmd_fake_robot import load_limits
 from drivers.base import StopReason, StreamProgress
 from drivers.errors import CommandTimeoutError, DriverError, LimitViolationError, NotReadyError
 from drivers.jaka import JakaConfig
@@ -156,3 +161,41 @@ def test_describe_exit() -> None:
     assert describe_exit(-9) == "killed by signal SIGKILL"
     assert describe_exit(-11) == "killed by signal SIGSEGV"
     assert describe_exit(1) == "exit code 1"
+
+
+def test_a_caller_holding_the_interpreter_for_a_second_delays_no_setpoint(tmp_path: Path) -> None:
+    """What the daemon does (a huge reply, a garbage collection) cannot hold the send loop: the
+    arm (``tracecell fake-robot``, its own process, recording arrivals) keeps getting setpoints
+    while the streaming caller holds this interpreter's lock for a whole second."""
+    record = tmp_path / "arm.npz"
+    robot, command_port, status_port = start_fake_robot("jaka-zu7", tmp_path / "arm.log", None, ("--record", str(record)))
+    limits = load_limits("jaka-zu7")
+    driver = ProcessDriver(limits, JakaConfig(command_port=command_port, status_port=status_port))
+    held: list[float] = []
+
+    def hold_the_interpreter(p: StreamProgress) -> None:
+        if p.sent_index < 100 or held:
+            return
+        interval = sys.getswitchinterval()
+        sys.setswitchinterval(10.0)  # no other thread of this process runs meanwhile
+        try:
+            held.append(time.monotonic())
+            while time.monotonic() < held[0] + 1.0:
+                pass
+            held.append(time.monotonic())
+        finally:
+            sys.setswitchinterval(interval)
+
+    try:
+        driver.connect()
+        driver.prepare()
+        result = driver.stream(motion(500, start=driver.state.joints_rad), on_progress=hold_the_interpreter)
+        assert result.reason is StopReason.COMPLETED, result
+    finally:
+        driver.close()
+        robot.send_signal(signal.SIGTERM)
+        robot.wait(30)
+    arrivals = np.load(record)["times_s"]
+    assert len(arrivals) == 500
+    during = np.count_nonzero((arrivals > held[0]) & (arrivals < held[1]))
+    assert during >= 60, f"only {during} of ~125 setpoints reached the arm while the caller held its interpreter"
