@@ -25,7 +25,7 @@ import os
 import pickle
 import select
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -195,15 +195,7 @@ class Outcome:
     def stream_result(self) -> StreamResult:
         """The StreamResult with its error rebuilt."""
         error = None if self.error is None else self.error.rebuild()
-        return StreamResult(
-            reason=self.result.reason,
-            last_accepted_index=self.result.last_accepted_index,
-            sent=self.result.sent,
-            decel_sent=self.result.decel_sent,
-            stats=self.result.stats,
-            error=error,  # type: ignore[arg-type]
-            violation=self.result.violation,
-        )
+        return replace(self.result, error=error)
 
 
 Report = Hello | StateReport | ProgressReport | Reply | Outcome
