@@ -36,16 +36,17 @@ from cell.keys import CellKeys
 from cell.planner_worker import PlannerWorker
 from cell.scheduler import Scheduler
 from cell.settings import CellSettings, SettingsError, load_settings
-from cell.store import JobRecord, JobStore
-from cell.zenoh_api import CellApi, Handlers, daemon_config
-from drivers.jaka import JakaConfig, JakaDriver
+from cell.store import JobRecord, JobStore, plan_summary
+from cell.zenoh_api import CellApi, Handlers, daemon_config, encode
+from drivers.jaka import JakaConfig
 from drivers.sim import SimulatedArm
+from drivers.stream_process import ProcessDriver
 from planning.kinematics.model import load_robot
 
 log = logging.getLogger(__name__)
 
 _RESTART_ONLY = ("cell", "sim")
-_DRIVER_AT_START = {"kind", "host", "command_port", "status_port", "status_timeout_s"}
+_DRIVER_AT_START = {"kind", "host", "command_port", "status_port", "status_timeout_s", "stream_silence_s"}
 # zenoh settings a SIGHUP needs no restart for: the publication rates apply at once, the claim is made only at start
 _ZENOH_NOT_PENDING = {"heartbeat_period_s", "joints_period_s", "claim_settle_s", "connect_wait_s"}
 
@@ -143,10 +144,14 @@ class Daemon:
         planner = PlannerWorker(self.verbose)
         planner.start()
         self.scheduler: Scheduler
-        executor = Executor(JakaDriver(limits, jaka), limits, lambda: self.settings.driver, board, lambda: self.scheduler.wake())
+        # the arm's driver and its send loop live in a stream process of their own
+        self.stream_driver = ProcessDriver(
+            limits, jaka, s.driver.stream_silence_s, log_level=logging.DEBUG if self.verbose else logging.INFO
+        )
+        executor = Executor(self.stream_driver, limits, lambda: self.settings.driver, board, lambda: self.scheduler.wake())
         self.executor = executor
         self.scheduler = Scheduler(board, planner, executor, lambda: self.settings)
-        handlers = Handlers(self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list)
+        handlers = Handlers(self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list, self._plan)
         self.api.serve(handlers, self._on_displaced)
         for record in recovered:
             board.announce(record)
@@ -212,6 +217,8 @@ class Daemon:
         if hasattr(self, "scheduler"):
             finish = s.on_sigterm == "finish" and self._displaced_by is None
             self.scheduler.shutdown(finish=finish, finish_timeout_s=s.finish_timeout_s)
+        if hasattr(self, "stream_driver"):
+            self.stream_driver.close()
         self._state = "stopped"
         self._heartbeat()
         if self.api is not None:
@@ -292,14 +299,24 @@ class Daemon:
     def _info(self, job_id: str) -> dict[str, Any]:
         record = self.store.get(job_id)
         if record is None:
-            return {"error": ErrorCode.UNKNOWN_JOB.value, "details": f"no job {job_id!r}", "id": job_id}
+            return _unknown_job(job_id)
         return {
             **record.summary(),
             "request": record.request,
             "events": self.store.events(job_id),
-            "plan": record.plan,
+            "plan": None if record.plan is None else plan_summary(record.plan),
             "execution": record.execution,
         }
+
+    def _plan(self, job_id: str) -> str:
+        """The reply of ``jobs/<id>/plan``: the stored report's text inserted as it is (never
+        decoded and encoded again: a picture's report is hundreds of kB)."""
+        text = self.store.plan_text(job_id)
+        record = self.store.get(job_id) if text is None else None
+        if text is None and record is None:
+            return encode(_unknown_job(job_id))
+        head = encode({"id": job_id})[:-1]
+        return f'{head},"plan":{text or "null"}}}'
 
     def _list(self, params: dict[str, str]) -> dict[str, Any]:
         cap = self.settings.jobs.list_limit
@@ -312,3 +329,7 @@ class Daemon:
             "jobs": [r.summary() for r in self.store.list(limit, states)],
             "counts": {state.value: self.store.count(state) for state in JobState},
         }
+
+
+def _unknown_job(job_id: str) -> dict[str, Any]:
+    return {"error": ErrorCode.UNKNOWN_JOB.value, "details": f"no job {job_id!r}", "id": job_id}

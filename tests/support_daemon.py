@@ -18,7 +18,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import pytest
@@ -33,8 +33,9 @@ from cell.plan_request import plan_request
 from cell.planner_worker import PlannedJob
 from cell.settings import DriverSection, PlanningSection
 from cell.store import JobStore
-from drivers.jaka import JakaConfig, JakaDriver
+from drivers.jaka import JakaConfig
 from drivers.sim import SimFaults, SimulatedArm
+from drivers.stream_process import ProcessDriver
 from planning.kinematics.model import load_robot
 from planning.pipeline import PlanResult, plan
 
@@ -73,11 +74,18 @@ def power_cycle(arm: SimulatedArm, faults: SimFaults | None = None) -> Simulated
     return make_arm(arm.command_port, arm.status_port, faults)
 
 
+class ArmPorts(Protocol):
+    """Where an arm listens: a SimulatedArm, or the ports of a ``tracecell fake-robot``."""
+
+    command_port: int
+    status_port: int
+
+
 class Daemon:
     """``python -m cell.cli daemon`` with its own cell.toml, state folder and Zenoh port.
 
     :param tmp: folder for cell.toml, the log and (unless ``state_dir``) the state folder.
-    :param arm: a simulated arm to connect to as ``driver.kind = "jaka"``; None: the daemon's own.
+    :param arm: an arm to connect to as ``driver.kind = "jaka"``; None: the daemon's own.
     :param extra: more cell.toml text (whole sections).
     :param state_dir: the state folder (default ``tmp/state``).
     :param driver_extra: more ``[driver]`` lines.
@@ -86,14 +94,17 @@ class Daemon:
     :param cell_id: ``cell.id``.
     :param connect: ``zenoh.connect`` endpoints (other daemons, a router).
     :param zenoh_extra: more ``[zenoh]`` lines.
-    :param claim_settle_s: ``zenoh.claim_settle_s`` (short: loopback delivers in ms).
+    :param claim_settle_s: ``zenoh.claim_settle_s`` (short: loopback delivers in ms); None leaves
+        the daemon's default (and a checkout older than the setting can read the file).
     :param endpoint: the listen endpoint (default: a free port on 127.0.0.1).
+    :param robot: the robot model.
+    :param root: the source tree to run the daemon from (benches run an older checkout too).
     """
 
     def __init__(
         self,
         tmp: Path,
-        arm: SimulatedArm | None = None,
+        arm: ArmPorts | None = None,
         extra: str = "",
         state_dir: Path | None = None,
         driver_extra: str = "",
@@ -101,10 +112,13 @@ class Daemon:
         cell_id: str = "cell1",
         connect: tuple[str, ...] = (),
         zenoh_extra: str = "",
-        claim_settle_s: float = 0.3,
+        claim_settle_s: float | None = 0.3,
         endpoint: str | None = None,
+        robot: str = ROBOT,
+        root: Path = ROOT,
     ) -> None:
         self.tmp = tmp
+        self.root = root
         self.state_dir = state_dir or tmp / "state"
         self.endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
         self.keys = CellKeys(f"tracecell/{cell_id}")
@@ -115,15 +129,16 @@ class Daemon:
             else f"[driver]\nreconnect_period_s = 0.3\nstatus_timeout_s = 1.0\n{driver_extra}[sim]\npower_on_delay_s = 0.0\n"
         )
         self.config = tmp / "cell.toml"
+        claim = "" if claim_settle_s is None else f"claim_settle_s = {claim_settle_s}\n"
         self.config.write_text(
-            f'[cell]\nid = "{cell_id}"\nstate_dir = "{self.state_dir}"\nrobot = "{ROBOT}"\n'
-            f'[zenoh]\nconfig = "{ROOT / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
+            f'[cell]\nid = "{cell_id}"\nstate_dir = "{self.state_dir}"\nrobot = "{robot}"\n'
+            f'[zenoh]\nconfig = "{root / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
             f"connect = {json.dumps(list(connect))}\n"
-            f"heartbeat_period_s = 0.2\nclaim_settle_s = {claim_settle_s}\n{zenoh_extra}" + driver + extra
+            f"heartbeat_period_s = 0.2\n{claim}{zenoh_extra}" + driver + extra
         )
         self.process: subprocess.Popen[bytes] | None = None
         self.log = tmp / "daemon.log"
-        self.pythonpath = os.pathsep.join(str(p) for p in (site_dir, ROOT) if p is not None)
+        self.pythonpath = os.pathsep.join(str(p) for p in (site_dir, root) if p is not None)
 
     def spawn(self) -> subprocess.Popen[bytes]:
         """Start the process without waiting for its API."""
@@ -131,7 +146,7 @@ class Daemon:
         with self.log.open("ab") as log:
             self.process = subprocess.Popen(
                 [sys.executable, "-m", "cell.cli", "daemon", "--config", str(self.config)],
-                cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+                cwd=self.root, env=env, stdout=log, stderr=subprocess.STDOUT,
             )
         return self.process
 
@@ -242,6 +257,88 @@ def at_rest(arm: SimulatedArm, within_s: float = 2.0) -> bool:
     return False
 
 
+class ArmCell:
+    """A daemon driving a simulated arm of this process (replaced on a power cycle), one client,
+    and every job id submitted; module-scoped fixtures of the fault matrices hold one.
+
+    :param tmp: the daemon's folder.
+    :param job_doc: the job document submitted under a given id.
+    :param follow_s: how long :meth:`run` follows a job, s.
+    """
+
+    def __init__(self, tmp: Path, job_doc: Callable[[str], dict[str, Any]], follow_s: float = 40.0) -> None:
+        self.arm = make_arm()
+        self.daemon = Daemon(tmp, self.arm, driver_extra="reposition_speed_fraction = 1.0\n").start()
+        self.client: CellClient = self.daemon.client()
+        self.submitted: list[str] = []
+        self._job_doc = job_doc
+        self._follow_s = follow_s
+
+    def submit(self, job_id: str) -> None:
+        """Submit the job as ``job_id``; it must be queued."""
+        reply = self.client.submit(self._job_doc(job_id))
+        assert reply == {"id": job_id, "state": "queued"}, reply
+        self.submitted.append(job_id)
+
+    def run(self, job_id: str) -> dict[str, Any]:
+        """Submit and follow to the end; the final status document."""
+        self.submit(job_id)
+        return self.client.follow(job_id, timeout_s=self._follow_s)
+
+    def power_cycle(self, faults: SimFaults | None = None) -> None:
+        """Replace the arm by a fresh one on the same ports (optionally born with ``faults``)."""
+        self.arm = power_cycle(self.arm, faults)
+
+    def close(self) -> None:
+        """Close the client, stop the daemon (exit 0), close the arm."""
+        self.client.close()
+        try:
+            assert self.daemon.stop() == 0, self.daemon.log.read_text()
+        finally:
+            self.arm.close()
+
+
+def _proc_stat(pid: int) -> tuple[str, int] | None:
+    """(state letter, parent pid) of a process from /proc, or None if it does not exist."""
+    try:
+        fields = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return fields[0], int(fields[1])
+
+
+def stream_process_pid(daemon: Daemon, other_than: int | None = None, timeout_s: float = 20.0) -> int:
+    """The pid of the daemon's stream process (its child running ``drivers.stream_host``), other
+    than ``other_than`` (a replaced one); waits up to ``timeout_s`` for it to appear."""
+    assert daemon.process is not None
+    deadline = time.monotonic() + timeout_s
+    while True:
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit() or int(entry.name) == other_than:
+                continue
+            stat = _proc_stat(int(entry.name))
+            try:
+                cmdline = (entry / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if stat is not None and stat[1] == daemon.process.pid and b"drivers.stream_host" in cmdline:
+                return int(entry.name)
+        assert time.monotonic() < deadline, "no stream process appeared"
+        time.sleep(0.05)
+
+
+def process_gone(pid: int, within_s: float) -> bool:
+    """The process exits (gone, or a zombie nobody reaped) within ``within_s``."""
+    deadline = time.monotonic() + within_s
+    while True:
+        stat = _proc_stat(pid)
+        if stat is None or stat[0] in "ZX":
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.02)
+
+
 class Published:
     """The board's publisher: keeps what would go on Zenoh."""
 
@@ -269,15 +366,17 @@ def run_job(ex: Executor, store: JobStore, job_id: str, setpoints: np.ndarray, p
 
 @contextlib.contextmanager
 def running_executor(tmp_path: Path, arm: SimulatedArm, settings: DriverSection) -> Iterator[tuple[Executor, JobStore]]:
-    """The daemon's executor on a real job store and JAKA driver, connected to ``arm``; closed after."""
+    """The daemon's executor on a real job store and, as in the daemon, the JAKA driver in a stream
+    process of its own, connected to ``arm``; all closed after."""
     limits = load_limits(ROBOT)
     store = JobStore(tmp_path)
     board = JobBoard(store, Published(), KEYS)
-    driver = JakaDriver(limits, JakaConfig(command_port=arm.command_port, status_port=arm.status_port))
+    driver = ProcessDriver(limits, JakaConfig(command_port=arm.command_port, status_port=arm.status_port))
     ex = Executor(driver, limits, lambda: settings, board, threading.Event().set)
     ex.start()
     try:
         yield ex, store
     finally:
         ex.close()
+        driver.close()
         store.close()
