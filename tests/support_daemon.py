@@ -339,6 +339,33 @@ def process_gone(pid: int, within_s: float) -> bool:
         time.sleep(0.02)
 
 
+def process_stopped(pid: int, within_s: float) -> bool:
+    """The process is stopped by a signal (state ``T``) within ``within_s``."""
+    deadline = time.monotonic() + within_s
+    while True:
+        stat = _proc_stat(pid)
+        if stat is not None and stat[0] in "Tt":
+            return True
+        if stat is None or time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+
+
+def settled_count(read: Callable[[], int], quiet_s: float = 0.1, within_s: float = 5.0) -> int:
+    """A counter's value once it has not changed for ``quiet_s`` (what was in flight has
+    arrived); raises if it keeps changing for ``within_s``."""
+    deadline = time.monotonic() + within_s
+    value, since = read(), time.monotonic()
+    while time.monotonic() < deadline:
+        time.sleep(0.01)
+        now_value = read()
+        if now_value != value:
+            value, since = now_value, time.monotonic()
+        elif time.monotonic() - since >= quiet_s:
+            return value
+    raise AssertionError(f"the count kept changing for {within_s} s (last {value})")
+
+
 class Published:
     """The board's publisher: keeps what would go on Zenoh."""
 

@@ -28,6 +28,8 @@ from support_daemon import (  # noqa: F401  (daemons: fixture)
     job,
     make_arm,
     process_gone,
+    process_stopped,
+    settled_count,
     stream_process_pid,
     wait_state,
 )
@@ -97,7 +99,9 @@ def test_stream_process_hung_mid_stream_is_killed_and_the_job_fails(cell: Cell) 
     pid = stream_process_pid(cell.daemon)
     os.kill(pid, signal.SIGSTOP)
     try:
-        stopped_at = cell.arm.accepted_setpoints
+        assert process_stopped(pid, within_s=5.0), "SIGSTOP did not stop the stream process"
+        # setpoints already on the wire when it stopped still arrive; count from there
+        stopped_at = settled_count(lambda: cell.arm.accepted_setpoints)
         final = cell.client.follow("hung", timeout_s=FOLLOW_S)
         assert final["state"] == "failed", final
         assert final["error"]["error"] == "stream_process_hung", final["error"]
