@@ -8,16 +8,17 @@ failed/cancelled/interrupted, 2 refused or no answer from the daemon.
 from __future__ import annotations
 
 import argparse
-import base64
 import json
 import sys
 from pathlib import Path
 from typing import Any, TextIO
 
 from cell.client import CellClient, CellClientError, daemon_endpoints
+from cell.drawing_args import add_drawing_options, drawing_fields, picture_document
 from cell.jobs import job_schema
 from cell.keys import CellKeys
 from cell.settings import DEFAULT_CONFIG, SettingsError, load_settings
+from planning.errors import PlanningError
 from planning.ordering import METHODS
 
 _BAR = 30
@@ -36,16 +37,16 @@ def open_client(args: argparse.Namespace) -> CellClient:
 
 
 def job_from_args(args: argparse.Namespace) -> dict[str, Any]:
-    """The job document for ``submit``: a PNG/JPEG file, or a JSON file of contours in mm."""
+    """The job document for ``submit``: a PNG/JPEG, SVG or DXF file, or a JSON file of contours in mm."""
     path = Path(args.picture)
     if path.suffix.lower() == ".json":
         contours = json.loads(path.read_text())
         picture: dict[str, Any] = {"contours": contours["contours"] if isinstance(contours, dict) else contours}
     else:
-        fmt = "jpeg" if path.suffix.lower() in (".jpg", ".jpeg") else "png"
-        picture = {"format": fmt, "data_base64": base64.b64encode(path.read_bytes()).decode()}
+        picture = picture_document(path.read_bytes(), drawing_fields(args))
     job: dict[str, Any] = {"picture": picture, "priority": args.priority, "dry_run": args.dry_run}
-    placement = {k: v for k, v in (("width_mm", args.width_mm), ("origin_mm", args.origin_mm)) if v is not None}
+    placement = {k: v for k, v in (("width_mm", args.width_mm), ("origin_mm", args.origin_mm), ("scale", args.scale))
+                 if v is not None}
     if placement:
         job["placement"] = placement
     for key, value in (("id", args.id), ("drawing_speed_mm_s", args.speed), ("clearance_mm", args.clearance),
@@ -105,7 +106,7 @@ def run_submit(args: argparse.Namespace) -> int:
     """``submit``."""
     try:
         job = job_from_args(args)
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, PlanningError) as exc:
         print(f"tracecell submit: cannot read {args.picture}: {exc}", file=sys.stderr)
         return 2
     with open_client(args) as client:
@@ -162,7 +163,7 @@ def guarded(run: Any) -> Any:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``submit``, ``jobs``, ``cancel`` and ``schema``."""
-    p = subparsers.add_parser("submit", help="submit a picture (PNG/JPEG, or JSON contours in mm) to the cell")
+    p = subparsers.add_parser("submit", help="submit a picture (PNG/JPEG, SVG, DXF, or JSON contours in mm) to the cell")
     p.add_argument("picture")
     p.add_argument("--wait", action="store_true", help="follow the job to its end with a progress bar")
     p.add_argument("--id", help="client-chosen job id")
@@ -175,6 +176,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--priority", type=int, default=0, help="higher runs first")
     p.add_argument("--dry-run", action="store_true", help="plan and validate only")
     p.add_argument("--timeout", type=float, default=3600.0, help="--wait gives up after this many s")
+    add_drawing_options(p)
     add_connection_options(p)
     p.set_defaults(func=guarded(run_submit))
 

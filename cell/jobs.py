@@ -70,11 +70,10 @@ _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
 Point = tuple[float, float]
 
 
-class RasterPicture(BaseModel):
-    """A PNG or JPEG image, base64-encoded (standard alphabet, padding optional)."""
+class _EncodedPicture(BaseModel):
+    """Picture bytes, base64-encoded (standard alphabet, padding optional)."""
 
     model_config = _STRICT
-    format: Literal["png", "jpeg"]
     data_base64: str = Field(min_length=1)
 
     @field_validator("data_base64")
@@ -87,8 +86,29 @@ class RasterPicture(BaseModel):
         return value
 
     def data(self) -> bytes:
-        """The image bytes."""
+        """The picture bytes."""
         return base64.b64decode(self.data_base64 + "=" * (-len(self.data_base64) % 4))
+
+
+class RasterPicture(_EncodedPicture):
+    """A PNG or JPEG image and how its ink becomes contours (``mode``)."""
+
+    format: Literal["png", "jpeg"]
+    mode: Literal["outline", "centerline", "fill"] = Field(
+        default="outline", description="outline: ink boundaries; centerline: the ink's centre lines; fill: hatch lines"
+    )
+    fill_spacing_mm: float = Field(default=1.0, ge=0.05, le=100, description="fill: distance between hatch lines, mm")
+    fill_angle_deg: float = Field(default=45.0, ge=-360, le=360, description="fill: hatch direction from the plane's x axis, deg")
+
+
+class VectorPicture(_EncodedPicture):
+    """An SVG or DXF drawing (curves flattened within ``tolerance_mm`` on the plane)."""
+
+    format: Literal["svg", "dxf"]
+    tolerance_mm: float = Field(default=0.02, ge=0.001, le=1.0, description="largest chord error of flattened curves, mm")
+    layers: list[Annotated[str, Field(min_length=1, max_length=255)]] | None = Field(
+        default=None, max_length=1000, description="DXF: the layers to draw (default: every visible layer)"
+    )
 
 
 class ContourSpec(BaseModel):
@@ -134,6 +154,11 @@ class PlacementSpec(BaseModel):
     mm_per_px: float | None = Field(default=None, gt=0, description="size of one pixel, mm")
     origin_mm: Point = Field(default=(0.0, 0.0), description="where the picture centre lands, mm")
     y_up: bool = Field(default=True, description="image row 0 at the top (largest plane y)")
+    scale: Literal["width", "document"] | None = Field(
+        default=None,
+        description="SVG/DXF: 'width' (width_mm sets the size) or 'document' (the drawing's own size); "
+        "default: 'document' for DXF unless width_mm is given, else 'width'",
+    )
 
     @model_validator(mode="after")
     def _one_size(self) -> PlacementSpec:
@@ -150,7 +175,7 @@ class JobSpec(BaseModel):
     id: str | None = Field(
         default=None, pattern=JOB_ID_PATTERN, description="client-chosen id; assigned (uuid4 hex) if absent"
     )
-    picture: RasterPicture | ContourPicture
+    picture: RasterPicture | VectorPicture | ContourPicture
     placement: PlacementSpec = Field(default_factory=PlacementSpec)
     drawing_speed_mm_s: float | None = Field(default=None, gt=0, le=1000, description="drawing speed, mm/s")
     clearance_mm: float | None = Field(default=None, ge=0, le=500, description="travel height above the plane, mm")

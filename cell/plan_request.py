@@ -6,11 +6,12 @@ Runs in the planner process: building the placement or the trajectory parameters
 
 from __future__ import annotations
 
-from cell.jobs import JobSpec, RasterPicture
+from cell.jobs import JobSpec, RasterPicture, VectorPicture
 from cell.settings import PlanningSection
 from planning.contours import ExtractionOptions
 from planning.pipeline import PlanRequest
 from planning.placement import Placement
+from planning.readers.options import DrawingOptions
 from planning.trajectory import TrajectoryParams
 
 
@@ -33,14 +34,22 @@ def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str) -> PlanRe
             max_pixels=defaults.max_pixels, max_contours=defaults.max_contours, max_points=defaults.max_points
         ),
     )
-    if isinstance(spec.picture, RasterPicture):
-        p = spec.placement
-        sized = p.width_mm is not None or p.mm_per_px is not None
+    if isinstance(spec.picture, (RasterPicture, VectorPicture)):
+        p = spec.picture
+        place = spec.placement
+        sized = place.width_mm is not None or place.mm_per_px is not None
+        scale = place.scale or ("document" if p.format == "dxf" and not sized else "width")
         placement = Placement(
-            width_mm=p.width_mm if sized else defaults.width_mm,
-            mm_per_px=p.mm_per_px,
-            origin_mm=p.origin_mm,
-            y_up=p.y_up,
+            width_mm=place.width_mm if sized else defaults.width_mm,
+            mm_per_px=place.mm_per_px,
+            origin_mm=place.origin_mm,
+            y_up=place.y_up,
         )
-        return PlanRequest(picture=spec.picture.data(), placement=placement, **common)
+        if isinstance(p, VectorPicture):
+            drawing = DrawingOptions(
+                tolerance_mm=p.tolerance_mm, layers=None if p.layers is None else tuple(p.layers), scale=scale
+            )
+        else:
+            drawing = DrawingOptions(mode=p.mode, fill_spacing_mm=p.fill_spacing_mm, fill_angle_deg=p.fill_angle_deg)
+        return PlanRequest(picture=p.data(), placement=placement, drawing=drawing, **common)
     return PlanRequest(polylines=spec.picture.polylines(), **common)

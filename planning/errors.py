@@ -134,3 +134,40 @@ class ValidationFailedError(PlanningError):
     def __init__(self, message: str, report: object | None = None) -> None:
         self.report = report
         super().__init__(message)
+
+
+class UnreadableDrawingError(PictureError):
+    """The bytes are not a parseable SVG or DXF drawing (malformed XML, broken DXF structure)."""
+
+    code = "unreadable_drawing"
+
+
+class ForbiddenMarkupError(PictureError):
+    """An SVG declares a DTD or XML entities (the billion-laughs family): refused unparsed."""
+
+    code = "forbidden_markup"
+
+
+class ExternalReferenceError(PictureError):
+    """A drawing refers to another file or a URL (``<use href="a.svg#x">``, ``<image href=...>``,
+    CSS ``@import``/``url(...)``, a DXF external reference); nothing outside the document is read."""
+
+    code = "external_reference"
+
+
+class DrawingTooDeepError(ContourLimitError):
+    """Elements (SVG groups, ``<use>`` chains; DXF blocks inside blocks) nest deeper than allowed."""
+
+    code = "drawing_too_deep"
+
+
+class TooManyElementsError(ContourLimitError):
+    """The drawing holds more elements than allowed once every ``<use>`` / INSERT is expanded."""
+
+    code = "too_many_elements"
+
+
+class UnknownLayerError(InvalidOptionsError):
+    """The job selects a DXF layer the drawing does not have."""
+
+    code = "unknown_layer"

@@ -27,13 +27,14 @@ from planning.contours import (
     ContourReport,
     ExtractionOptions,
     Polyline,
-    contours_from_picture,
     contours_from_polylines,
 )
 from planning.errors import InvalidContoursError, ValidationFailedError
 from planning.kinematics import Kinematics, RobotModel, load_robot
 from planning.ordering import OrderingProblem, Tour, random_baseline, solve
 from planning.placement import Placement
+from planning.readers.dispatch import contours_from_drawing
+from planning.readers.options import DrawingOptions
 from planning.trajectory import Trajectory, TrajectoryParams, build_trajectory
 from planning.validation import ValidationReport, validate
 from planning.workplane import WorkPlane
@@ -49,11 +50,12 @@ class PlanRequest:
     """Everything one plan needs.
 
     Attributes:
-        picture: PNG/JPEG bytes or a path; exclusive with ``polylines``.
+        picture: PNG/JPEG, SVG or DXF bytes or a path; exclusive with ``polylines``.
         polylines: contours given directly, mm in the work-plane frame (see
             :func:`planning.contours.contours_from_polylines`); exclusive with ``picture``.
         placement: how a raster picture is scaled and placed on the plane.
         extraction: thresholding, filtering, simplification and size limits.
+        drawing: raster mode (outline, centerline, fill), vector tolerance, DXF layers, scale.
         method: ordering method (see :data:`planning.ordering.METHODS`).
         seed: random seed of the ordering method (plans are reproducible).
         start_mm: (x, y) mm in the plane frame where the tool starts; None = the point of the
@@ -70,6 +72,7 @@ class PlanRequest:
     polylines: Sequence[Polyline] | None = None
     placement: Placement = field(default_factory=Placement)
     extraction: ExtractionOptions = field(default_factory=ExtractionOptions)
+    drawing: DrawingOptions = field(default_factory=DrawingOptions)
     method: str = "aco"
     seed: int = 0
     start_mm: tuple[float, float] | None = None
@@ -176,7 +179,7 @@ def _contours(request: PlanRequest) -> tuple[list[Contour], ContourReport]:
     if (request.picture is None) == (request.polylines is None):
         raise InvalidContoursError("give exactly one of a picture or polylines to plan")
     if request.picture is not None:
-        return contours_from_picture(request.picture, request.placement, request.extraction)
+        return contours_from_drawing(request.picture, request.placement, request.extraction, request.drawing)
     return contours_from_polylines(request.polylines, request.extraction)
 
 

@@ -1,0 +1,129 @@
+"""Vector drawings (SVG, DXF) after reading: document paths in mm -> placed contours on the plane.
+
+A reader produces a :class:`DocumentDrawing`: flattened paths in the document's own millimetres
+(SVG: x right, y down from the page's top-left corner; DXF: x right, y up, in its units
+converted to mm) and the frame that placement maps to the plane: the SVG page, or the DXF
+drawing's extent. Placement works as for raster pictures (:mod:`planning.placement`): the
+frame's centre lands on ``origin_mm``, its width becomes ``width_mm`` -- or, with the scale
+"document", the drawing keeps its own size (1 document mm = 1 mm on the plane). ``y_up`` keeps
+the document's up as the plane's +y.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planning.contour import Contour
+from planning.contours import DROP_DEGENERATE, ContourReport, ExtractionOptions, _check_limits, _report, simplify
+from planning.errors import InvalidPlacementError, NoContoursError, TooManyPointsError
+from planning.placement import Placement
+from planning.readers.options import DrawingOptions
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class DocumentDrawing:
+    """What a vector reader found, in document millimetres.
+
+    Attributes:
+        source: "svg" or "dxf".
+        paths: (points (n, 2) mm, closed) per drawn path; a closed path does not repeat its
+            first point at the end.
+        frame_mm: (x0, y0, width, height) mm of the rectangle placement maps (page or extent).
+        y_down: True when the document's y axis points down (SVG).
+        found: drawable paths found (kept + dropped ones).
+        dropped: reason -> elements or paths not drawn (text, images, invisible, degenerate).
+    """
+
+    source: str
+    paths: list[tuple[np.ndarray, bool]] = field(default_factory=list)
+    frame_mm: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    y_down: bool = False
+    found: int = 0
+    dropped: Counter[str] = field(default_factory=Counter)
+
+
+def plane_scale(placement: Placement, options: DrawingOptions, frame_width_mm: float, frame_height_mm: float) -> float:
+    """Plane mm per document mm for a frame of the given size (mm)."""
+    if placement.mm_per_px is not None:
+        raise InvalidPlacementError(
+            "mm_per_px applies to raster pictures; place a vector drawing with width_mm or the "
+            "scale 'document' (its own size)"
+        )
+    if options.scale == "document":
+        return 1.0
+    extent = frame_width_mm if frame_width_mm > 0 else frame_height_mm
+    if not extent > 0:
+        raise NoContoursError("the drawing has no extent (every point is the same): nothing to draw")
+    return float(placement.width_mm) / extent  # width_mm is set by Placement.__post_init__
+
+
+class PointBudget:
+    """Counts the points a reader is about to make and refuses past ``limit`` (before making them)."""
+
+    def __init__(self, limit: int, source: str) -> None:
+        self.limit = limit
+        self.source = source
+        self.used = 0.0
+
+    def take(self, n: float) -> int:
+        """Reserve ``n`` points (a float: may be inf for a hostile curve); returns int(n)."""
+        self.used += n
+        if not self.used <= self.limit:
+            raise TooManyPointsError(
+                f"flattening the {self.source} within the chord tolerance needs more than {self.limit:,} "
+                "points; raise tolerance_mm, draw it smaller, simplify the drawing or raise max_points"
+            )
+        return int(n)
+
+
+def _clean(points: np.ndarray, closed: bool) -> np.ndarray:
+    keep = np.ones(len(points), dtype=bool)
+    keep[1:] = np.any(np.abs(np.diff(points, axis=0)) > 1e-9, axis=1)
+    pts = points[keep]
+    if closed:
+        while len(pts) > 1 and np.all(np.abs(pts[-1] - pts[0]) <= 1e-9):
+            pts = pts[:-1]
+    return pts
+
+
+def place_drawing(
+    drawing: DocumentDrawing, placement: Placement, scale: float, extraction: ExtractionOptions
+) -> tuple[list[Contour], ContourReport]:
+    """Map a document's paths onto the plane (see module docstring) and check the limits.
+
+    Raises:
+        NoContoursError: nothing drawable (every path degenerate, only text or images).
+        TooManyContoursError, TooManyPointsError: over ``max_contours`` / ``max_points``.
+    """
+    x0, y0, width, height = drawing.frame_mm
+    centre = np.array([x0 + width / 2.0, y0 + height / 2.0])
+    flip = -1.0 if drawing.y_down == placement.y_up else 1.0
+    origin = np.asarray(placement.origin_mm)
+    dropped = Counter(drawing.dropped)
+    contours: list[Contour] = []
+    for points, closed in drawing.paths:
+        rel = (points - centre) * scale
+        plane = np.column_stack([rel[:, 0], flip * rel[:, 1]]) + origin
+        pts = simplify(_clean(plane, closed), closed, extraction.simplify_tol_mm)
+        if len(pts) < (3 if closed else 2):
+            dropped[DROP_DEGENERATE] += 1
+        else:
+            contours.append(Contour(pts, closed=closed))
+    if not contours:
+        reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items())) or "no paths"
+        raise NoContoursError(
+            f"the {drawing.source.upper()} holds nothing to draw ({reasons}); text must be converted "
+            "to paths (outlines or a single-line font) before export"
+        )
+    _check_limits(contours, extraction)
+    report = _report(
+        drawing.source, None, None, (width * scale, height * scale), drawing.found, contours, dropped
+    )
+    log.info("%s -> %d of %d paths kept, %d points", drawing.source, report.kept, report.found, report.total_points)
+    return contours, report
