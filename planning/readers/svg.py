@@ -14,7 +14,9 @@ stretch. Béziers are mapped first (their control points transform exactly) and 
 document units. Rules: a subpath that ends with ``Z``, ends on its start point, or belongs to a
 filled shape is a closed contour; a stroke-only open subpath is an open stroke; elements with
 neither fill nor stroke, ``display: none`` or ``visibility: hidden`` are not drawn; ``<text>``
-and ``<image>`` are counted as dropped (text must be converted to paths).
+and ``<image>`` are counted as dropped (text must be converted to paths; images are never
+loaded). svgelements takes 1 mm as 96 x 0.0393701 px, 5.4e-7 more than exact (0.1 um over
+200 mm), far below the chord tolerance.
 """
 
 from __future__ import annotations

@@ -116,10 +116,11 @@ def place_drawing(
         else:
             contours.append(Contour(pts, closed=closed))
     if not contours:
-        reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items())) or "no paths"
+        reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items())) or "no paths or curves"
+        text = any("text" in reason for reason in dropped)
         raise NoContoursError(
-            f"the {drawing.source.upper()} holds nothing to draw ({reasons}); text must be converted "
-            "to paths (outlines or a single-line font) before export"
+            f"the {drawing.source.upper()} holds nothing to draw ({reasons})"
+            + ("; text must be converted to paths (outlines or a single-line font) before export" if text else "")
         )
     _check_limits(contours, extraction)
     report = _report(
