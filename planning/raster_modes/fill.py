@@ -32,8 +32,12 @@ from planning.placement import Placement
 
 log = logging.getLogger(__name__)
 
-MAX_LINK_SPACINGS = 3.0
-"""Longest connector between two hatch lines, in spacings."""
+MAX_LINK_SPACINGS = 8.0
+"""Longest connector between two hatch lines, in spacings (along a boundary nearly parallel to
+the lines the ends of neighbouring lines are far apart)."""
+MIN_SEGMENT_SPACINGS = 1.0
+"""Hatch pieces shorter than this (slivers where a boundary runs almost along the lines), in
+spacings, are not drawn: their ink lies within half a spacing of the neighbouring lines."""
 
 
 def ink_polygons(mask: np.ndarray, placement: Placement) -> shapely.Geometry:
@@ -77,6 +81,8 @@ def hatch_segments(ink: shapely.Geometry, spacing_mm: float, angle_deg: float) -
         if part.is_empty or part.geom_type != "LineString" or part.length <= 0:
             continue
         xy = np.asarray(part.coords)[[0, -1]]
+        if part.length < MIN_SEGMENT_SPACINGS * spacing_mm:
+            continue
         if xy[0, 0] > xy[1, 0]:
             xy = xy[::-1]
         k = int(round((xy[0, 1] - offset) / spacing_mm))
