@@ -28,6 +28,7 @@ import numpy as np
 
 from planning.errors import (
     DrawingTooDeepError,
+    PlanningError,
     ExternalReferenceError,
     TooManyElementsError,
     UnknownLayerError,
@@ -50,13 +51,15 @@ CURVES = ("LINE", "ARC", "CIRCLE", "ELLIPSE", "SPLINE", "LWPOLYLINE", "POLYLINE"
 
 
 def _read(data: bytes):
-    import ezdxf
     from ezdxf import recover
 
     try:
         doc, auditor = recover.read(io.BytesIO(data))
-    except (ezdxf.DXFStructureError, ezdxf.DXFError, UnicodeDecodeError, ValueError, IndexError, KeyError) as exc:
-        raise UnreadableDrawingError(f"the DXF could not be read: {exc}") from None
+    except Exception as exc:  # noqa: BLE001
+        # recover.read is the parser's entry point on untrusted bytes: besides DXFStructureError
+        # its repair pass raises whatever the broken structure trips (AssertionError, KeyError,
+        # TypeError on a mutated table entry); all of them mean "this is not a readable DXF"
+        raise UnreadableDrawingError(f"the DXF could not be read: {type(exc).__name__}: {exc}") from None
     if auditor.has_errors:
         log.info("DXF read with %d unrecoverable errors", len(auditor.errors))
     return doc
@@ -189,9 +192,22 @@ def read_dxf(data: bytes, placement: Placement, options: DrawingOptions, max_poi
         UnknownLayerError: a selected layer is not in the drawing.
         TooManyPointsError: flattening would need more than ``max_points`` points.
     """
-    from ezdxf import bbox
+    import ezdxf
 
     doc = _read(data)
+    try:
+        return _read_doc(doc, placement, options, max_points)
+    except PlanningError:
+        raise
+    except (ezdxf.DXFError, ValueError, ArithmeticError, IndexError) as exc:
+        # ezdxf evaluates entities lazily (explode, transform, flatten) and raises these on values
+        # that recovery let through
+        raise UnreadableDrawingError(f"the DXF has an entity that cannot be drawn: {type(exc).__name__}: {exc}") from None
+
+
+def _read_doc(doc, placement: Placement, options: DrawingOptions, max_points: int) -> tuple[DocumentDrawing, float]:
+    from ezdxf import bbox
+
     msp = doc.modelspace()
     units = int(doc.header.get("$INSUNITS", 0) or 0)
     if units not in MM_PER_UNIT:

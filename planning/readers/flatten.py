@@ -21,6 +21,12 @@ import math
 import numpy as np
 
 
+def _norm(v: np.ndarray) -> float:
+    """Euclidean norm; inf (not an overflow warning) for vectors too long for float64."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(np.hypot(v[0], v[1]))
+
+
 def _steps(m: float, tol: float) -> float:
     """Chords needed for a second-derivative bound ``m`` and tolerance ``tol`` (a float: it may be
     huge or NaN for hostile input; the caller checks it against its budget before int())."""
@@ -32,14 +38,16 @@ def _steps(m: float, tol: float) -> float:
 def cubic_steps(control: np.ndarray, tol: float) -> float:
     """Chords for the cubic Bézier with (4, 2) control points, tolerance ``tol`` (same unit)."""
     p = control
-    m = 6.0 * max(float(np.linalg.norm(p[0] - 2 * p[1] + p[2])), float(np.linalg.norm(p[1] - 2 * p[2] + p[3])))
+    with np.errstate(over="ignore", invalid="ignore"):
+        m = 6.0 * max(_norm(p[0] - 2 * p[1] + p[2]), _norm(p[1] - 2 * p[2] + p[3]))
     return _steps(m, tol)
 
 
 def quadratic_steps(control: np.ndarray, tol: float) -> float:
     """Chords for the quadratic Bézier with (3, 2) control points, tolerance ``tol``."""
     p = control
-    return _steps(2.0 * float(np.linalg.norm(p[0] - 2 * p[1] + p[2])), tol)
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _steps(2.0 * _norm(p[0] - 2 * p[1] + p[2]), tol)
 
 
 def arc_steps(radius: float, sweep_rad: float, tol: float) -> float:

@@ -29,7 +29,7 @@ from collections import Counter
 import numpy as np
 import svgelements as se
 
-from planning.errors import UnreadableDrawingError
+from planning.errors import PlanningError, UnreadableDrawingError
 from planning.readers.flatten import arc_steps, bezier_points, cubic_steps, quadratic_steps
 from planning.readers.options import DrawingOptions
 from planning.readers.vector import DocumentDrawing, PointBudget, plane_scale
@@ -122,9 +122,18 @@ def read_svg(data: bytes, placement: Placement, options: DrawingOptions, max_poi
     """
     check_svg(data, options.max_elements, options.max_depth)
     try:
-        doc = se.SVG.parse(io.BytesIO(data), reify=False, ppi=96.0)
-    except Exception as exc:  # svgelements raises what its parsing code hits; input-shaped by now
+        return _read_checked(data, placement, options, max_points)
+    except PlanningError:
+        raise
+    except (ValueError, TypeError, ArithmeticError, IndexError) as exc:
+        # svgelements evaluates attributes lazily (lengths, colours, transforms, path data) and
+        # raises these on malformed values (a <path> without d is a TypeError); the bytes are
+        # already known to be safe to parse
         raise UnreadableDrawingError(f"the SVG could not be parsed: {type(exc).__name__}: {exc}") from None
+
+
+def _read_checked(data: bytes, placement: Placement, options: DrawingOptions, max_points: int) -> tuple[DocumentDrawing, float]:
+    doc = se.SVG.parse(io.BytesIO(data), reify=False, ppi=96.0)
     width_px = float(getattr(doc, "width", 0.0) or 0.0)
     height_px = float(getattr(doc, "height", 0.0) or 0.0)
     if not (math.isfinite(width_px) and math.isfinite(height_px)) or width_px < 0 or height_px < 0:

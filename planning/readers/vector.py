@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planning.contour import Contour
-from planning.contours import DROP_DEGENERATE, ContourReport, ExtractionOptions, _check_limits, _report, simplify
+from planning.contours import DROP_DEGENERATE, MAX_COORD_MM, ContourReport, ExtractionOptions, _check_limits, _report, simplify
 from planning.errors import InvalidPlacementError, NoContoursError, TooManyPointsError
 from planning.placement import Placement
 from planning.readers.options import DrawingOptions
@@ -108,8 +108,14 @@ def place_drawing(
     dropped = Counter(drawing.dropped)
     contours: list[Contour] = []
     for points, closed in drawing.paths:
-        rel = (points - centre) * scale
-        plane = np.column_stack([rel[:, 0], flip * rel[:, 1]]) + origin
+        with np.errstate(over="ignore", invalid="ignore"):
+            rel = (points - centre) * scale
+            plane = np.column_stack([rel[:, 0], flip * rel[:, 1]]) + origin
+        if not np.all(np.abs(plane) <= MAX_COORD_MM):  # also NaN
+            raise InvalidPlacementError(
+                f"the placed {drawing.source.upper()} reaches beyond +-{MAX_COORD_MM:g} mm on the plane; "
+                "check its units and size, or place it with width_mm"
+            )
         pts = simplify(_clean(plane, closed), closed, extraction.simplify_tol_mm)
         if len(pts) < (3 if closed else 2):
             dropped[DROP_DEGENERATE] += 1
