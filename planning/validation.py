@@ -11,6 +11,11 @@ the value and the limit):
 - ``deviation``: while drawing, distance (3-D, mm) of the FK tool position from the planned
   contour: the contour's polyline in drawing order (closing segment included) at the contact
   height, brute-force point-to-segment distances. Must be <= ``deviation_tol_mm``.
+- ``coverage``: the other direction: every vertex of the planned contour (both ends of an open
+  stroke included) lies within ``coverage_tol_mm`` of the tool path drawn for it (the FK
+  samples joined as a polyline), so no part of a contour or stroke is left undrawn. Corner
+  blends cut a sharp corner by up to the deviation budget over the sine of half its angle,
+  hence the looser default (:data:`DEFAULT_COVERAGE_TOL_MM`).
 - ``transit_height``: on every move (approach, transits, return, boundary states included) the
   tool stays at or above the clearance except on the lift and lower legs, and never goes below
   the contact height (:mod:`planning.trajectory.clearance`).
@@ -40,6 +45,9 @@ from planning.workplane import WorkPlane
 DEFAULT_MANIPULABILITY_MIN = 1e-3
 """Default singularity threshold on the kinematics' dimensionless manipulability (a comfortable
 pose of these arms is a few 1e-2; 0 is singular)."""
+
+DEFAULT_COVERAGE_TOL_MM = 0.5
+"""Largest distance of a contour vertex from the drawn tool path, mm (see ``coverage``)."""
 
 MAX_LISTED_PER_CHECK = 50
 """Failures listed per check (the count is always complete)."""
@@ -84,6 +92,7 @@ class ValidationReport:
         failure_counts: check -> number of failed samples (complete).
         limit_usage: {"velocity"|"acceleration"|"jerk": [6 fractions of the limit]}.
         max_deviation_mm: largest drawing deviation, mm.
+        max_coverage_gap_mm: largest distance of a contour vertex from the drawn path, mm.
         min_manipulability: smallest manipulability over the samples.
     """
 
@@ -93,6 +102,7 @@ class ValidationReport:
     limit_usage: dict[str, list[float]] = field(default_factory=dict)
     max_deviation_mm: float = 0.0
     min_manipulability: float = 0.0
+    max_coverage_gap_mm: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -103,6 +113,7 @@ class ValidationReport:
             "limit_usage": {k: list(v) for k, v in self.limit_usage.items()},
             "max_deviation_mm": self.max_deviation_mm,
             "min_manipulability": self.min_manipulability,
+            "max_coverage_gap_mm": self.max_coverage_gap_mm,
         }
 
 
@@ -164,6 +175,7 @@ def validate(
     params: TrajectoryParams,
     *,
     deviation_tol_mm: float = 0.1,
+    coverage_tol_mm: float = DEFAULT_COVERAGE_TOL_MM,
     manipulability_min: float = DEFAULT_MANIPULABILITY_MIN,
 ) -> ValidationReport:
     """Check ``traj`` against ``limits`` and the planned contours (see module docstring)."""
@@ -185,6 +197,7 @@ def validate(
     local = work_plane.to_plane(kinematics.fk(q)[:, :3, 3])
     drawn = {int(c): contours[int(c)].drawn_from(int(e), bool(r)) for c, e, r in zip(tour.order, tour.entries, tour.reversed)}
     max_dev = 0.0
+    gaps = [0.0]
     for seg in traj.segments:
         idx = np.arange(seg.start - 1 if seg.start > 0 else 0, seg.end + 1)  # include the state it starts from
         if seg.kind == KIND_DRAW:
@@ -193,6 +206,7 @@ def validate(
             max_dev = max(max_dev, float(dev.max()))
             bad = np.flatnonzero(dev > deviation_tol_mm)
             out.add("deviation", idx[bad], dev[bad], deviation_tol_mm)
+            gaps.append(_coverage(out, poly, local[idx], idx, coverage_tol_mm))
         else:
             height = local[idx, 2]
             bad = clearance_violations(height, params.clearance_mm, params.draw_height_mm, params.height_tol_mm)
@@ -205,4 +219,17 @@ def validate(
     return ValidationReport(
         passed=not out.failures, failures=tuple(out.failures), failure_counts=out.counts,
         limit_usage=usage, max_deviation_mm=max_dev, min_manipulability=float(manip.min()),
+        max_coverage_gap_mm=max(gaps),
     )
+
+
+def _coverage(out: _Collector, contour: np.ndarray, path: np.ndarray, idx: np.ndarray, tol_mm: float) -> float:
+    """Record contour vertices farther than ``tol_mm`` from the drawn ``path`` (reported at the
+    nearest sample); returns the largest such distance, mm."""
+    gap = point_polyline_distance(contour, path) if len(path) > 1 else np.linalg.norm(contour - path[0], axis=1)
+    bad = np.flatnonzero(gap > tol_mm)
+    if bad.size:
+        nearest = np.array([int(np.argmin(np.linalg.norm(path - contour[b], axis=1))) for b in bad[:MAX_LISTED_PER_CHECK]])
+        listed = np.r_[idx[nearest], np.full(bad.size - nearest.size, idx[-1], dtype=np.intp)]
+        out.add("coverage", listed, gap[bad], tol_mm)
+    return float(gap.max())

@@ -133,3 +133,23 @@ def test_point_to_polyline_distance_is_exact() -> None:
         w = np.clip(((p - a) * (b - a)).sum(1) / ((b - a) ** 2).sum(1), 0, 1)
         ref[i] = np.linalg.norm(p - (a + w[:, None] * (b - a)), axis=1).min()
     np.testing.assert_allclose(point_polyline_distance(pts, poly), ref, atol=1e-12)
+
+
+def test_coverage_fails_a_trajectory_that_stops_short_of_an_open_strokes_end() -> None:
+    """The plan of an open stroke passes; checked against a stroke 16 mm longer than what was
+    drawn it still passes the deviation check (the tool stays on it) but fails coverage: the far
+    end was never reached."""
+    from planning.contour import Contour
+    from planning.kinematics import Kinematics
+    from planning.pipeline import PlanRequest, plan
+
+    stroke = [[-30.0, 0.0], [0.0, 10.0], [30.0, 0.0]]
+    result = plan(PlanRequest(polylines=[{"points": stroke, "closed": False}]))
+    assert result.validation.passed and result.validation.max_coverage_gap_mm < 0.1
+    longer = Contour(np.vstack([stroke, [[45.0, -5.0]]]), closed=False)
+    report = validate(
+        result.trajectory, Kinematics(result.robot), result.robot.limits, [longer],
+        result.tour, result.work_plane, result.request.trajectory,
+    )
+    assert set(report.failure_counts) == {"coverage"} and report.failure_counts["coverage"] == 1
+    assert report.max_coverage_gap_mm == pytest.approx(np.hypot(15.0, 5.0), abs=0.2)
