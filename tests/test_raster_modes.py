@@ -15,7 +15,7 @@ from planning.raster_modes.fill import contours_from_fill, ink_polygons
 from planning.readers.dispatch import contours_from_drawing
 from planning.readers.options import DrawingOptions
 from planning.validation import point_polyline_distance
-from tests.support_drawings import png, stroke_mask
+from support_drawings import png, stroke_mask
 
 SHAPE = (300, 400)
 PLACE = Placement(mm_per_px=0.5)  # 200 x 150 mm

@@ -11,7 +11,7 @@ from planning.placement import Placement
 from planning.readers.dispatch import contours_from_drawing
 from planning.readers.options import DrawingOptions
 from planning.validation import point_polyline_distance
-from tests.support_drawings import dxf
+from support_drawings import dxf
 
 DOC = DrawingOptions(scale="document")
 

@@ -25,7 +25,7 @@ from planning.errors import (
 from planning.placement import Placement
 from planning.readers.dispatch import contours_from_drawing
 from planning.readers.options import DrawingOptions
-from tests.support_drawings import dxf, svg
+from support_drawings import dxf, svg
 
 DOC = DrawingOptions(scale="document")
 

@@ -13,7 +13,7 @@ from planning.placement import Placement
 from planning.readers.dispatch import contours_from_drawing, sniff_format
 from planning.readers.options import DrawingOptions
 from planning.validation import point_polyline_distance
-from tests.support_drawings import svg
+from support_drawings import svg
 
 DOC = DrawingOptions(scale="document")
 MM_PER_USER = 1.0  # the helper's page: 100 mm wide, viewBox 100 units

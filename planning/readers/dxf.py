@@ -182,7 +182,8 @@ def _flatten(entity, tol: float, budget: PointBudget) -> tuple[np.ndarray, bool]
 
 
 def read_dxf(data: bytes, placement: Placement, options: DrawingOptions, max_points: int) -> tuple[DocumentDrawing, float]:
-    """Read and flatten a DXF; returns the drawing (document mm, y up, framed by its extent) and
+    """Read and flatten a DXF; returns the drawing (document mm, y up, framed by the extent of
+    the drawn entities as ezdxf's bounding box gives it) and
     the plane scale (plane mm per document mm).
 
     Raises:
@@ -238,7 +239,7 @@ def _read_doc(doc, placement: Placement, options: DrawingOptions, max_points: in
     if not primitives:
         drawing = DocumentDrawing("dxf", found=sum(dropped.values()), dropped=dropped)
         return drawing, 1.0
-    box = bbox.extents(primitives, fast=False)
+    box = bbox.extents(primitives, fast=False)  # exact for lines, arcs and circles
     width, height = (box.size.x * unit_mm, box.size.y * unit_mm) if box.has_data else (0.0, 0.0)
     scale = plane_scale(placement, options, width, height)
     tol_units = options.tolerance_mm / scale / unit_mm
@@ -253,10 +254,9 @@ def _read_doc(doc, placement: Placement, options: DrawingOptions, max_points: in
         if not np.all(np.isfinite(pts)):
             raise UnreadableDrawingError(f"a DXF {entity.dxftype()} has a coordinate that is not a finite number")
         paths.append((pts * unit_mm, closed))
-    every = np.vstack([p for p, _ in paths]) if paths else np.zeros((1, 2))
-    lo, hi = every.min(axis=0), every.max(axis=0)
+    lo = (box.extmin.x * unit_mm, box.extmin.y * unit_mm) if box.has_data else (0.0, 0.0)
     drawing = DocumentDrawing(
-        "dxf", paths=paths, frame_mm=(float(lo[0]), float(lo[1]), float(hi[0] - lo[0]), float(hi[1] - lo[1])),
+        "dxf", paths=paths, frame_mm=(lo[0], lo[1], width, height),
         y_down=False, found=len(paths) + sum(dropped.values()), dropped=dropped,
     )
     return drawing, scale
