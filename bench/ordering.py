@@ -6,7 +6,8 @@
 Prints a table and writes JSON (and PNG plots when matplotlib is installed).
 
 Instances: the bundled pictures (``config/samples/*.png`` at 200 mm width, when
-``planning.contours`` is present) and random uniform instances of N = 20, 100, 500, 2000 contours:
+``planning.contours`` is present), two open-stroke sets (:func:`stroke_instances`: text as
+centre-line strokes, the logo's fill hatch) and random uniform instances of N = 20, 100, 500, 2000 contours:
 small closed polygons (12-40 points, radius 2-6 mm) and 20 % open arcs, scattered uniformly over a
 square of side 200 mm * sqrt(N / 100) (constant density), the tool starting and returning at the
 square's lower-left corner. Pictures: start/return at the lower-left corner of the bounding box.
@@ -88,6 +89,38 @@ def picture_instances() -> dict[str, OrderingProblem]:
         contours, _ = contours_from_picture(str(path), Placement(width_mm=200))
         lo = np.vstack([c.points for c in contours]).min(axis=0)
         out[path.stem] = OrderingProblem(contours, lo.copy(), return_to_start=True)
+    return out
+
+
+TEXT_LINES = ("tracecell draws", "open strokes", "as centre lines")
+"""The text of the ``text-strokes`` instance (OpenCV's Hershey simplex font)."""
+
+
+def stroke_instances() -> dict[str, OrderingProblem]:
+    """Open-stroke sets: ``text-strokes`` (three lines of text drawn 3 px wide at 900 x 330 px,
+    traced as centre lines at 200 mm: text as strokes, each drawable from either end) and
+    ``logo-fill`` (the logo's fill hatch at 1.5 mm, 45 degrees: long zig-zag strokes).
+    Start/return at the lower-left corner of the bounding box."""
+    if importlib.util.find_spec("planning.raster_modes") is None:
+        return {}
+    import cv2
+
+    from planning.contours import ExtractionOptions
+    from planning.picture import binarise, load_grey
+    from planning.placement import Placement
+    from planning.raster_modes.centerline import contours_from_centerline
+    from planning.raster_modes.fill import contours_from_fill
+
+    canvas = np.zeros((330, 900), np.uint8)
+    for k, line in enumerate(TEXT_LINES):
+        cv2.putText(canvas, line, (20, 90 + 100 * k), cv2.FONT_HERSHEY_SIMPLEX, 2.2, 255, 3)
+    sets = {"text-strokes": contours_from_centerline(canvas, Placement(width_mm=200), ExtractionOptions())[0]}
+    logo = binarise(load_grey(str(ROOT / "config" / "samples" / "logo.png")))
+    sets["logo-fill"] = contours_from_fill(logo, Placement(width_mm=200), ExtractionOptions(), 1.5, 45.0)[0]
+    out = {}
+    for name, contours in sets.items():
+        lo = np.vstack([c.points for c in contours]).min(axis=0)
+        out[name] = OrderingProblem(contours, lo.copy(), return_to_start=True)
     return out
 
 
@@ -307,6 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     sizes = (20, 100) if args.quick else (20, 100, 500, 2000)
     ref_max_n = args.ref_max_n if args.ref_max_n is not None else (150 if args.quick else 500)
     instances = dict(picture_instances())
+    instances.update(stroke_instances())
     instances.update({f"rand{n}": random_instance(n, seed=n) for n in sizes})
     if args.instances:
         wanted = args.instances.split(",")
