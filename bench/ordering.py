@@ -305,7 +305,7 @@ def format_rows(rows: list[dict[str, Any]]) -> str:
                          f"{m['ratio_to_random']:>9.3f}{m['time_s']:>9.3f}"
                          f"{'' if gap is None else f'{100 * gap:>8.2f}%':>9}")
         ref = row.get("reference")
-        if ref:
+        if ref and ref.get("best_mm") is not None:  # None: neither reference solver installed
             lines.append(f"{'':<17}reference {ref['best_mm']:>10.1f}  (LKH {ref.get('lkh_mm')}, "
                          f"OR-Tools {ref.get('ortools_mm')})")
         if row["skipped"]:

@@ -17,7 +17,7 @@ _DEFAULTS = DrawingOptions()
 def add_drawing_options(parser: argparse.ArgumentParser) -> None:
     """``--mode``, ``--fill-spacing-mm``, ``--fill-angle-deg``, ``--tolerance-mm``, ``--layer``, ``--scale``."""
     group = parser.add_argument_group("drawing", "how the picture becomes contours")
-    group.add_argument("--mode", choices=RASTER_MODES, help="PNG/JPEG: outline (default), centerline or fill")
+    group.add_argument("--mode", choices=RASTER_MODES, help="outline (default), centerline or fill (SVG/DXF: of their closed shapes)")
     group.add_argument("--fill-spacing-mm", type=float, help=f"fill: hatch line spacing, mm (default {_DEFAULTS.fill_spacing_mm})")
     group.add_argument("--fill-angle-deg", type=float, help=f"fill: hatch direction, deg (default {_DEFAULTS.fill_angle_deg})")
     group.add_argument("--tolerance-mm", type=float, help=f"SVG/DXF: chord tolerance of curves, mm (default {_DEFAULTS.tolerance_mm})")
@@ -43,7 +43,7 @@ def drawing_options(args: argparse.Namespace, vector_format: str | None, width_g
 
 
 _RASTER_FIELDS = ("mode", "fill_spacing_mm", "fill_angle_deg")
-_VECTOR_FIELDS = ("tolerance_mm", "layers")
+_VECTOR_FIELDS = (*_RASTER_FIELDS, "tolerance_mm", "layers")
 
 
 def picture_document(data: bytes, fields: dict[str, Any]) -> dict[str, Any]:

@@ -90,10 +90,9 @@ class _EncodedPicture(BaseModel):
         return base64.b64decode(self.data_base64 + "=" * (-len(self.data_base64) % 4))
 
 
-class RasterPicture(_EncodedPicture):
-    """A PNG or JPEG image and how its ink becomes contours (``mode``)."""
+class _ModedPicture(_EncodedPicture):
+    """How the picture's ink becomes contours (``mode``)."""
 
-    format: Literal["png", "jpeg"]
     mode: Literal["outline", "centerline", "fill"] = Field(
         default="outline", description="outline: ink boundaries; centerline: the ink's centre lines; fill: hatch lines"
     )
@@ -101,8 +100,15 @@ class RasterPicture(_EncodedPicture):
     fill_angle_deg: float = Field(default=45.0, ge=-360, le=360, description="fill: hatch direction from the plane's x axis, deg")
 
 
-class VectorPicture(_EncodedPicture):
-    """An SVG or DXF drawing (curves flattened within ``tolerance_mm`` on the plane)."""
+class RasterPicture(_ModedPicture):
+    """A PNG or JPEG image."""
+
+    format: Literal["png", "jpeg"]
+
+
+class VectorPicture(_ModedPicture):
+    """An SVG or DXF drawing (curves flattened within ``tolerance_mm`` on the plane); in
+    ``centerline`` / ``fill`` mode its closed shapes are the ink, its open strokes stay as drawn."""
 
     format: Literal["svg", "dxf"]
     tolerance_mm: float = Field(default=0.02, ge=0.001, le=1.0, description="largest chord error of flattened curves, mm")

@@ -45,11 +45,8 @@ def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str) -> PlanRe
             origin_mm=place.origin_mm,
             y_up=place.y_up,
         )
-        if isinstance(p, VectorPicture):
-            drawing = DrawingOptions(
-                tolerance_mm=p.tolerance_mm, layers=None if p.layers is None else tuple(p.layers), scale=scale
-            )
-        else:
-            drawing = DrawingOptions(mode=p.mode, fill_spacing_mm=p.fill_spacing_mm, fill_angle_deg=p.fill_angle_deg)
+        vector = dict(tolerance_mm=p.tolerance_mm, layers=None if p.layers is None else tuple(p.layers), scale=scale) \
+            if isinstance(p, VectorPicture) else {}
+        drawing = DrawingOptions(mode=p.mode, fill_spacing_mm=p.fill_spacing_mm, fill_angle_deg=p.fill_angle_deg, **vector)
         return PlanRequest(picture=p.data(), placement=placement, drawing=drawing, **common)
     return PlanRequest(polylines=spec.picture.polylines(), **common)

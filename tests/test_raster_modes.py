@@ -135,3 +135,24 @@ def test_fill_through_the_dispatcher_and_tiny_regions_dropped() -> None:
                                              DrawingOptions(mode="fill", fill_spacing_mm=1.0))
     assert report.dropped == {"area_below_min": 1}
     assert report.found == report.kept + 1
+
+
+def test_svg_shapes_have_centre_lines_and_fills_and_open_strokes_stay() -> None:
+    from support_drawings import svg
+
+    data = svg(
+        '<rect x="30" y="48" width="40" height="4" fill="black"/>'
+        '<path d="M 10 90 L 90 90" fill="none" stroke="black"/>'
+    )
+    place = Placement()
+    centre, report = contours_from_drawing(data, place, OPTS, DrawingOptions(mode="centerline", scale="document"))
+    bar, line = centre
+    assert not bar.closed and not line.closed and report.source == "svg"
+    assert np.abs(bar.points[:, 1]).max() < 0.05  # on the bar's centre line y = 0
+    assert 35.0 <= bar.length_mm <= 40.0  # stops about half a width short of each end
+    assert np.allclose(line.points, [[-40, -40], [40, -40]], atol=1e-4)
+    fill, _ = contours_from_drawing(data, place, OPTS, DrawingOptions(mode="fill", scale="document",
+                                                                      fill_spacing_mm=1.0, fill_angle_deg=0.0))
+    rows = sorted({round(float(y), 6) for c in fill[:-1] for y in c.points[:, 1]})
+    assert np.allclose(np.diff(rows), 1.0) and len(rows) == 4  # 4 mm high: lines at -1.5 .. 1.5
+    assert rows[0] == pytest.approx(-1.5, abs=0.06)

@@ -49,7 +49,9 @@ def contours_from_drawing(
     Raster pictures follow ``drawing.mode``: ``outline`` (:func:`contours_from_picture`),
     ``centerline`` (:mod:`planning.raster_modes.centerline`) or ``fill``
     (:mod:`planning.raster_modes.fill`). Vector drawings are flattened to ``drawing.tolerance_mm``
-    and placed by ``placement`` and ``drawing.scale`` (:mod:`planning.readers.vector`).
+    and placed by ``placement`` and ``drawing.scale`` (:mod:`planning.readers.vector`); in
+    ``centerline`` or ``fill`` mode their closed shapes are rendered as ink first
+    (:mod:`planning.raster_modes.vector_ink`).
 
     Raises:
         PlanningError subclasses only: each reader documents its own.
@@ -64,7 +66,12 @@ def contours_from_drawing(
         else:
             from planning.readers.dxf import read_dxf as read
         document, scale = read(data, placement, drawing, extraction.max_points)
-        return place_drawing(document, placement, scale, extraction)
+        contours, report = place_drawing(document, placement, scale, extraction)
+        if drawing.mode == "outline":
+            return contours, report
+        from planning.raster_modes.vector_ink import vector_mode
+
+        return vector_mode(contours, report, extraction, drawing)
     if drawing.mode == "outline":
         return contours_from_picture(data, placement, extraction)
     mask = binarise(load_grey(data, extraction.max_pixels), extraction.threshold)
