@@ -84,3 +84,23 @@ def test_unreadable_and_hostile_drawings_exit_2_with_their_code(tmp_path: Path) 
     path.write_bytes(b'<?xml version="1.0"?><!DOCTYPE svg [<!ENTITY a "aaaa">]><svg xmlns="http://www.w3.org/2000/svg">&a;</svg>')
     proc = run_cli("plan", str(path), "--out", str(tmp_path / "o"))
     assert proc.returncode == 2 and "forbidden_markup" in proc.stderr
+
+
+def test_submit_builds_vector_and_moded_jobs_the_daemon_accepts(tmp_path: Path) -> None:
+    from cell.cli import build_parser
+    from cell.cmd_client import job_from_args
+    from cell.jobs import JobSpec, RasterPicture, VectorPicture
+
+    def job_for(name: str, data: bytes, *options: str) -> JobSpec:
+        path = tmp_path / name
+        path.write_bytes(data)
+        args = build_parser().parse_args(["submit", str(path), *options])
+        return JobSpec.model_validate(job_from_args(args))
+
+    spec = job_for("a.svg", svg('<path d="M0 0 L 5 5" stroke="black"/>'), "--scale", "document", "--tolerance-mm", "0.01")
+    assert isinstance(spec.picture, VectorPicture) and spec.picture.format == "svg"
+    assert spec.placement.scale == "document" and spec.picture.tolerance_mm == 0.01
+    spec = job_for("b.dxf", dxf(lambda doc, msp: msp.add_line((0, 0), (1, 1))), "--layer", "0", "--layer", "SEAM")
+    assert spec.picture.format == "dxf" and spec.picture.layers == ["0", "SEAM"]
+    spec = job_for("c.png", png(np.eye(20, dtype=np.uint8) * 255), "--mode", "fill", "--fill-spacing-mm", "2")
+    assert isinstance(spec.picture, RasterPicture) and spec.picture.mode == "fill" and spec.picture.fill_spacing_mm == 2

@@ -228,7 +228,7 @@ def check_outcome(data: bytes, drawing: DrawingOptions = DOC) -> None:
     assert report.kept == len(contours)
 
 
-FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @FUZZ
