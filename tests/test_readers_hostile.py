@@ -279,3 +279,10 @@ def test_value_mutated_dxf(edits: list[tuple[int, str]]) -> None:
     for index, value in edits:
         lines[index] = value
     check_outcome("\n".join(lines).encode())
+
+
+def test_use_resolves_ids_as_the_parser_does() -> None:
+    """svgelements takes the *last* element with an id and prefers href over xlink:href; a cycle
+    hidden behind a duplicate id or a second href is still a cycle."""
+    refused_quickly(svg('<g id="a"/><use id="a" href="#a"/>'), DrawingTooDeepError)
+    refused_quickly(svg('<g id="b"/><g id="a"><use xlink:href="#b" href="#a"/></g>'), DrawingTooDeepError)

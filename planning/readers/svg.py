@@ -125,10 +125,10 @@ def read_svg(data: bytes, placement: Placement, options: DrawingOptions, max_poi
         return _read_checked(data, placement, options, max_points)
     except PlanningError:
         raise
-    except (ValueError, TypeError, ArithmeticError, IndexError) as exc:
+    except (ValueError, TypeError, AttributeError, KeyError, ArithmeticError, IndexError) as exc:
         # svgelements evaluates attributes lazily (lengths, colours, transforms, path data) and
-        # raises these on malformed values (a <path> without d is a TypeError); the bytes are
-        # already known to be safe to parse
+        # raises these on malformed values (a <path> without d is a TypeError, "V 5" before any
+        # "M" an AttributeError); the bytes are already known to be safe to parse
         raise UnreadableDrawingError(f"the SVG could not be parsed: {type(exc).__name__}: {exc}") from None
 
 

@@ -31,7 +31,8 @@ from planning.errors import (
     UnreadableDrawingError,
 )
 
-_HREFS = ("href", "{http://www.w3.org/1999/xlink}href")
+_HREFS = ("{http://www.w3.org/1999/xlink}href", "href")
+"""Reference attributes; when both are given ``href`` wins, as in svgelements."""
 _EXTERNAL_URL = re.compile(r"url\(\s*['\"]?\s*(?!#)[^)\s]", re.IGNORECASE)
 _IMPORT = re.compile(r"@import", re.IGNORECASE)
 
@@ -106,7 +107,7 @@ def _read_table(data: bytes, max_elements: int, max_depth: int) -> _Table:
                 _check_references(elem, index)
             elem_id = elem.attrib.get("id")
             if elem_id is not None:
-                table.ids.setdefault(elem_id, index)
+                table.ids[elem_id] = index  # the last element with an id wins, as in svgelements
             if stack:
                 table.children[stack[-1]].append(index)
             stack.append(index)
