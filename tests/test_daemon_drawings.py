@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 
 import numpy as np
+import pytest
 
 from support_daemon import arm, daemons, planned, wait_state  # noqa: F401  (arm, daemons: fixtures)
 from support_drawings import dxf, svg
@@ -37,7 +38,7 @@ def test_svg_job_streams_its_validated_plan_and_a_bomb_fails_with_its_code(daemo
         assert final["state"] == "done", final
         info = c.info("svg-1")
     assert info["plan"]["picture"]["source"] == "svg"
-    assert info["plan"]["picture"]["picture_size_mm"] == [pytest_approx(20.0), pytest_approx(20.0)]
+    assert info["plan"]["picture"]["picture_size_mm"] == pytest.approx([20.0, 20.0], rel=1e-5)
     recorded = arm.recorded_joints_rad()
     np.testing.assert_allclose(recorded, expected.trajectory.q, atol=1e-7)
 
@@ -64,9 +65,3 @@ def test_dxf_dry_run_with_a_layer_and_an_unknown_layer(daemons):
     contours = info["plan"]["contours"]
     assert len(contours) == 1 and contours[0]["closed"]  # the drawing's own size: radius 6 mm
     assert np.allclose(np.linalg.norm(np.asarray(contours[0]["points"]), axis=1), 6.0, atol=1e-6)
-
-
-def pytest_approx(value: float):
-    import pytest
-
-    return pytest.approx(value, rel=1e-5)

@@ -16,7 +16,6 @@ from planning.validation import point_polyline_distance
 from support_drawings import svg
 
 DOC = DrawingOptions(scale="document")
-MM_PER_USER = 1.0  # the helper's page: 100 mm wide, viewBox 100 units
 
 
 def read(data: bytes, drawing: DrawingOptions = DOC, placement: Placement = Placement()):
@@ -73,7 +72,6 @@ def test_arc_under_rotation_scale_and_skew_matches_the_exact_ellipse() -> None:
     skew = np.array([[1.5, math.tan(math.radians(20))], [0.0, 1.0]])
     doc = local @ skew.T + [-20.0, 0.0]
     exact = to_plane(doc, page_mm=200.0) + [0.0, -50.0]  # page 200 x 100: centre (100, 50)
-    exact[:, 0] += 0.0
     assert chord_error(contours[0].points, exact) <= 0.02 + 1e-4
     assert point_polyline_distance(contours[0].points, exact).max() < 1e-3
 
