@@ -30,7 +30,7 @@ COMMANDS: dict[str, Command] = {
     "fake-robot": Command("cell.cmd_fake_robot", "run the simulated JAKA arm (TCP ports 10001/10000)"),
     "demo": Command("cell.cmd_demo", "run the daemon with the simulated arm and draw the bundled logo"),
     "daemon": Command("cell.cmd_daemon", "run the cell daemon (Zenoh API, queue, planner, executor)"),
-    "submit": Command("cell.cmd_client", "submit a picture (PNG/JPEG, or JSON contours in mm) to the cell"),
+    "submit": Command("cell.cmd_client", "submit a picture (PNG/JPEG, SVG, DXF, or JSON contours in mm) to the cell"),
     "jobs": Command("cell.cmd_client", "list the cell's recent jobs"),
     "cancel": Command("cell.cmd_client", "cancel a job (the arm stops in a controlled way)"),
     "schema": Command("cell.cmd_client", "print the job's JSON Schema"),
