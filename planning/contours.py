@@ -416,6 +416,26 @@ def _parse_polyline(index: int, polyline: Polyline) -> tuple[np.ndarray, bool]:
     return pts, closed
 
 
+def clean_given(
+    points: np.ndarray, closed: bool, simplify_tol_mm: float
+) -> tuple[np.ndarray, CleaningCounts, str | None]:
+    """A given chain (polyline or flattened drawing path, mm) cleaned of exact retraces
+    (:data:`POLYLINE_LOOP_STEPS`), simplified to ``simplify_tol_mm`` and cleaned again.
+
+    Guarantee: when the drop reason is None the chain has at least 3 (closed) / 2 (open) points
+    and the guarantees of :func:`planning.cleaning.clean_chain`; otherwise the reason is
+    :data:`DROP_CLEANED` or :data:`DROP_COLLAPSED` and the chain is not to be drawn.
+    """
+    need = 3 if closed else 2
+    pts, counts = clean_chain(points, closed, POLYLINE_LOOP_STEPS)
+    if len(pts) < need:
+        return pts, counts, DROP_CLEANED
+    pts, again = clean_chain(simplify(pts, closed, simplify_tol_mm), closed, POLYLINE_LOOP_STEPS)
+    if len(pts) < need:
+        return pts, counts + again, DROP_COLLAPSED
+    return pts, counts + again, None
+
+
 def contours_from_polylines(
     polylines: Sequence[Polyline],
     options: ExtractionOptions = ExtractionOptions(),
@@ -454,16 +474,11 @@ def contours_from_polylines(
     contours: list[Contour] = []
     for index, polyline in enumerate(polylines):
         pts, closed = _parse_polyline(index, polyline)
-        need = 3 if closed else 2
-        pts, counts = clean_chain(pts, closed, POLYLINE_LOOP_STEPS)
-        if len(pts) < need:
-            dropped[DROP_CLEANED] += 1
-            continue
-        pts, again = clean_chain(simplify(pts, closed, options.simplify_tol_mm), closed, POLYLINE_LOOP_STEPS)
-        if len(pts) < need:
-            dropped[DROP_COLLAPSED] += 1
+        pts, counts, reason = clean_given(pts, closed, options.simplify_tol_mm)
+        if reason is not None:
+            dropped[reason] += 1
         else:
-            cleaned += counts + again
+            cleaned += counts
             contours.append(Contour(pts, closed=closed))
     if not contours:
         reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items()))

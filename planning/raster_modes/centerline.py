@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 from skimage.morphology import skeletonize
 
+from planning.cleaning import CleaningCounts
 from planning.contour import Contour
 from planning.contours import (
     DROP_DEGENERATE,
@@ -32,7 +33,7 @@ from planning.contours import (
     ExtractionOptions,
     _check_limits,
     _report,
-    simplify,
+    clean_given,
 )
 from planning.errors import NoContoursError
 from planning.placement import Placement
@@ -243,15 +244,17 @@ def contours_from_centerline(
     if dots:
         dropped[DROP_DEGENERATE] += dots
     contours: list[Contour] = []
+    cleaned = CleaningCounts()
     for pts_px, closed in strokes:
         plane = placement.to_plane(pts_px, shape)
-        plane = simplify(plane, closed, max(SIMPLIFY_PX * scale, options.simplify_tol_mm))
-        length = Contour(plane, closed).length_mm if len(plane) >= 2 else 0.0
-        if len(plane) < (3 if closed else 2) or length == 0.0:
-            dropped[DROP_DEGENERATE] += 1
+        plane, counts, reason = clean_given(plane, closed, max(SIMPLIFY_PX * scale, options.simplify_tol_mm))
+        length = Contour(plane, closed).length_mm if reason is None else 0.0
+        if reason is not None:
+            dropped[reason] += 1
         elif length < options.min_length_mm:
             dropped[DROP_LENGTH] += 1
         else:
+            cleaned += counts
             contours.append(Contour(plane, closed=closed))
     if not contours:
         raise NoContoursError(
@@ -261,6 +264,6 @@ def contours_from_centerline(
         )
     _check_limits(contours, options)
     report = _report("picture", (shape[1], shape[0]), scale, placement.size_mm(shape),
-                     len(strokes) + dots, contours, dropped)
+                     len(strokes) + dots, contours, dropped, cleaned)
     log.info("centre lines: %d strokes kept of %d, %.1f mm", report.kept, report.found, report.total_length_mm)
     return contours, report

@@ -26,6 +26,7 @@ from shapely import affinity
 from shapely.geometry import LineString, MultiLineString, Polygon
 
 from planning.contour import Contour
+from planning.cleaning import CleaningCounts
 from planning.contours import DROP_AREA, ContourReport, ExtractionOptions, _check_limits, _report
 from planning.errors import NoContoursError
 from planning.placement import Placement
@@ -148,6 +149,7 @@ def contours_from_fill(
     if len(regions) > len(kept):
         dropped[DROP_AREA] += len(regions) - len(kept)
     contours: list[Contour] = []
+    cleaned = CleaningCounts()
     for region in kept:
         rows = hatch_segments(region, spacing_mm, angle_deg)
         for stroke in join_hatch(rows, region, spacing_mm, placement.scale(shape)):
@@ -155,6 +157,7 @@ def contours_from_fill(
             keep[1:] = np.linalg.norm(np.diff(stroke, axis=0), axis=1) > 1e-9
             stroke = stroke[keep]
             if len(stroke) >= 2:
+                cleaned += CleaningCounts(repeated_points=int(np.count_nonzero(~keep)))
                 contours.append(Contour(stroke, closed=False))
     if not contours:
         raise NoContoursError(
@@ -163,7 +166,7 @@ def contours_from_fill(
         )
     _check_limits(contours, options)
     report = _report("picture", (shape[1], shape[0]), placement.scale(shape), placement.size_mm(shape),
-                     len(contours) + sum(dropped.values()), contours, dropped)
+                     len(contours) + sum(dropped.values()), contours, dropped, cleaned)
     log.info("fill %.2f mm at %.0f deg: %d regions -> %d strokes, %.1f mm", spacing_mm, angle_deg,
              len(kept), len(contours), report.total_length_mm)
     return contours, report

@@ -73,5 +73,6 @@ def vector_mode(
         picture_size_mm=report.picture_size_mm, found=inner.found + len(strokes) + sum(report.dropped.values()),
         kept=len(out), dropped=dropped, total_points=sum(c.n_points for c in out),
         total_length_mm=float(sum(c.length_mm for c in out)),
+        cleaned={kind: n + inner.cleaned.get(kind, 0) for kind, n in report.cleaned.items()},
     )
     return out, merged

@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planning.contour import Contour
-from planning.contours import DROP_DEGENERATE, MAX_COORD_MM, ContourReport, ExtractionOptions, _check_limits, _report, simplify
+from planning.cleaning import CleaningCounts
+from planning.contours import MAX_COORD_MM, ContourReport, ExtractionOptions, _check_limits, _report, clean_given
 from planning.errors import InvalidPlacementError, NoContoursError, TooManyPointsError
 from planning.placement import Placement
 from planning.readers.options import DrawingOptions
@@ -107,6 +108,7 @@ def place_drawing(
     origin = np.asarray(placement.origin_mm)
     dropped = Counter(drawing.dropped)
     contours: list[Contour] = []
+    cleaned = CleaningCounts()
     for points, closed in drawing.paths:
         with np.errstate(over="ignore", invalid="ignore"):
             rel = (points - centre) * scale
@@ -116,10 +118,11 @@ def place_drawing(
                 f"the placed {drawing.source.upper()} reaches beyond +-{MAX_COORD_MM:g} mm on the plane; "
                 "check its units and size, or place it with width_mm"
             )
-        pts = simplify(_clean(plane, closed), closed, extraction.simplify_tol_mm)
-        if len(pts) < (3 if closed else 2):
-            dropped[DROP_DEGENERATE] += 1
+        pts, counts, reason = clean_given(_clean(plane, closed), closed, extraction.simplify_tol_mm)
+        if reason is not None:
+            dropped[reason] += 1
         else:
+            cleaned += counts
             contours.append(Contour(pts, closed=closed))
     if not contours:
         reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items())) or "no paths or curves"
@@ -130,7 +133,7 @@ def place_drawing(
         )
     _check_limits(contours, extraction)
     report = _report(
-        drawing.source, None, None, (width * scale, height * scale), drawing.found, contours, dropped
+        drawing.source, None, None, (width * scale, height * scale), drawing.found, contours, dropped, cleaned
     )
     log.info("%s -> %d of %d paths kept, %d points", drawing.source, report.kept, report.found, report.total_points)
     return contours, report
