@@ -114,6 +114,11 @@ def _from(instance: dict[str, Any], show: ProgressPrinter) -> Any:
     return on_status
 
 
+def _ms(seconds: float | None) -> str:
+    """A send interval in ms, or "n/a" when the stream ended before two setpoints were sent."""
+    return "n/a" if seconds is None else f"{seconds * 1e3:.2f} ms"
+
+
 def _summary(info: dict[str, Any], plan: dict[str, Any], submitted_at: float) -> str:
     metrics = plan.get("metrics", {})
     traj = plan.get("trajectory", {})
@@ -135,7 +140,7 @@ def _summary(info: dict[str, Any], plan: dict[str, Any], submitted_at: float) ->
     if execution:
         lines.append(
             f"execution   {execution['reason']}: {execution['sent']} setpoints sent, first at +{execution['started_at'] - submitted_at:.2f} s "
-            f"after submit, send interval p50 {execution['interval_p50_s'] * 1e3:.2f} ms / p99 {execution['interval_p99_s'] * 1e3:.2f} ms, "
+            f"after submit, send interval p50 {_ms(execution.get('interval_p50_s'))} / p99 {_ms(execution.get('interval_p99_s'))}, "
             f"{execution['late_cycles']} late cycles"
         )
     return "\n".join(lines)

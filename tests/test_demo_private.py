@@ -144,3 +144,15 @@ def test_demo_whose_daemon_cannot_start_says_why_and_submits_nothing(service: Se
     assert "Address already in use" in failed.stderr  # its log, printed
     assert "submitted" not in failed.stdout
     _service_got_nothing(service)
+
+
+def test_summary_of_a_stream_that_ended_before_two_setpoints() -> None:
+    """An interrupted job with no send intervals is summarised, not a TypeError."""
+    from cell.cmd_demo import _summary
+
+    info = {"id": "j", "state": "interrupted", "error": {"error": "shutting_down", "message": "SIGTERM"},
+            "execution": {"reason": "shutting_down", "sent": 1, "started_at": 12.0,
+                          "interval_p50_s": None, "interval_p99_s": None, "late_cycles": 0}}
+    text = _summary(info, {"metrics": {}}, submitted_at=10.0)
+    assert "1 setpoints sent, first at +2.00 s" in text
+    assert "p50 n/a / p99 n/a" in text
