@@ -59,9 +59,9 @@ def test_dxf_dry_run_with_a_layer_and_an_unknown_layer(daemons):
         c.submit(bad)
         assert wait_state(c, "dxf-1", {"done", "failed"}, timeout_s=60)["state"] == "done"
         failed = wait_state(c, "dxf-2", {"done", "failed"}, timeout_s=60)
-        info = c.info("dxf-1")
+        plan = c.plan("dxf-1")["plan"]
     assert failed["state"] == "failed" and failed["error"]["error"] == "unknown_layer"
     assert "SEAM" in failed["error"]["message"]
-    contours = info["plan"]["contours"]
+    contours = plan["contours"]
     assert len(contours) == 1 and contours[0]["closed"]  # the drawing's own size: radius 6 mm
     assert np.allclose(np.linalg.norm(np.asarray(contours[0]["points"]), axis=1), 6.0, atol=1e-6)
