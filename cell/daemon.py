@@ -27,6 +27,7 @@ from cell.intake import Intake, Refusal, reply_for
 from cell.jobs import ErrorCode, JobState
 from cell.keys import CellKeys
 from cell.planner_worker import PlannerWorker
+from cell.retention import RetentionWorker
 from cell.scheduler import Scheduler
 from cell.settings import CellSettings, SettingsError, load_settings
 from cell.store import JobRecord, JobStore
@@ -112,6 +113,7 @@ class Daemon:
                 board.announce(record)
             executor.start()
             self.scheduler.start()
+            self.retention = RetentionWorker(store, lambda: self.settings.retention).start()
             self._state = "running"
             notify.notify("READY=1")
             log.info("daemon ready: cell %s, robot %s, driver %s, state in %s",
@@ -175,6 +177,8 @@ class Daemon:
             self.api = None
         if arm is not None:
             arm.close()
+        if hasattr(self, "retention"):
+            self.retention.stop()
         if hasattr(self, "store"):
             self.store.close()
         log.info("daemon stopped")
@@ -197,6 +201,8 @@ class Daemon:
         self.intake.max_queued = new.jobs.max_queued
         self.intake.max_contours = new.planning.max_contours
         self.intake.max_points = new.planning.max_points
+        if hasattr(self, "retention"):
+            self.retention.wake()
         log.info("SIGHUP: configuration reloaded%s",
                  f"; a restart is needed for: {', '.join(pending)}" if pending else "")
 
@@ -255,6 +261,7 @@ class Daemon:
             "events": self.store.events(job_id),
             "plan": record.plan,
             "execution": record.execution,
+            "pruned": record.pruned,
         }
 
     def _list(self, params: dict[str, str]) -> dict[str, Any]:

@@ -11,7 +11,7 @@ import tomllib
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from config import config_path
 from planning.ordering import METHODS
@@ -104,6 +104,29 @@ class ShutdownSection(_Section):
     finish_timeout_s: float = Field(default=120.0, gt=0)
 
 
+class RetentionSection(_Section):
+    """How long finished jobs (done, failed, cancelled, interrupted) are kept, and how the space is
+    given back. Ages are days since the job's last change (fractional days are fine:
+    0.000694 d is a minute); jobs in queued, planning, ready or running are never touched."""
+
+    enabled: bool = True
+    keep_full_days: float = Field(default=30.0, gt=0, description="full record kept this long, d")
+    keep_row_days: float = Field(default=365.0, gt=0, description="row (state, events, error, metrics) kept this long, d")
+    check_period_s: float = Field(default=3600.0, gt=0, description="a retention pass this often, s")
+    rows_per_step: int = Field(default=50, gt=0, le=10_000, description="most jobs pruned or deleted per step")
+    bytes_per_step: int = Field(default=2_000_000, gt=0, description="most stored text dropped per step (beyond one job), bytes")
+    pages_per_step: int = Field(default=256, gt=0, le=100_000, description="most pages given back per vacuum step")
+    pause_s: float = Field(default=0.05, ge=0, le=10, description="pause between two steps (submissions go first), s")
+
+    @model_validator(mode="after")
+    def _row_outlives_record(self) -> RetentionSection:
+        if self.keep_row_days < self.keep_full_days:
+            raise ValueError(
+                f"keep_row_days ({self.keep_row_days}) must be at least keep_full_days ({self.keep_full_days})"
+            )
+        return self
+
+
 class CellSettings(_Section):
     """The whole ``cell.toml``."""
 
@@ -114,6 +137,7 @@ class CellSettings(_Section):
     driver: DriverSection = Field(default_factory=DriverSection)
     sim: SimSection = Field(default_factory=SimSection)
     shutdown: ShutdownSection = Field(default_factory=ShutdownSection)
+    retention: RetentionSection = Field(default_factory=RetentionSection)
 
     @property
     def key_prefix(self) -> str:

@@ -27,34 +27,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cell.jobs import ErrorCode, JobState
+from cell.jobs import FINAL_STATES, ErrorCode, JobState
+from cell.store_schema import AUTO_VACUUM_INCREMENTAL, SchemaTooNew, open_schema
 
 DB_FILE = "jobs.sqlite3"
-
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS jobs (
-    seq INTEGER PRIMARY KEY AUTOINCREMENT,
-    id TEXT UNIQUE NOT NULL,
-    priority INTEGER NOT NULL,
-    dry_run INTEGER NOT NULL,
-    state TEXT NOT NULL,
-    request TEXT,
-    submitted_at REAL NOT NULL,
-    updated_at REAL NOT NULL,
-    error TEXT,
-    plan TEXT,
-    execution TEXT
-);
-CREATE INDEX IF NOT EXISTS jobs_queue ON jobs (state, priority DESC, seq);
-CREATE TABLE IF NOT EXISTS events (
-    n INTEGER PRIMARY KEY AUTOINCREMENT,
-    job_id TEXT NOT NULL REFERENCES jobs (id),
-    state TEXT NOT NULL,
-    at REAL NOT NULL,
-    detail TEXT
-);
-CREATE INDEX IF NOT EXISTS events_job ON events (job_id, n);
-"""
+WAL_SIZE_LIMIT_BYTES = 16 * 1024 * 1024
+"""The WAL file is truncated back to this after a checkpoint (large deletes grow it), bytes."""
 
 ALLOWED: dict[JobState, frozenset[JobState]] = {
     JobState.QUEUED: frozenset({JobState.PLANNING, JobState.FAILED, JobState.CANCELLED}),
@@ -85,6 +63,10 @@ class StorageError(StoreError):
     """The database cannot be opened or written (corrupt, disk full, read-only); nothing changed."""
 
 
+class SchemaTooNewError(StorageError):
+    """The database was written by a newer release (schema version above this one's); left untouched."""
+
+
 def _dumps(value: Any) -> str | None:
     return None if value is None else json.dumps(value, separators=(",", ":"))
 
@@ -108,6 +90,8 @@ class JobRecord:
     error: dict[str, Any] | None
     plan: dict[str, Any] | None
     execution: dict[str, Any] | None
+    pruned: dict[str, Any] | None = None
+    """What retention dropped and when: ``{"at": UNIX time s, "dropped": [column, ...]}``; None if whole."""
 
     def summary(self) -> dict[str, Any]:
         """Short JSON form (for lists and status): no request, no plan."""
@@ -124,14 +108,15 @@ class JobRecord:
         return out
 
 
-_COLUMNS = "seq, id, priority, dry_run, state, request, submitted_at, updated_at, error, plan, execution"
+_COLUMNS = "seq, id, priority, dry_run, state, request, submitted_at, updated_at, error, plan, execution, pruned_at, pruned"
 
 
 def _record(row: tuple[Any, ...]) -> JobRecord:
-    seq, job_id, priority, dry_run, state, request, submitted, updated, error, plan, execution = row
+    seq, job_id, priority, dry_run, state, request, submitted, updated, error, plan, execution, pruned_at, pruned = row
     return JobRecord(
         seq, job_id, priority, bool(dry_run), JobState(state), _loads(request), submitted, updated,
         _loads(error), _loads(plan), _loads(execution),
+        None if pruned_at is None else {"at": pruned_at, "dropped": _loads(pruned)},
     )
 
 
@@ -148,13 +133,22 @@ class JobStore:
         except (OSError, sqlite3.Error) as exc:
             raise StorageError(f"cannot open the job database {self.path}: {exc}") from exc
         try:
+            # takes effect only in a new file, and only before WAL mode writes its first page
+            self._db.execute(f"PRAGMA auto_vacuum={AUTO_VACUUM_INCREMENTAL}")
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.execute("PRAGMA foreign_keys=ON")
+            self._db.execute(f"PRAGMA journal_size_limit={WAL_SIZE_LIMIT_BYTES}")
             (check,) = self._db.execute("PRAGMA quick_check(1)").fetchone()
             if check != "ok":
                 raise sqlite3.DatabaseError(f"quick_check: {check}")
-            self._db.executescript(_SCHEMA)
+            open_schema(self._db, self.path)
+        except SchemaTooNew as exc:
+            self._db.close()
+            raise SchemaTooNewError(str(exc)) from exc
+        except OSError as exc:
+            self._db.close()
+            raise StorageError(f"cannot keep a copy of the job database {self.path} before migrating it: {exc}") from exc
         except sqlite3.Error as exc:
             self._db.close()
             raise StorageError(
@@ -326,3 +320,104 @@ class JobStore:
             else:
                 changed.append(self.transition(job_id, JobState.QUEUED))
         return changed
+
+    # -- retention (cell/retention.py drives these in small steps) ------------------------------
+
+    def prune_step(self, finished_before: float, max_rows: int, max_bytes: int) -> RetentionStep:
+        """Drop the request and the bulky part of the plan report (:data:`PLAN_KEPT` stays) of the
+        oldest finished jobs last changed before ``finished_before`` (UNIX time, s): at most
+        ``max_rows`` jobs, stopping once ``max_bytes`` of text were dropped (so at most that plus
+        one job). State, events, error and execution summary stay; ``pruned`` records what went
+        and when.
+        """
+        with self._lock:
+            started = time.monotonic()
+            with self._write():
+                now, dropped_bytes, count = time.time(), 0, 0
+                for job_id in self._finished_before(finished_before, max_rows, unpruned=True):
+                    size, plan = self._db.execute(f"SELECT {_SIZE}, plan FROM jobs WHERE id = ?", (job_id,)).fetchone()
+                    kept = None if plan is None else {k: v for k, v in json.loads(plan).items() if k in PLAN_KEPT}
+                    dropped = ["request"] + ([] if plan is None else ["plan"])
+                    self._db.execute(
+                        "UPDATE jobs SET request = NULL, plan = ?, pruned_at = ?, pruned = ? WHERE id = ?",
+                        (_dumps(kept), now, _dumps(dropped), job_id),
+                    )
+                    count, dropped_bytes = count + 1, dropped_bytes + size
+                    if dropped_bytes >= max_bytes:
+                        break
+            return RetentionStep(count, time.monotonic() - started)
+
+    def delete_step(self, finished_before: float, max_rows: int, max_bytes: int) -> RetentionStep:
+        """Delete the oldest finished jobs (row and events) last changed before ``finished_before``
+        (UNIX time, s): at most ``max_rows``, stopping once ``max_bytes`` of stored text went."""
+        with self._lock:
+            started = time.monotonic()
+            with self._write():
+                deleted_bytes, count = 0, 0
+                for job_id in self._finished_before(finished_before, max_rows, unpruned=False):
+                    (size,) = self._db.execute(f"SELECT {_SIZE} FROM jobs WHERE id = ?", (job_id,)).fetchone()
+                    self._db.execute("DELETE FROM events WHERE job_id = ?", (job_id,))
+                    self._db.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
+                    count, deleted_bytes = count + 1, deleted_bytes + size
+                    if deleted_bytes >= max_bytes:
+                        break
+            return RetentionStep(count, time.monotonic() - started)
+
+    def _finished_before(self, before: float, limit: int, unpruned: bool) -> list[str]:
+        """Ids of the oldest ``limit`` finished jobs last changed before ``before`` (index only)."""
+        rows = self._db.execute(
+            f"SELECT id FROM jobs {'INDEXED BY jobs_unpruned' if unpruned else 'INDEXED BY jobs_age'}"
+            f" WHERE {'pruned_at IS NULL AND ' if unpruned else ''}updated_at < ? AND state IN ({_FINAL_MARKS})"
+            " ORDER BY updated_at LIMIT ?",
+            (before, *_FINAL_VALUES, limit),
+        ).fetchall()
+        return [job_id for (job_id,) in rows]
+
+    def reclaim_step(self, max_pages: int) -> RetentionStep:
+        """Give back at most ``max_pages`` free pages to the file system (incremental vacuum; the
+        file shrinks at the next WAL checkpoint). Counts the pages given back; 0 when none are free
+        or the database is not in incremental auto-vacuum mode.
+
+        Raises:
+            StorageError: the database cannot be written.
+        """
+        with self._lock:
+            started = time.monotonic()
+            before = self._free_pages()
+            try:
+                # executescript steps the pragma to completion (execute() frees a single page)
+                self._db.executescript(f"BEGIN IMMEDIATE; PRAGMA incremental_vacuum({int(max_pages)}); COMMIT;")
+            except sqlite3.Error as exc:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise StorageError(f"cannot write the job database: {exc}") from exc
+            return RetentionStep(before - self._free_pages(), time.monotonic() - started)
+
+    def space(self) -> dict[str, int]:
+        """The database's pages: ``page_size`` (bytes), ``pages`` (file), ``free_pages``, ``auto_vacuum``."""
+        with self._lock:
+            return {
+                "page_size": self._db.execute("PRAGMA page_size").fetchone()[0],
+                "pages": self._db.execute("PRAGMA page_count").fetchone()[0],
+                "free_pages": self._free_pages(),
+                "auto_vacuum": self._db.execute("PRAGMA auto_vacuum").fetchone()[0],
+            }
+
+    def _free_pages(self) -> int:
+        return int(self._db.execute("PRAGMA freelist_count").fetchone()[0])
+
+
+@dataclass(frozen=True)
+class RetentionStep:
+    """One retention step: how many jobs (or pages) it handled and how long it held the store, s."""
+
+    count: int
+    held_s: float
+
+
+PLAN_KEPT = frozenset({"metrics", "period_s", "draw_speed_mm_s", "clearance_mm", "draw_height_mm"})
+"""Plan report keys a pruned job keeps (its figures); contours, tour, trajectory and validation go."""
+
+_FINAL_VALUES = tuple(sorted(s.value for s in FINAL_STATES))
+_FINAL_MARKS = ", ".join("?" * len(_FINAL_VALUES))
+_SIZE = "COALESCE(length(request), 0) + COALESCE(length(plan), 0)"
