@@ -80,6 +80,7 @@ class Daemon:
     :param extra: more cell.toml text (whole sections).
     :param state_dir: the state folder (default ``tmp/state``).
     :param driver_extra: more ``[driver]`` lines.
+    :param heartbeat_period_s: the daemon's heartbeat period, s.
     """
 
     def __init__(
@@ -89,6 +90,7 @@ class Daemon:
         extra: str = "",
         state_dir: Path | None = None,
         driver_extra: str = "",
+        heartbeat_period_s: float = 0.2,
     ) -> None:
         self.tmp = tmp
         self.state_dir = state_dir or tmp / "state"
@@ -104,7 +106,7 @@ class Daemon:
         self.config.write_text(
             f'[cell]\nstate_dir = "{self.state_dir}"\nrobot = "{ROBOT}"\n'
             f'[zenoh]\nconfig = "{ROOT / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
-            "heartbeat_period_s = 0.2\n" + driver + extra
+            f"heartbeat_period_s = {heartbeat_period_s}\n" + driver + extra
         )
         self.process: subprocess.Popen[bytes] | None = None
         self.log = tmp / "daemon.log"
