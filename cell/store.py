@@ -133,8 +133,8 @@ class JobStore:
         except (OSError, sqlite3.Error) as exc:
             raise StorageError(f"cannot open the job database {self.path}: {exc}") from exc
         try:
-            # takes effect only in a new file, and only before WAL mode writes its first page
-            self._db.execute(f"PRAGMA auto_vacuum={AUTO_VACUUM_INCREMENTAL}")
+            if self._db.execute("PRAGMA page_count").fetchone()[0] == 0:  # a new file: before WAL writes page 1
+                self._db.execute(f"PRAGMA auto_vacuum={AUTO_VACUUM_INCREMENTAL}")
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.execute("PRAGMA foreign_keys=ON")

@@ -4,8 +4,9 @@ The version is SQLite's ``PRAGMA user_version``. Releases before versioning neve
 their schema counts as version 1. :func:`open_schema` brings a database to
 :data:`SCHEMA_VERSION`:
 
-- a new (empty) file gets the current schema, with ``auto_vacuum = INCREMENTAL`` (so retention
-  can give space back to the file system in small steps);
+- a new (empty) file gets the current schema; the store sets ``auto_vacuum = INCREMENTAL`` on a
+  new file before anything else (so retention can give space back to the file system in small
+  steps);
 - an older version is first copied with SQLite's online backup API to
   ``<file>.v<old>-<UTC time>.bak`` beside it, then migrated forward in one transaction (all or
   nothing), then rewritten once by ``VACUUM`` to switch on incremental vacuum (a database created
@@ -107,7 +108,6 @@ def open_schema(db: sqlite3.Connection, path: Path) -> None:
             "is: run that release again, or restore the .bak copy made when it migrated the file"
         )
     if version == 0:
-        db.execute(f"PRAGMA auto_vacuum = {AUTO_VACUUM_INCREMENTAL}")  # before the first table
         db.execute("BEGIN IMMEDIATE")
         try:
             for statement in _statements(_CURRENT):
