@@ -1,21 +1,30 @@
 #!/usr/bin/env bash
 # Generate the TLS material of one tracecell cell with openssl (see docs/security.md).
 #
-#   scripts/make_cell_certs.sh OUT_DIR SERVER_SAN NAME...
+#   scripts/make_cell_certs.sh [--reissue-router] OUT_DIR SERVER_SAN NAME...
 #
-#   OUT_DIR     folder for the files (created; an existing ca.crt/ca.key there is reused, so
-#               running it again with new names only adds certificates signed by the same CA)
+#   OUT_DIR     folder for the files (created). Running the script again in the same folder
+#               keeps what is there (the CA, the router's certificate, every client certificate)
+#               and only adds the certificates of new names, signed by the same CA.
 #   SERVER_SAN  subjectAltName of the router's certificate: every name/address clients use to
-#               reach it, e.g. "DNS:cell1-router.example,IP:192.168.1.10" (clients check it)
-#   NAME...     one client certificate per name (CN=NAME, clientAuth), e.g. daemon operator1 viewer1
+#               reach it, e.g. "DNS:cell1-router.example,IP:192.168.1.10" (clients check it);
+#               used when the router's certificate is made (first run, or --reissue-router)
+#   NAME...     one client certificate per name (CN=NAME, clientAuth): the names of the shipped
+#               router config's subjects are daemon operator viewer (CN = user name)
+#   --reissue-router  make a new router key and certificate (e.g. for a new SERVER_SAN)
 #
 # Writes ca.crt/ca.key (the cell's CA), router.crt/router.key (serverAuth+clientAuth, CN=router)
 # and NAME.crt/NAME.key. Keys are EC P-256 in PKCS#8, mode 600; certificates mode 644.
 # The CA key signs everything: keep it off the cell PC (only ca.crt is installed there).
 set -euo pipefail
 
+reissue_router=no
+if [ "${1:-}" = "--reissue-router" ]; then
+  reissue_router=yes
+  shift
+fi
 if [ "$#" -lt 2 ]; then
-  sed -n '2,14p' "$0" >&2
+  sed -n '2,19p' "$0" >&2
   exit 2
 fi
 out=$1
@@ -51,17 +60,30 @@ if [ ! -s ca.crt ] || [ ! -s ca.key ]; then
   chmod 644 ca.crt
 fi
 
-leaf="basicConstraints=critical,CA:FALSE
-keyUsage=critical,digitalSignature"
-sign router router "$leaf
-extendedKeyUsage=serverAuth,clientAuth
-subjectAltName=$server_san"
 for name in "$@"; do
   case $name in
     router | ca | *[!A-Za-z0-9_.-]*) echo "bad client name: $name" >&2; exit 2 ;;
   esac
+done
+
+leaf="basicConstraints=critical,CA:FALSE
+keyUsage=critical,digitalSignature"
+if [ "$reissue_router" = yes ] || [ ! -s router.crt ] || [ ! -s router.key ]; then
+  sign router router "$leaf
+extendedKeyUsage=serverAuth,clientAuth
+subjectAltName=$server_san"
+  echo "router.crt: new ($server_san)"
+else
+  echo "router.crt: kept (--reissue-router makes a new one)"
+fi
+for name in "$@"; do
+  if [ -s "$name.crt" ] && [ -s "$name.key" ]; then
+    echo "$name.crt: kept (delete $name.crt and $name.key to re-issue it)"
+    continue
+  fi
   sign "$name" "$name" "$leaf
 extendedKeyUsage=clientAuth"
+  echo "$name.crt: new"
 done
 rm -f ca.srl
-echo "certificates in $(pwd): ca.crt router.crt $(printf '%s.crt ' "$@")"
+echo "certificates in $(pwd)"

@@ -38,17 +38,26 @@ REFUSAL_MARKERS = {
     "password": "Invalid password",                   # debug: a known user, a wrong password
     "no_credentials": "Expected extension",           # debug: no user/password at all
     "no_certificate": "peer sent no certificates",    # warn: mutual TLS without a client certificate
+    "other_ca": "invalid peer certificate: BadSignature",  # warn: a client certificate of another CA
+    "plain_tcp": "received corrupt message of type InvalidContentType",  # warn: a tcp link to the TLS port
 }
+
+
+def make_certs(folder: Path, *names: str, reissue_router: bool = False) -> str:
+    """scripts/make_cell_certs.sh into ``folder`` for loopback (the router's SAN), with client
+    certificates for ``names``; its output."""
+    done = subprocess.run(
+        [str(ROOT / "scripts" / "make_cell_certs.sh"), *(["--reissue-router"] if reissue_router else []),
+         str(folder), "DNS:localhost,IP:127.0.0.1", *names],
+        check=True, capture_output=True, text=True,
+    )
+    return done.stdout
 
 
 def make_cell_folder(folder: Path) -> dict[str, str]:
     """TLS material, users.txt and the shipped secure configs in ``folder``; the role passwords."""
     folder.mkdir(parents=True, exist_ok=True)
-    subprocess.run(
-        [str(ROOT / "scripts" / "make_cell_certs.sh"), str(folder / "tls"), "DNS:localhost,IP:127.0.0.1",
-         "daemon", *ROLES],
-        check=True, capture_output=True,
-    )
+    make_certs(folder / "tls", "daemon", *ROLES)
     passwords = {role: secrets.token_urlsafe(12) for role in ROLES}
     users = folder / "users.txt"
     users.write_text("".join(f"{u}:{p}\n" for u, p in {"daemon": DAEMON_PASSWORD, **passwords}.items()))
@@ -60,10 +69,11 @@ def make_cell_folder(folder: Path) -> dict[str, str]:
 
 def client_config(
     folder: Path, endpoint: str, user: str | None, password: str | None,
-    cert: str | None = "operator", mode: str = "client",
+    cert: str | None = "operator", mode: str = "client", cert_folder: Path | None = None,
 ) -> zenoh.Config:
     """An operator's/viewer's session config as in docs/security.md: mutual TLS with ``cert``'s
-    certificate (None: none), user/password (None: none), connect to the router only."""
+    certificate (None: none; from ``cert_folder``, default the cell's ``folder/tls``),
+    user/password (None: none), connect to the router only."""
     config = zenoh.Config()
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("connect/endpoints", json.dumps([endpoint]))
@@ -71,8 +81,9 @@ def client_config(
     config.insert_json5("scouting/multicast/enabled", "false")
     tls: dict[str, object] = {"root_ca_certificate": str(folder / "tls" / "ca.crt")}
     if cert is not None:
-        tls.update(enable_mtls=True, connect_certificate=str(folder / "tls" / f"{cert}.crt"),
-                   connect_private_key=str(folder / "tls" / f"{cert}.key"))
+        certs = cert_folder or folder / "tls"
+        tls.update(enable_mtls=True, connect_certificate=str(certs / f"{cert}.crt"),
+                   connect_private_key=str(certs / f"{cert}.key"))
     config.insert_json5("transport/link/tls", json.dumps(tls))
     if user is not None:
         config.insert_json5("transport/auth/usrpwd", json.dumps({"user": user, "password": password}))

@@ -5,6 +5,7 @@ as a client, a simulated arm in this process. One router and one daemon serve th
 
 from __future__ import annotations
 
+import json
 import queue
 import time
 from collections.abc import Iterator
@@ -18,7 +19,7 @@ from cell.client import CellClientError
 from cell.store import JobStore
 from drivers.sim import SimulatedArm
 from support_daemon import KEYS, free_port, job, make_arm, planned, wait_state
-from support_security import Router, SecureClient, SecureDaemon, client_config, make_cell_folder
+from support_security import Router, SecureClient, SecureDaemon, client_config, make_cell_folder, make_certs
 
 
 class Cell:
@@ -29,11 +30,12 @@ class Cell:
         self.folder, self.passwords, self.router, self.daemon, self.arm = folder, passwords, router, daemon, arm
 
     def config(self, user: str | None, password: str | None = None, cert: str | None = "operator",
-               mode: str = "client") -> zenoh.Config:
+               mode: str = "client", cert_folder: Path | None = None) -> zenoh.Config:
         """A session config for ``user`` (its own password unless ``password``)."""
         if user is not None and password is None:
             password = self.passwords[user]
-        return client_config(self.folder, self.router.endpoint, user, password, cert=cert, mode=mode)
+        return client_config(self.folder, self.router.endpoint, user, password, cert=cert, mode=mode,
+                             cert_folder=cert_folder)
 
     def client(self, user: str, timeout_s: float = 2.0) -> SecureClient:
         """A client-mode session of ``user`` (with its own certificate)."""
@@ -118,6 +120,24 @@ def test_viewer_reads_status_list_and_info_but_not_the_wildcard(cell: Cell) -> N
     assert everything == []
 
 
+@pytest.mark.parametrize(("cert", "user"), [("viewer", "operator"), ("operator", "viewer"), ("guest", "operator")])
+def test_a_role_needs_its_own_certificate_with_its_password(cell: Cell, cert: str, user: str) -> None:
+    """Certificate and user name together make the role: a viewer's (or a guest's) certificate with
+    the operator's password, or the operator's certificate with the viewer's password, gets no
+    role at all (cannot submit, cannot even read); the operator's own pair can submit."""
+    mixed = f"mixed-{cert}-{user}"
+    with SecureClient(KEYS, cell.config(user, cert=cert), timeout_s=2) as wrong:
+        assert len(list(wrong.session.info.routers_zid())) == 1  # authenticated: the CA and password are good
+        no_reply(wrong, KEYS.submit, json.dumps(job(id=mixed, dry_run=True)))
+        wrong.enqueue(job(id=f"{mixed}-put", dry_run=True))
+        no_reply(wrong, KEYS.list)
+    with SecureClient(KEYS, cell.config("operator", cert="operator"), timeout_s=10) as right:
+        assert right.submit(job(id=f"right-{cert}-{user}", dry_run=True))["state"] == "queued"
+        assert right.follow(f"right-{cert}-{user}", timeout_s=60)["state"] == "done"
+    assert not {mixed, f"{mixed}-put"} & cell.job_ids()
+    assert cell.router.refusals()["no_policy"]
+
+
 @pytest.mark.parametrize("mode", ["client", "peer"])
 @pytest.mark.parametrize("who", ["wrong password", "no credentials", "no certificate", "unknown role"])
 def test_others_get_nothing(cell: Cell, who: str, mode: str) -> None:
@@ -148,12 +168,18 @@ def test_others_get_nothing(cell: Cell, who: str, mode: str) -> None:
     assert cell.job_ids() == before
 
 
-def test_refusals_are_logged_where_they_are_seen(cell: Cell) -> None:
+def test_refusals_are_logged_where_they_are_seen(cell: Cell, tmp_path: Path) -> None:
     """Zenoh refuses before the daemon sees anything: those refusals are in the router's log; the
     daemon logs the refusals it makes itself (here a duplicate id)."""
     with cell.client("viewer") as viewer:
         no_reply(viewer, KEYS.submit, "{}")
-    for config in (cell.config("operator", "bad-password"), cell.config(None), cell.config("operator", cert=None)):
+    other_ca = tmp_path / "other-ca"
+    make_certs(other_ca, "operator")  # the same names, signed by another CA
+    plain_tcp = cell.config("operator", cert=None)
+    plain_tcp.insert_json5("connect/endpoints", json.dumps([cell.router.endpoint.replace("tls/", "tcp/")]))
+    plain_tcp.insert_json5("connect/timeout_ms", "1000")
+    for config in (cell.config("operator", "bad-password"), cell.config(None), cell.config("operator", cert=None),
+                   cell.config("operator", cert_folder=other_ca), plain_tcp):
         with pytest.raises(zenoh.ZError):
             zenoh.open(config)
     with cell.client("guest"), cell.client("operator") as op:
