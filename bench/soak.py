@@ -41,6 +41,7 @@ IN_FLIGHT = 2  # jobs kept submitted but unfinished, so the next is planned whil
 SAMPLE_PERIOD_S = 2.0
 SERIES_PERIOD_S = 60.0  # the size/RSS series in the JSON: one point a minute
 FINAL = {"done", "failed", "cancelled", "interrupted"}
+SEEN_LAG_S = 1.0  # a job's final state is seen this long after it happened, at most (0.1 s polls)
 
 
 def square(side_mm: float = SIDE_MM, per_side: int = POINTS_PER_SIDE) -> list[list[float]]:
@@ -179,7 +180,9 @@ def run(seconds: float, heartbeat_s: float, retention: Retention | None = None) 
     end = time.monotonic()
     elapsed = end - t0
     stored = [j["id"] for j in listed["jobs"]]
-    deletable_before = end - retention.keep_row_min * 60 if retention.enabled else -np.inf
+    # a job is seen final up to a poll (0.1 s) after it finished: a row finished SEEN_LAG_S before
+    # that time may have been deleted by right
+    deletable_before = end - retention.keep_row_min * 60 + SEEN_LAG_S if retention.enabled else -np.inf
     gone = set(submitted) - set(stored)
     lost = sorted((set(submitted) - set(finished_at)) | {j for j in gone if finished_at.get(j, np.inf) > deletable_before})
     gaps = beats.gaps()
@@ -238,7 +241,7 @@ def check_pruned(client: Any, finished_at: dict[str, float], now: float, retenti
     """Look at the newest job that retention must have pruned but may not have deleted yet
     (finished more than keep_full + a pass period + a margin ago, less than keep_row ago):
     count whether its info says it was pruned."""
-    margin_s = 5.0
+    margin_s = min(5.0, (retention.keep_row_min - retention.keep_full_min) * 60 / 4)
     old = now - retention.keep_full_min * 60 - retention.check_period_s - margin_s
     young = now - retention.keep_row_min * 60 + margin_s
     candidates = [j for j, t in finished_at.items() if young < t < old]

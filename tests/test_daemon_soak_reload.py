@@ -6,18 +6,28 @@ import signal
 import time
 from pathlib import Path
 
+from bench.soak import Retention
 from bench.soak import run as soak
 from support_daemon import Daemon, job
 
 
-def test_short_soak_loses_nothing_and_keeps_the_heartbeat() -> None:
-    figures = soak(8.0, heartbeat_s=0.2)
-    assert figures["accounted_once"], figures
+def test_short_soak_loses_nothing_keeps_the_heartbeat_and_prunes() -> None:
+    # retention in seconds: full record 3 s, row 15 s, a pass every second
+    figures = soak(24.0, heartbeat_s=0.3, retention=Retention(True, 0.05, 0.25, 1.0))
+    assert figures["jobs_lost"] == 0 and figures["stored_exactly_once"], figures
     assert figures["jobs_done"] >= 2, figures
     assert figures["failures_by_cause"] == {}, figures
+    # every 10th job is bad and must fail with its own code
+    assert figures["expected_failures_by_cause"].get("failed:unreachable", 0) >= 1, figures
+    assert figures["bad_jobs_with_wrong_code"] == {}, figures
     assert figures["daemon_exit_code"] == 0
-    # a heartbeat every 0.2 s: no silence of a whole second while jobs plan and stream
-    assert figures["heartbeat_gap_max_s"] < 1.0, figures
+    # the heartbeat period asked for is the daemon's: it says so, and the beats come that often
+    assert figures["heartbeat_period_reported_s"] == 0.3, figures
+    assert 0.25 < figures["heartbeat_gap_mean_s"] < 0.4, figures
+    assert figures["heartbeat_gap_max_s"] < 1.5, figures  # no silence while jobs plan and stream
+    # pruning and deletion ran during the soak, and no job's row went before its time
+    assert figures["pruned_checks"].get("pruned", 0) >= 1 and "not_pruned" not in figures["pruned_checks"], figures
+    assert figures["deleted_by_retention"] >= 1, figures
 
 
 def _submit_until(client, doc: dict, predicate, timeout_s: float = 10.0) -> dict:

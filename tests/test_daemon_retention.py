@@ -1,0 +1,73 @@
+"""Retention in the real daemon: switched on by SIGHUP, a finished job is pruned (its info says
+what went and when), then deleted; jobs waiting meanwhile (ready for an arm that refuses to power
+on, queued behind it) are never touched, however old. (A running job: tests/test_cell_retention.py.)"""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+from cell.retention import DAY_S
+from drivers.sim import SimFaults
+from support_daemon import Daemon, job, make_arm, wait_state
+
+KEEP_FULL_S = 1.0
+KEEP_ROW_S = 3.0
+PERIOD_S = 0.5
+
+
+def _retention(enabled: bool) -> str:
+    return (f"[retention]\nenabled = {str(enabled).lower()}\nkeep_full_days = {KEEP_FULL_S / DAY_S!r}\n"
+            f"keep_row_days = {KEEP_ROW_S / DAY_S!r}\ncheck_period_s = {PERIOD_S}\npause_s = 0.0\n")
+
+
+def _until(client: Any, job_id: str, predicate: Any, timeout_s: float = 20.0) -> dict[str, Any]:
+    """Poll the job's info until ``predicate(info)``; that info."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        info = client.info(job_id)
+        if predicate(info):
+            return info
+        assert time.monotonic() < deadline, info
+        time.sleep(0.05)
+
+
+def test_sighup_switches_retention_on_prune_then_delete_never_a_waiting_job(tmp_path: Path) -> None:
+    arm = make_arm(faults=SimFaults(refuse_power_on=True))
+    daemon = Daemon(tmp_path, arm=arm, extra=_retention(False)).start()
+    try:
+        with daemon.client() as client:
+            assert client.submit(job(id="old", dry_run=True))["state"] == "queued"
+            assert client.follow("old", timeout_s=60)["state"] == "done"
+            for job_id in ("waiting", "behind"):
+                assert client.submit(job(id=job_id))["state"] == "queued"
+            wait_state(client, "waiting", {"ready"}, timeout_s=60)
+            time.sleep(KEEP_ROW_S + 2 * PERIOD_S)  # retention is off: every job is older than keep_row now
+            whole = client.info("old")
+            assert whole["pruned"] is None and whole["request"]["id"] == "old" and "contours" in whole["plan"]
+
+            daemon.config.write_text(daemon.config.read_text().replace(_retention(False), _retention(True)))
+            sighup_at = time.time()
+            daemon.process.send_signal(signal.SIGHUP)
+            pruned = _until(client, "old", lambda i: i.get("pruned") is not None or i.get("error") == "unknown_job")
+            if pruned.get("error") != "unknown_job":  # a pass may prune and delete it in one go
+                assert pruned["pruned"]["dropped"] == ["request", "plan"]
+                assert sighup_at <= pruned["pruned"]["at"] <= time.time()
+                assert pruned["state"] == "done" and pruned["request"] is None
+                assert pruned["plan"]["metrics"] == whole["plan"]["metrics"] and "contours" not in pruned["plan"]
+                assert pruned["events"] == whole["events"]
+            _until(client, "old", lambda i: i.get("error") == "unknown_job")
+            time.sleep(2 * PERIOD_S)  # two more passes
+
+            for job_id in ("waiting", "behind"):
+                info = client.info(job_id)
+                assert info["state"] in {"queued", "planning", "ready"}, info
+                assert time.time() - info["updated_at"] > KEEP_ROW_S + PERIOD_S, info
+                assert info["pruned"] is None and info["request"]["id"] == job_id
+    finally:
+        assert daemon.stop() == 0, daemon.log.read_text()
+        arm.close()
+    log = daemon.log.read_text()
+    assert "retention: " in log and " 1 deleted" in log, log
