@@ -139,6 +139,9 @@ class JobStore:
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.execute("PRAGMA foreign_keys=ON")
             self._db.execute(f"PRAGMA journal_size_limit={WAL_SIZE_LIMIT_BYTES}")
+            # freed pages are not zeroed one by one (that writes a whole picture into the WAL);
+            # retention gives them back to the file system in the same pass (incremental vacuum)
+            self._db.execute("PRAGMA secure_delete=FAST")
             (check,) = self._db.execute("PRAGMA quick_check(1)").fetchone()
             if check != "ok":
                 raise sqlite3.DatabaseError(f"quick_check: {check}")

@@ -107,11 +107,12 @@ def test_work_is_chunked_by_rows_bytes_and_pages(store: JobStore, tmp_path: Path
         _finish(store, f"j{i:02d}", JobState.DONE)
     now = time.time()
     # rows: at most 5 jobs per step
-    report = retention_pass(store, lambda: _settings(rows_per_step=5), now=now + 1.5 * DAY_S)
+    settings = _settings(rows_per_step=5, pages_per_step=100)
+    report = retention_pass(store, lambda: settings, now=now + 1.5 * DAY_S)
     prunes = [n for kind, n in report.step_counts if kind == "prune"]
     assert report.pruned == 12 and prunes == [5, 5, 2, 0]
     pages = [n for kind, n in report.step_counts if kind == "reclaim"]
-    assert pages[-1] == 0 and max(pages) <= 256 and sum(pages) == report.pages_freed > 2 * 256
+    assert pages[-1] == 0 and max(pages) == 100 and sum(pages) == report.pages_freed > 5 * 100
     assert store.space()["free_pages"] == 0
 
     # bytes: each job carries ~260 kB (request 200 kB + plan); a step stops at the job that
