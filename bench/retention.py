@@ -112,6 +112,12 @@ def run(jobs: int, mb: float, baseline_s: float) -> dict[str, Any]:
         "pruned / deleted / pages_freed": f"{passes[0].pruned} / {passes[1].deleted} / {passes[0].pages_freed + passes[1].pages_freed}",
         "steps": passes[0].steps + passes[1].steps,
         "longest_step_ms": round(1e3 * max(p.longest_step_s for p in passes), 2),
+        "longest_step_cpu_ms": round(1e3 * max(p.longest_step_cpu_s for p in passes), 2),
+        "longest_by_kind_ms (wall / cpu)": {
+            kind: f"{1e3 * max(p.longest_by_kind.get(kind, (0, 0))[0] for p in passes):.1f} / "
+                  f"{1e3 * max(p.longest_by_kind.get(kind, (0, 0))[1] for p in passes):.1f}"
+            for kind in ("prune", "delete", "reclaim")
+        },
         "passes_s": round(pass_s, 2),
         "submits_baseline": len(base.latencies),
         "submit_baseline_ms": base_ms,

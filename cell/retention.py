@@ -26,13 +26,17 @@ DAY_S = 86_400.0
 
 @dataclass
 class PassReport:
-    """What one retention pass did. ``longest_step_s``: the longest time a step held the store, s."""
+    """What one retention pass did. ``longest_step_s``: the longest time a step held the store, s;
+    ``longest_step_cpu_s``: the largest CPU time a step took, s; both per kind of step in
+    ``longest_by_kind`` (kind -> (wall s, CPU s))."""
 
     pruned: int = 0
     deleted: int = 0
     pages_freed: int = 0
     steps: int = 0
     longest_step_s: float = 0.0
+    longest_step_cpu_s: float = 0.0
+    longest_by_kind: dict[str, tuple[float, float]] = field(default_factory=dict)
     step_counts: list[tuple[str, int]] = field(default_factory=list)
     """Per step: its kind (``prune``, ``delete``, ``reclaim``) and how many jobs/pages it handled."""
 
@@ -40,6 +44,9 @@ class PassReport:
         """Account for one step."""
         self.steps += 1
         self.longest_step_s = max(self.longest_step_s, step.held_s)
+        self.longest_step_cpu_s = max(self.longest_step_cpu_s, step.cpu_s)
+        wall, cpu = self.longest_by_kind.get(kind, (0.0, 0.0))
+        self.longest_by_kind[kind] = (max(wall, step.held_s), max(cpu, step.cpu_s))
         self.step_counts.append((kind, step.count))
 
 

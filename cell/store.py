@@ -334,7 +334,7 @@ class JobStore:
         and when.
         """
         with self._lock:
-            started = time.monotonic()
+            started = _clocks()
             with self._write():
                 now, dropped_bytes, count = time.time(), 0, 0
                 for job_id in self._finished_before(finished_before, max_rows, unpruned=True):
@@ -348,13 +348,13 @@ class JobStore:
                     count, dropped_bytes = count + 1, dropped_bytes + size
                     if dropped_bytes >= max_bytes:
                         break
-            return RetentionStep(count, time.monotonic() - started)
+            return RetentionStep.since(count, started)
 
     def delete_step(self, finished_before: float, max_rows: int, max_bytes: int) -> RetentionStep:
         """Delete the oldest finished jobs (row and events) last changed before ``finished_before``
         (UNIX time, s): at most ``max_rows``, stopping once ``max_bytes`` of stored text went."""
         with self._lock:
-            started = time.monotonic()
+            started = _clocks()
             with self._write():
                 deleted_bytes, count = 0, 0
                 for job_id in self._finished_before(finished_before, max_rows, unpruned=False):
@@ -364,7 +364,7 @@ class JobStore:
                     count, deleted_bytes = count + 1, deleted_bytes + size
                     if deleted_bytes >= max_bytes:
                         break
-            return RetentionStep(count, time.monotonic() - started)
+            return RetentionStep.since(count, started)
 
     def _finished_before(self, before: float, limit: int, unpruned: bool) -> list[str]:
         """Ids of the oldest ``limit`` finished jobs last changed before ``before`` (index only)."""
@@ -385,7 +385,7 @@ class JobStore:
             StorageError: the database cannot be written.
         """
         with self._lock:
-            started = time.monotonic()
+            started = _clocks()
             before = self._free_pages()
             try:
                 # executescript steps the pragma to completion (execute() frees a single page)
@@ -394,7 +394,7 @@ class JobStore:
                 if self._db.in_transaction:
                     self._db.execute("ROLLBACK")
                 raise StorageError(f"cannot write the job database: {exc}") from exc
-            return RetentionStep(before - self._free_pages(), time.monotonic() - started)
+            return RetentionStep.since(before - self._free_pages(), started)
 
     def space(self) -> dict[str, int]:
         """The database's pages: ``page_size`` (bytes), ``pages`` (file), ``free_pages``, ``auto_vacuum``."""
@@ -412,10 +412,23 @@ class JobStore:
 
 @dataclass(frozen=True)
 class RetentionStep:
-    """One retention step: how many jobs (or pages) it handled and how long it held the store, s."""
+    """One retention step: how many jobs (or pages) it handled, how long it held the store (wall
+    time, s) and the CPU time of the holding thread meanwhile, s (held_s - cpu_s: waiting for
+    the disk or for a CPU)."""
 
     count: int
     held_s: float
+    cpu_s: float
+
+    @classmethod
+    def since(cls, count: int, started: tuple[float, float]) -> RetentionStep:
+        """The step that began at ``started`` (:func:`_clocks`) and ends now."""
+        return cls(count, time.monotonic() - started[0], time.thread_time() - started[1])
+
+
+def _clocks() -> tuple[float, float]:
+    """Wall (monotonic) and this thread's CPU clock, s."""
+    return time.monotonic(), time.thread_time()
 
 
 PLAN_KEPT = frozenset({"metrics", "period_s", "draw_speed_mm_s", "clearance_mm", "draw_height_mm"})
