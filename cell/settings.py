@@ -114,8 +114,8 @@ class RetentionSection(_Section):
     keep_row_days: float = Field(default=365.0, gt=0, description="row (state, events, error, metrics) kept this long, d")
     check_period_s: float = Field(default=3600.0, gt=0, description="a retention pass this often, s")
     rows_per_step: int = Field(default=50, gt=0, le=10_000, description="most jobs pruned or deleted per step")
-    bytes_per_step: int = Field(default=2_000_000, gt=0, description="most stored text dropped per step (beyond one job), bytes")
-    pages_per_step: int = Field(default=128, gt=0, le=100_000, description="most pages given back per vacuum step")
+    bytes_per_step: int = Field(default=1_000_000, gt=0, description="most stored text dropped per step (beyond one job), bytes")
+    pages_per_step: int = Field(default=64, gt=0, le=100_000, description="most pages given back per vacuum step")
     pause_s: float = Field(default=0.05, ge=0, le=10, description="pause between two steps (submissions go first), s")
 
     @model_validator(mode="after")

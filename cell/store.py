@@ -9,6 +9,12 @@ Restart rules (:meth:`JobStore.recover`): a job that was ``running`` becomes ``i
 back to ``queued`` (plans are deterministic and are not persisted, so it is planned again);
 queued jobs stay queued, in their order.
 
+Schema: versioned and migrated at open (:mod:`cell.store_schema`); a database of a newer release
+raises :class:`SchemaTooNewError`. Retention (:mod:`cell.retention`) drives the bounded
+``prune_step`` / ``delete_step`` / ``reclaim_step`` below.
+
+WAL checkpoints run in a thread of their own (:mod:`cell.wal_checkpoint`), never inside a write.
+
 Storage faults: a database that cannot be opened or fails SQLite's ``quick_check`` (corrupt, not
 a database, unreadable or read-only folder) raises :class:`StorageError` at open and the file is
 left as it is (the daemon refuses to start; a person decides). A write that fails (disk full,
@@ -28,7 +34,8 @@ from pathlib import Path
 from typing import Any
 
 from cell.jobs import FINAL_STATES, ErrorCode, JobState
-from cell.store_schema import AUTO_VACUUM_INCREMENTAL, SchemaTooNew, open_schema
+from cell.store_schema import AUTO_VACUUM_INCREMENTAL, SchemaError, SchemaTooNew, open_schema
+from cell.wal_checkpoint import WalCheckpointer
 
 DB_FILE = "jobs.sqlite3"
 WAL_SIZE_LIMIT_BYTES = 16 * 1024 * 1024
@@ -146,18 +153,17 @@ class JobStore:
             if check != "ok":
                 raise sqlite3.DatabaseError(f"quick_check: {check}")
             open_schema(self._db, self.path)
-        except SchemaTooNew as exc:
+            self._db.execute("PRAGMA wal_autocheckpoint=0")  # the checkpointer's thread does it
+        except SchemaError as exc:
             self._db.close()
-            raise SchemaTooNewError(str(exc)) from exc
-        except OSError as exc:
-            self._db.close()
-            raise StorageError(f"cannot keep a copy of the job database {self.path} before migrating it: {exc}") from exc
+            raise (SchemaTooNewError if isinstance(exc, SchemaTooNew) else StorageError)(str(exc)) from exc
         except sqlite3.Error as exc:
             self._db.close()
             raise StorageError(
                 f"the job database {self.path} is unusable ({exc}); it was left as it is: "
                 "move it aside to start with an empty queue"
             ) from exc
+        self._checkpointer = WalCheckpointer(self.path).start()
 
     @contextmanager
     def _write(self) -> Iterator[None]:
@@ -183,7 +189,8 @@ class JobStore:
             raise
 
     def close(self) -> None:
-        """Close the database (further calls fail)."""
+        """Close the database (further calls fail); the last connection checkpoints the WAL."""
+        self._checkpointer.stop()
         with self._lock:
             self._db.close()
 

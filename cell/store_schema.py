@@ -74,8 +74,16 @@ MIGRATIONS: dict[int, tuple[str, ...]] = {
 """Statements taking version ``k`` to ``k + 1``."""
 
 
-class SchemaTooNew(Exception):
+class SchemaError(Exception):
+    """The schema cannot be brought to :data:`SCHEMA_VERSION`; the file is as it was."""
+
+
+class SchemaTooNew(SchemaError):
     """The database was written by a newer release (its version is above :data:`SCHEMA_VERSION`)."""
+
+
+class MigrationFailed(SchemaError):
+    """The copy before migrating, or the migration itself, failed (rolled back)."""
 
 
 def stored_version(db: sqlite3.Connection) -> int:
@@ -96,9 +104,9 @@ def backup_path(path: Path, version: int, at: float) -> Path:
 def open_schema(db: sqlite3.Connection, path: Path) -> None:
     """Create, migrate or refuse the schema of ``db`` (the file at ``path``); see the module doc.
 
-    ``db`` is in autocommit mode (``isolation_level=None``). Raises :class:`SchemaTooNew`, or
-    ``sqlite3.Error`` / ``OSError`` when the database or the backup cannot be written (a failed
-    migration is rolled back).
+    ``db`` is in autocommit mode (``isolation_level=None``). Raises :class:`SchemaTooNew`,
+    :class:`MigrationFailed` (the copy or the migration failed; rolled back), or ``sqlite3.Error``
+    when a new file cannot be written.
     """
     version = stored_version(db)
     if version > SCHEMA_VERSION:
@@ -120,9 +128,21 @@ def open_schema(db: sqlite3.Connection, path: Path) -> None:
         return
     if version < SCHEMA_VERSION:
         copy = backup_path(path, version, time.time())
-        _backup(db, copy)
+        try:
+            _backup(db, copy)
+        except (sqlite3.Error, OSError) as exc:
+            raise MigrationFailed(
+                f"cannot keep a copy of the job database {path} (schema version {version}) as {copy} "
+                f"before migrating it: {exc}; nothing was changed"
+            ) from exc
         log.info("job database %s: schema version %d kept as %s; migrating to %d", path, version, copy, SCHEMA_VERSION)
-        _migrate(db, version)
+        try:
+            _migrate(db, version)
+        except sqlite3.Error as exc:
+            raise MigrationFailed(
+                f"migrating the job database {path} from schema version {version} to {SCHEMA_VERSION} "
+                f"failed ({exc}); it was rolled back and left as it was (a copy is in {copy})"
+            ) from exc
         log.info("job database %s migrated to schema version %d", path, SCHEMA_VERSION)
     _enable_incremental_vacuum(db, path)
 

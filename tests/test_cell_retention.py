@@ -107,7 +107,7 @@ def test_work_is_chunked_by_rows_bytes_and_pages(store: JobStore, tmp_path: Path
         _finish(store, f"j{i:02d}", JobState.DONE)
     now = time.time()
     # rows: at most 5 jobs per step
-    settings = _settings(rows_per_step=5, pages_per_step=100)
+    settings = _settings(rows_per_step=5, bytes_per_step=10**9, pages_per_step=100)
     report = retention_pass(store, lambda: settings, now=now + 1.5 * DAY_S)
     prunes = [n for kind, n in report.step_counts if kind == "prune"]
     assert report.pruned == 12 and prunes == [5, 5, 2, 0]

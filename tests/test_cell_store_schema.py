@@ -65,8 +65,9 @@ def make_v1(state_dir: Path, extra_sql: str = "", t0: float = T0) -> Path:
         at = t0 + k
         db.execute(
             "INSERT INTO jobs (id, priority, dry_run, state, request, submitted_at, updated_at, error, plan)"
-            " VALUES (?, ?, 0, ?, ?, ?, ?, ?, ?)",
-            (job_id, priority, state, json.dumps(request), at, at, error and json.dumps(error), plan and json.dumps(plan)),
+            " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (job_id, priority, int(request.get("dry_run", False)), state, json.dumps(request), at, at,
+             error and json.dumps(error), plan and json.dumps(plan)),
         )
         db.execute("INSERT INTO events (job_id, state, at) VALUES (?, 'queued', ?)", (job_id, at))
         if state != "queued":
@@ -124,7 +125,7 @@ def test_a_version_1_database_is_migrated_after_a_backup(tmp_path: Path) -> None
 def test_a_failing_migration_changes_nothing(tmp_path: Path) -> None:
     # an index already named like one the migration creates makes its third statement fail
     db = make_v1(tmp_path, "CREATE INDEX jobs_age ON jobs (seq);")
-    with pytest.raises(StorageError, match="already exists"):
+    with pytest.raises(StorageError, match="from schema version 1 to 2 failed .*already exists.*rolled back"):
         JobStore(tmp_path)
     assert _pragma(db, "user_version") == 0
     with sqlite3.connect(db) as check:
