@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import tempfile
 import threading
 import time
@@ -86,6 +87,7 @@ def _ms(values: list[float]) -> dict[str, float]:
 def run(jobs: int, mb: float, baseline_s: float) -> dict[str, Any]:
     """Fill, measure the baseline, run the retention passes under submissions; the figures."""
     settings = RetentionSection(keep_full_days=1.0, keep_row_days=2.0)
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="tracecell-retention-") as tmp:
         store = JobStore(tmp)
         stored = fill(store, jobs, mb)
@@ -125,6 +127,7 @@ def run(jobs: int, mb: float, baseline_s: float) -> dict[str, Any]:
         "submit_during_retention_ms": load_ms,
         "submit_max_ratio": round(load_ms["max"] / base_ms["max"], 2),
         "submit_p99_ratio": round(load_ms["p99"] / base_ms["p99"], 2),
+        "machine_load_1min (start, end)": f"{load_before:.1f}, {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs",
     }
 
 
