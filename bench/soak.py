@@ -135,6 +135,7 @@ def run(seconds: float, heartbeat_s: float, retention: Retention | None = None) 
         samples: list[tuple[float, int, int, int]] = []  # (t s, RSS KiB, database file KiB, WAL KiB)
         submitted: list[str] = []
         pending: dict[str, str | None] = {}
+        refused: set[str] = set()  # submissions answered with an error: never jobs
         finished_at: dict[str, float] = {}  # job id -> when its final state was seen (monotonic, s)
         pruned_checks: Counter[str] = Counter()
         t0 = time.monotonic()
@@ -157,6 +158,7 @@ def run(seconds: float, heartbeat_s: float, retention: Retention | None = None) 
                         if "state" not in reply:
                             outcomes[f"refused:{reply['error']}"] += 1
                             pending.pop(doc["id"])
+                            refused.add(doc["id"])
                     for job_id, code in list(pending.items()):
                         info = client.info(job_id)
                         if info["state"] not in FINAL:
@@ -175,16 +177,18 @@ def run(seconds: float, heartbeat_s: float, retention: Retention | None = None) 
                     time.sleep(0.1)
                 samples.append((time.monotonic() - t0, rss_kib(pid), *db_kib(daemon.state_dir)))
                 listed = client.list(100_000)
+                listed_at = time.monotonic()
         finally:
             exit_code = daemon.stop()
     end = time.monotonic()
     elapsed = end - t0
     stored = [j["id"] for j in listed["jobs"]]
     # a job is seen final up to a poll (0.1 s) after it finished: a row finished SEEN_LAG_S before
-    # that time may have been deleted by right
-    deletable_before = end - retention.keep_row_min * 60 + SEEN_LAG_S if retention.enabled else -np.inf
-    gone = set(submitted) - set(stored)
-    lost = sorted((set(submitted) - set(finished_at)) | {j for j in gone if finished_at.get(j, np.inf) > deletable_before})
+    # the listing may have been deleted by right
+    deletable_before = listed_at - retention.keep_row_min * 60 + SEEN_LAG_S if retention.enabled else -np.inf
+    jobs = set(submitted) - refused
+    gone = jobs - set(stored)
+    lost = sorted((jobs - set(finished_at)) | {j for j in gone if finished_at.get(j, np.inf) > deletable_before})
     gaps = beats.gaps()
     late = sum(e["late_cycles"] for e in executions)
     rss_after_warmup = [kib for t, kib, *_ in samples if t >= min(30.0, seconds / 3)] or [samples[-1][1]]
@@ -198,7 +202,7 @@ def run(seconds: float, heartbeat_s: float, retention: Retention | None = None) 
         "failures_by_cause": {k: v for k, v in outcomes.items() if k != "done"},
         "expected_failures_by_cause": dict(expected),
         "bad_jobs_with_wrong_code": dict(wrong_code),
-        "stored_exactly_once": len(stored) == len(set(stored)) and set(stored) <= set(submitted),
+        "stored_exactly_once": len(stored) == len(set(stored)) and set(stored) <= jobs,
         "deleted_by_retention": len(gone - set(lost)),
         "pruned_checks": dict(pruned_checks),
         "setpoints_streamed": sum(e["sent"] for e in executions),
