@@ -22,6 +22,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -30,12 +31,41 @@ from bench.report import report
 from cell.jobs import JobState
 from cell.retention import DAY_S, PassReport, retention_pass
 from cell.settings import RetentionSection
-from cell.store import DB_FILE, JobStore
+from cell.store import DB_FILE, JobStore, RetentionStep
 
 ROOT = Path(__file__).resolve().parent.parent
 SUBMIT_PERIOD_S = 0.01
 LARGEST_PAYLOAD = 8_000_000  # jobs.max_payload_bytes
 N_LARGEST = 3
+
+
+def runqueue_wait_s() -> float:
+    """Time this thread has spent runnable but waiting for a CPU, s (Linux schedstat)."""
+    return int(Path("/proc/thread-self/schedstat").read_text().split()[1]) / 1e9
+
+
+class TimedStore:
+    """The store as retention sees it, noting per step how long the calling thread waited for a
+    CPU meanwhile (other processes' SCHED_FIFO streaming threads preempt it on a shared machine)."""
+
+    def __init__(self, store: JobStore) -> None:
+        self.store = store
+        self.steps: list[tuple[str, float, float, float]] = []  # kind, held s, CPU s, CPU wait s
+
+    def _timed(self, kind: str, step: Callable[..., RetentionStep], *args: Any) -> RetentionStep:
+        waited = runqueue_wait_s()
+        result = step(*args)
+        self.steps.append((kind, result.held_s, result.cpu_s, runqueue_wait_s() - waited))
+        return result
+
+    def prune_step(self, *args: Any) -> RetentionStep:
+        return self._timed("prune", self.store.prune_step, *args)
+
+    def delete_step(self, *args: Any) -> RetentionStep:
+        return self._timed("delete", self.store.delete_step, *args)
+
+    def reclaim_step(self, *args: Any) -> RetentionStep:
+        return self._timed("reclaim", self.store.reclaim_step, *args)
 
 
 class Submitter:
@@ -97,10 +127,11 @@ def run(jobs: int, mb: float, baseline_s: float) -> dict[str, Any]:
         with Submitter(store, "base") as base:
             time.sleep(baseline_s)
         passes: list[PassReport] = []
+        timed = TimedStore(store)
         started = time.monotonic()
         with Submitter(store, "load") as load:
             for days in (1.5, 2.5):  # prune everything, then delete everything
-                passes.append(retention_pass(store, lambda: settings, now=time.time() + days * DAY_S))
+                passes.append(retention_pass(timed, lambda: settings, now=time.time() + days * DAY_S))  # type: ignore[arg-type]
         pass_s = time.monotonic() - started
         store.close()
         size_after = (Path(tmp) / DB_FILE).stat().st_size
@@ -115,11 +146,16 @@ def run(jobs: int, mb: float, baseline_s: float) -> dict[str, Any]:
         "steps": passes[0].steps + passes[1].steps,
         "longest_step_ms": round(1e3 * max(p.longest_step_s for p in passes), 2),
         "longest_step_cpu_ms": round(1e3 * max(p.longest_step_cpu_s for p in passes), 2),
-        "longest_by_kind_ms (wall / cpu)": {
-            kind: f"{1e3 * max(p.longest_by_kind.get(kind, (0, 0))[0] for p in passes):.1f} / "
-                  f"{1e3 * max(p.longest_by_kind.get(kind, (0, 0))[1] for p in passes):.1f}"
+        "longest_step_less_cpu_wait_ms": round(1e3 * max(held - wait for _, held, _, wait in timed.steps), 2),
+        "by_kind_max_ms (held / cpu / held less cpu wait)": {
+            kind: " / ".join(f"{1e3 * max(s[k] if k < 3 else s[1] - s[3] for s in timed.steps if s[0] == kind):.1f}"
+                             for k in (1, 2, 4))
             for kind in ("prune", "delete", "reclaim")
         },
+        "steps_held_over_100ms (of which less cpu wait)": (
+            f"{sum(held > 0.1 for _, held, _, _ in timed.steps)} "
+            f"({sum(held - wait > 0.1 for _, held, _, wait in timed.steps)})"
+        ),
         "passes_s": round(pass_s, 2),
         "submits_baseline": len(base.latencies),
         "submit_baseline_ms": base_ms,
