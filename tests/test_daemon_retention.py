@@ -18,9 +18,17 @@ KEEP_ROW_S = 3.0
 PERIOD_S = 0.5
 
 
-def _retention(enabled: bool) -> str:
+def _retention(enabled: bool, keep_row_s: float = KEEP_ROW_S) -> str:
     return (f"[retention]\nenabled = {str(enabled).lower()}\nkeep_full_days = {KEEP_FULL_S / DAY_S!r}\n"
-            f"keep_row_days = {KEEP_ROW_S / DAY_S!r}\ncheck_period_s = {PERIOD_S}\npause_s = 0.0\n")
+            f"keep_row_days = {keep_row_s / DAY_S!r}\ncheck_period_s = {PERIOD_S}\npause_s = 0.0\n")
+
+
+def _reload(daemon: Daemon, old: str, new: str) -> float:
+    """Replace the [retention] table and SIGHUP; the time of the signal (UNIX s)."""
+    daemon.config.write_text(daemon.config.read_text().replace(old, new))
+    at = time.time()
+    daemon.process.send_signal(signal.SIGHUP)
+    return at
 
 
 def _until(client: Any, job_id: str, predicate: Any, timeout_s: float = 20.0) -> dict[str, Any]:
@@ -48,16 +56,16 @@ def test_sighup_switches_retention_on_prune_then_delete_never_a_waiting_job(tmp_
             whole = client.info("old")
             assert whole["pruned"] is None and whole["request"]["id"] == "old" and "contours" in whole["plan"]
 
-            daemon.config.write_text(daemon.config.read_text().replace(_retention(False), _retention(True)))
-            sighup_at = time.time()
-            daemon.process.send_signal(signal.SIGHUP)
-            pruned = _until(client, "old", lambda i: i.get("pruned") is not None or i.get("error") == "unknown_job")
-            if pruned.get("error") != "unknown_job":  # a pass may prune and delete it in one go
-                assert pruned["pruned"]["dropped"] == ["request", "plan"]
-                assert sighup_at <= pruned["pruned"]["at"] <= time.time()
-                assert pruned["state"] == "done" and pruned["request"] is None
-                assert pruned["plan"]["metrics"] == whole["plan"]["metrics"] and "contours" not in pruned["plan"]
-                assert pruned["events"] == whole["events"]
+            # on, rows kept for an hour: "old" is pruned
+            sighup_at = _reload(daemon, _retention(False), _retention(True, keep_row_s=3600.0))
+            pruned = _until(client, "old", lambda i: i.get("pruned") is not None)
+            assert pruned["pruned"]["dropped"] == ["request", "plan"]
+            assert sighup_at <= pruned["pruned"]["at"] <= time.time()
+            assert pruned["state"] == "done" and pruned["request"] is None
+            assert pruned["plan"]["metrics"] == whole["plan"]["metrics"] and "contours" not in pruned["plan"]
+            assert pruned["events"] == whole["events"]
+            # rows kept for KEEP_ROW_S: "old" is deleted
+            _reload(daemon, _retention(True, keep_row_s=3600.0), _retention(True))
             _until(client, "old", lambda i: i.get("error") == "unknown_job")
             time.sleep(2 * PERIOD_S)  # two more passes
 
