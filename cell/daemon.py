@@ -34,6 +34,7 @@ from cell.intake import Intake, Refusal, reply_for
 from cell.jobs import ErrorCode, JobState
 from cell.keys import CellKeys
 from cell.planner_worker import PlannerWorker
+from cell.retention import RetentionWorker
 from cell.scheduler import Scheduler
 from cell.settings import CellSettings, SettingsError, load_settings
 from cell.store import JobRecord, JobStore, plan_summary
@@ -157,6 +158,7 @@ class Daemon:
             board.announce(record)
         executor.start()
         self.scheduler.start()
+        self.retention = RetentionWorker(self.store, lambda: self.settings.retention).start()
         self._state = "running"
         notify.notify("READY=1")
         assert self.api.instance is not None
@@ -226,6 +228,8 @@ class Daemon:
             self.api = None
         if self._arm is not None:
             self._arm.close()
+        if hasattr(self, "retention"):
+            self.retention.stop()
         if hasattr(self, "store"):
             self.store.close()
         log.info("daemon stopped")
@@ -247,6 +251,8 @@ class Daemon:
         self.intake.max_queued = new.jobs.max_queued
         self.intake.max_contours = new.planning.max_contours
         self.intake.max_points = new.planning.max_points
+        if hasattr(self, "retention"):
+            self.retention.wake()
         log.info("SIGHUP: configuration reloaded%s",
                  f"; a restart is needed for: {', '.join(pending)}" if pending else "")
 
@@ -306,6 +312,7 @@ class Daemon:
             "events": self.store.events(job_id),
             "plan": None if record.plan is None else plan_summary(record.plan),
             "execution": record.execution,
+            "pruned": record.pruned,
         }
 
     def _plan(self, job_id: str) -> str:

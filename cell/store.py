@@ -12,6 +12,12 @@ Restart rules (:meth:`JobStore.recover`): a job that was ``running`` becomes ``i
 back to ``queued`` (plans are deterministic and are not persisted, so it is planned again);
 queued jobs stay queued, in their order.
 
+Schema: versioned and migrated at open (:mod:`cell.store_schema`); a database of a newer release
+raises :class:`SchemaTooNewError`. Retention (:mod:`cell.retention`) drives the bounded
+``prune_step`` / ``delete_step`` / ``reclaim_step`` below.
+
+WAL checkpoints run in a thread of their own (:mod:`cell.wal_checkpoint`), never inside a write.
+
 Storage faults: a database that cannot be opened or fails SQLite's ``quick_check`` (corrupt, not
 a database, unreadable or read-only folder) raises :class:`StorageError` at open and the file is
 left as it is (the daemon refuses to start; a person decides). A write that fails (disk full,
@@ -31,38 +37,13 @@ from pathlib import Path
 from typing import Any
 
 from cell import jsontext
-from cell.jobs import ErrorCode, JobState
+from cell.jobs import FINAL_STATES, ErrorCode, JobState
+from cell.store_schema import AUTO_VACUUM_INCREMENTAL, SchemaError, SchemaTooNew, open_schema
+from cell.wal_checkpoint import WalCheckpointer
 
 DB_FILE = "jobs.sqlite3"
-
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS jobs (
-    seq INTEGER PRIMARY KEY AUTOINCREMENT,
-    id TEXT UNIQUE NOT NULL,
-    priority INTEGER NOT NULL,
-    dry_run INTEGER NOT NULL,
-    state TEXT NOT NULL,
-    request TEXT,
-    submitted_at REAL NOT NULL,
-    updated_at REAL NOT NULL,
-    error TEXT,
-    plan TEXT,
-    execution TEXT
-);
-CREATE INDEX IF NOT EXISTS jobs_queue ON jobs (state, priority DESC, seq);
-CREATE TABLE IF NOT EXISTS events (
-    n INTEGER PRIMARY KEY AUTOINCREMENT,
-    job_id TEXT NOT NULL REFERENCES jobs (id),
-    state TEXT NOT NULL,
-    at REAL NOT NULL,
-    detail TEXT
-);
-CREATE INDEX IF NOT EXISTS events_job ON events (job_id, n);
-CREATE TABLE IF NOT EXISTS plans (
-    job_id TEXT PRIMARY KEY REFERENCES jobs (id),
-    report TEXT NOT NULL
-);
-"""
+WAL_SIZE_LIMIT_BYTES = 16 * 1024 * 1024
+"""The WAL file is truncated back to this after a checkpoint (large deletes grow it), bytes."""
 
 #: The parts of a plan report left out of its summary: the contour points and the trajectory's
 #: per-segment summary (together ~99 % of a picture's report).
@@ -97,6 +78,10 @@ class StorageError(StoreError):
     """The database cannot be opened or written (corrupt, disk full, read-only); nothing changed."""
 
 
+class SchemaTooNewError(StorageError):
+    """The database was written by a newer release (schema version above this one's); left untouched."""
+
+
 def _dumps(value: Any) -> str | None:
     return None if value is None else json.dumps(value, separators=(",", ":"))
 
@@ -125,6 +110,8 @@ class JobRecord:
     error: dict[str, Any] | None
     plan: dict[str, Any] | None
     execution: dict[str, Any] | None
+    pruned: dict[str, Any] | None = None
+    """What retention dropped and when: ``{"at": UNIX time s, "dropped": [column, ...]}``; None if whole."""
 
     def summary(self) -> dict[str, Any]:
         """Short JSON form (for lists and status): no request, no plan."""
@@ -141,16 +128,17 @@ class JobRecord:
         return out
 
 
-_COLUMNS = "seq, id, priority, dry_run, state, request, submitted_at, updated_at, error, plan, execution"
+_COLUMNS = "seq, id, priority, dry_run, state, request, submitted_at, updated_at, error, plan, execution, pruned_at, pruned"
 #: The same columns with the request, plan and execution left out (None): a job's summary only.
-_SUMMARY_COLUMNS = "seq, id, priority, dry_run, state, NULL, submitted_at, updated_at, error, NULL, NULL"
+_SUMMARY_COLUMNS = "seq, id, priority, dry_run, state, NULL, submitted_at, updated_at, error, NULL, NULL, pruned_at, pruned"
 
 
 def _record(row: tuple[Any, ...]) -> JobRecord:
-    seq, job_id, priority, dry_run, state, request, submitted, updated, error, plan, execution = row
+    seq, job_id, priority, dry_run, state, request, submitted, updated, error, plan, execution, pruned_at, pruned = row
     return JobRecord(
         seq, job_id, priority, bool(dry_run), JobState(state), _loads(request), submitted, updated,
         _loads(error), _loads(plan), _loads(execution),
+        None if pruned_at is None else {"at": pruned_at, "dropped": _loads(pruned)},
     )
 
 
@@ -167,19 +155,30 @@ class JobStore:
         except (OSError, sqlite3.Error) as exc:
             raise StorageError(f"cannot open the job database {self.path}: {exc}") from exc
         try:
+            if self._db.execute("PRAGMA page_count").fetchone()[0] == 0:  # a new file: before WAL writes page 1
+                self._db.execute(f"PRAGMA auto_vacuum={AUTO_VACUUM_INCREMENTAL}")
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.execute("PRAGMA foreign_keys=ON")
+            self._db.execute(f"PRAGMA journal_size_limit={WAL_SIZE_LIMIT_BYTES}")
+            # freed pages are not zeroed one by one (that writes a whole picture into the WAL);
+            # retention gives them back to the file system in the same pass (incremental vacuum)
+            self._db.execute("PRAGMA secure_delete=FAST")
             (check,) = self._db.execute("PRAGMA quick_check(1)").fetchone()
             if check != "ok":
                 raise sqlite3.DatabaseError(f"quick_check: {check}")
-            self._db.executescript(_SCHEMA)
+            open_schema(self._db, self.path)
+            self._db.execute("PRAGMA wal_autocheckpoint=0")  # the checkpointer's thread does it
+        except SchemaError as exc:
+            self._db.close()
+            raise (SchemaTooNewError if isinstance(exc, SchemaTooNew) else StorageError)(str(exc)) from exc
         except sqlite3.Error as exc:
             self._db.close()
             raise StorageError(
                 f"the job database {self.path} is unusable ({exc}); it was left as it is: "
                 "move it aside to start with an empty queue"
             ) from exc
+        self._checkpointer = WalCheckpointer(self.path).start()
 
     @contextmanager
     def _write(self) -> Iterator[None]:
@@ -205,7 +204,8 @@ class JobStore:
             raise
 
     def close(self) -> None:
-        """Close the database (further calls fail)."""
+        """Close the database (further calls fail); the last connection checkpoints the WAL."""
+        self._checkpointer.stop()
         with self._lock:
             self._db.close()
 
@@ -365,3 +365,122 @@ class JobStore:
             else:
                 changed.append(self.transition(job_id, JobState.QUEUED))
         return changed
+
+    # -- retention (cell/retention.py drives these in small steps) ------------------------------
+
+    def prune_step(self, finished_before: float, max_rows: int, max_bytes: int) -> RetentionStep:
+        """Drop the request and the bulky part of the plan report (:data:`PLAN_KEPT` stays) of the
+        oldest finished jobs last changed before ``finished_before`` (UNIX time, s): at most
+        ``max_rows`` jobs, stopping once ``max_bytes`` of text were dropped (so at most that plus
+        one job). State, events, error and execution summary stay; ``pruned`` records what went
+        and when.
+        """
+        with self._lock:
+            started = _clocks()
+            with self._write():
+                now, dropped_bytes, count = time.time(), 0, 0
+                for job_id in self._finished_before(finished_before, max_rows, unpruned=True):
+                    size, plan = self._db.execute(f"SELECT {_SIZE}, plan FROM jobs WHERE id = ?", (job_id,)).fetchone()
+                    kept = None if plan is None else {k: v for k, v in json.loads(plan).items() if k in PLAN_KEPT}
+                    dropped = ["request"] + ([] if plan is None else ["plan"])
+                    self._db.execute(
+                        "UPDATE jobs SET request = NULL, plan = ?, pruned_at = ?, pruned = ? WHERE id = ?",
+                        (_dumps(kept), now, _dumps(dropped), job_id),
+                    )
+                    self._db.execute("DELETE FROM plans WHERE job_id = ?", (job_id,))
+                    count, dropped_bytes = count + 1, dropped_bytes + size
+                    if dropped_bytes >= max_bytes:
+                        break
+            return RetentionStep.since(count, started)
+
+    def delete_step(self, finished_before: float, max_rows: int, max_bytes: int) -> RetentionStep:
+        """Delete the oldest finished jobs (row and events) last changed before ``finished_before``
+        (UNIX time, s): at most ``max_rows``, stopping once ``max_bytes`` of stored text went."""
+        with self._lock:
+            started = _clocks()
+            with self._write():
+                deleted_bytes, count = 0, 0
+                for job_id in self._finished_before(finished_before, max_rows, unpruned=False):
+                    (size,) = self._db.execute(f"SELECT {_SIZE} FROM jobs WHERE id = ?", (job_id,)).fetchone()
+                    self._db.execute("DELETE FROM events WHERE job_id = ?", (job_id,))
+                    self._db.execute("DELETE FROM plans WHERE job_id = ?", (job_id,))
+                    self._db.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
+                    count, deleted_bytes = count + 1, deleted_bytes + size
+                    if deleted_bytes >= max_bytes:
+                        break
+            return RetentionStep.since(count, started)
+
+    def _finished_before(self, before: float, limit: int, unpruned: bool) -> list[str]:
+        """Ids of the oldest ``limit`` finished jobs last changed before ``before`` (index only)."""
+        rows = self._db.execute(
+            f"SELECT id FROM jobs {'INDEXED BY jobs_unpruned' if unpruned else 'INDEXED BY jobs_age'}"
+            f" WHERE {'pruned_at IS NULL AND ' if unpruned else ''}updated_at < ? AND state IN ({_FINAL_MARKS})"
+            " ORDER BY updated_at LIMIT ?",
+            (before, *_FINAL_VALUES, limit),
+        ).fetchall()
+        return [job_id for (job_id,) in rows]
+
+    def reclaim_step(self, max_pages: int) -> RetentionStep:
+        """Give back at most ``max_pages`` free pages to the file system (incremental vacuum; the
+        file shrinks at the next WAL checkpoint). Counts the pages given back; 0 when none are free
+        or the database is not in incremental auto-vacuum mode.
+
+        Raises:
+            StorageError: the database cannot be written.
+        """
+        with self._lock:
+            started = _clocks()
+            before = self._free_pages()
+            try:
+                # executescript steps the pragma to completion (execute() frees a single page)
+                self._db.executescript(f"BEGIN IMMEDIATE; PRAGMA incremental_vacuum({int(max_pages)}); COMMIT;")
+            except sqlite3.Error as exc:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise StorageError(f"cannot write the job database: {exc}") from exc
+            return RetentionStep.since(before - self._free_pages(), started)
+
+    def space(self) -> dict[str, int]:
+        """The database's pages: ``page_size`` (bytes), ``pages`` (file), ``free_pages``, ``auto_vacuum``."""
+        with self._lock:
+            return {
+                "page_size": self._db.execute("PRAGMA page_size").fetchone()[0],
+                "pages": self._db.execute("PRAGMA page_count").fetchone()[0],
+                "free_pages": self._free_pages(),
+                "auto_vacuum": self._db.execute("PRAGMA auto_vacuum").fetchone()[0],
+            }
+
+    def _free_pages(self) -> int:
+        return int(self._db.execute("PRAGMA freelist_count").fetchone()[0])
+
+
+@dataclass(frozen=True)
+class RetentionStep:
+    """One retention step: how many jobs (or pages) it handled, how long it held the store (wall
+    time, s) and the CPU time of the holding thread meanwhile, s (held_s - cpu_s: waiting for
+    the disk or for a CPU)."""
+
+    count: int
+    held_s: float
+    cpu_s: float
+
+    @classmethod
+    def since(cls, count: int, started: tuple[float, float]) -> RetentionStep:
+        """The step that began at ``started`` (:func:`_clocks`) and ends now."""
+        return cls(count, time.monotonic() - started[0], time.thread_time() - started[1])
+
+
+def _clocks() -> tuple[float, float]:
+    """Wall (monotonic) and this thread's CPU clock, s."""
+    return time.monotonic(), time.thread_time()
+
+
+PLAN_KEPT = frozenset({"metrics", "period_s", "draw_speed_mm_s", "clearance_mm", "draw_height_mm"})
+"""Plan report keys a pruned job keeps (its figures); contours, tour, trajectory and validation go."""
+
+_FINAL_VALUES = tuple(sorted(s.value for s in FINAL_STATES))
+_FINAL_MARKS = ", ".join("?" * len(_FINAL_VALUES))
+_SIZE = (
+    "COALESCE(length(request), 0) + COALESCE(length(plan), 0)"
+    " + COALESCE((SELECT length(report) FROM plans WHERE plans.job_id = jobs.id), 0)"
+)

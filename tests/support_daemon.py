@@ -99,6 +99,7 @@ class Daemon:
     :param endpoint: the listen endpoint (default: a free port on 127.0.0.1).
     :param robot: the robot model.
     :param root: the source tree to run the daemon from (benches run an older checkout too).
+    :param heartbeat_period_s: the daemon's heartbeat period, s.
     """
 
     def __init__(
@@ -116,6 +117,7 @@ class Daemon:
         endpoint: str | None = None,
         robot: str = ROBOT,
         root: Path = ROOT,
+        heartbeat_period_s: float = 0.2,
     ) -> None:
         self.tmp = tmp
         self.root = root
@@ -134,7 +136,7 @@ class Daemon:
             f'[cell]\nid = "{cell_id}"\nstate_dir = "{self.state_dir}"\nrobot = "{robot}"\n'
             f'[zenoh]\nconfig = "{root / "config" / "zenoh.json5"}"\nlisten = ["{self.endpoint}"]\n'
             f"connect = {json.dumps(list(connect))}\n"
-            f"heartbeat_period_s = 0.2\n{claim}{zenoh_extra}" + driver + extra
+            f"heartbeat_period_s = {heartbeat_period_s}\n{claim}{zenoh_extra}" + driver + extra
         )
         self.process: subprocess.Popen[bytes] | None = None
         self.log = tmp / "daemon.log"
