@@ -54,7 +54,8 @@ def test_sighup_switches_retention_on_prune_then_delete_never_a_waiting_job(tmp_
             wait_state(client, "waiting", {"ready"}, timeout_s=60)
             time.sleep(KEEP_ROW_S + 2 * PERIOD_S)  # retention is off: every job is older than keep_row now
             whole = client.info("old")
-            assert whole["pruned"] is None and whole["request"]["id"] == "old" and "contours" in whole["plan"]
+            assert whole["pruned"] is None and whole["request"]["id"] == "old"
+            assert "contours" in client.plan("old")["plan"]
 
             # on, rows kept for an hour: "old" is pruned
             sighup_at = _reload(daemon, _retention(False), _retention(True, keep_row_s=3600.0))
@@ -62,7 +63,8 @@ def test_sighup_switches_retention_on_prune_then_delete_never_a_waiting_job(tmp_
             assert pruned["pruned"]["dropped"] == ["request", "plan"]
             assert sighup_at <= pruned["pruned"]["at"] <= time.time()
             assert pruned["state"] == "done" and pruned["request"] is None
-            assert pruned["plan"]["metrics"] == whole["plan"]["metrics"] and "contours" not in pruned["plan"]
+            assert pruned["plan"]["metrics"] == whole["plan"]["metrics"]
+            assert client.plan("old")["plan"] == pruned["plan"]  # the whole report went too
             assert pruned["events"] == whole["events"]
             # rows kept for KEEP_ROW_S: "old" is deleted
             _reload(daemon, _retention(True, keep_row_s=3600.0), _retention(True))
