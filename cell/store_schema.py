@@ -123,15 +123,7 @@ def open_schema(db: sqlite3.Connection, path: Path) -> None:
             "is: run that release again, or restore the .bak copy made when it migrated the file"
         )
     if version == 0:
-        db.execute("BEGIN IMMEDIATE")
-        try:
-            for statement in _statements(_CURRENT):
-                db.execute(statement)
-            db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-            db.execute("COMMIT")
-        except BaseException:
-            db.execute("ROLLBACK")
-            raise
+        _apply(db, _statements(_CURRENT))
         return
     if version < SCHEMA_VERSION:
         copy = backup_path(path, version, time.time())
@@ -169,11 +161,16 @@ def _backup(db: sqlite3.Connection, copy: Path) -> None:
 
 def _migrate(db: sqlite3.Connection, version: int) -> None:
     """Apply every migration from ``version`` up in one transaction, recording the new version."""
+    _apply(db, [statement for step in range(version, SCHEMA_VERSION) for statement in MIGRATIONS[step]])
+
+
+def _apply(db: sqlite3.Connection, statements: list[str]) -> None:
+    """Run ``statements`` and set the version to :data:`SCHEMA_VERSION`, all in one transaction
+    (rolled back whole on any error)."""
     db.execute("BEGIN IMMEDIATE")
     try:
-        for step in range(version, SCHEMA_VERSION):
-            for statement in MIGRATIONS[step]:
-                db.execute(statement)
+        for statement in statements:
+            db.execute(statement)
         db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
         db.execute("COMMIT")
     except BaseException:
