@@ -58,17 +58,20 @@ class Configure:
 
 
 @dataclass(frozen=True)
-class Connect:
-    """Open the arm's connections (reply: :class:`Reply`)."""
+class _Numbered:
+    """A command the daemon numbers (``seq``): replies and reports name the command they answer."""
 
     seq: int
 
 
 @dataclass(frozen=True)
-class Prepare:
-    """Power on, enable, enter servo mode (reply: :class:`Reply`)."""
+class Connect(_Numbered):
+    """Open the arm's connections (reply: :class:`Reply`)."""
 
-    seq: int
+
+@dataclass(frozen=True)
+class Prepare(_Numbered):
+    """Power on, enable, enter servo mode (reply: :class:`Reply`)."""
 
 
 @dataclass(frozen=True)
@@ -81,31 +84,23 @@ class StreamOrder:
 
 
 @dataclass(frozen=True)
-class Cancel:
+class Cancel(_Numbered):
     """Bring stream ``seq`` to a controlled stop (no reply: the stream's Outcome says ``cancelled``)."""
 
-    seq: int
-
 
 @dataclass(frozen=True)
-class Stop:
+class Stop(_Numbered):
     """Controlled stop of any running stream, then leave servo mode (reply: :class:`Reply`)."""
 
-    seq: int
-
 
 @dataclass(frozen=True)
-class Disconnect:
+class Disconnect(_Numbered):
     """Leave servo mode where possible and close the arm's connections (reply: :class:`Reply`)."""
 
-    seq: int
-
 
 @dataclass(frozen=True)
-class Exit:
+class Exit(_Numbered):
     """Disconnect and end the stream process (no reply: the process exits)."""
-
-    seq: int
 
 
 Command = Connect | Prepare | StreamOrder | Cancel | Stop | Disconnect | Exit
