@@ -10,7 +10,7 @@ folders excepted). Checked:
 - Markdown links to local files resolve from the linking file's folder, and their ``#anchor`` is
   a heading of the target;
 - ``jaka-tcp-protocol`` and ``library-notes`` are only ever cited as a path to their docs file,
-  and a quoted section after a docs path (``docs/x.md, "Servo streaming"``) is a heading there;
+  and a quoted section after a docs path (``docs/jaka-tcp-protocol.md, "Servo streaming"``) is a heading there;
 - nothing points outside the repository (the developers' ``shared/`` folder);
 - every "Table N", "Fig. N" / "Figs. N-M" and "method step N" has its section in
   docs/method.md, which carries the paper's citation.
@@ -185,10 +185,14 @@ def test_readme_indexes_the_docs() -> None:
         assert f"(docs/{doc.name})" in readme, doc.name
 
 
+MISSING_DOC = "docs/" + "nowhere.md"
+"""A docs path that does not exist (built, so this file itself cites no missing doc)."""
+
+
 @pytest.mark.parametrize(
     ("text", "reference"),
     [
-        ("see docs/nowhere.md", "docs/nowhere.md"),
+        (f"see {MISSING_DOC}", MISSING_DOC),
         ("run scripts/missing.py first", "scripts/missing.py"),
         ("facts (see library-notes)", "library-notes"),
         ("the protocol (jaka-tcp-protocol.md)", "jaka-tcp-protocol.md"),

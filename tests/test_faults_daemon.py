@@ -92,11 +92,10 @@ def test_kill_9_at_every_job_state_then_restart(daemons) -> None:
 
 @contextmanager
 def tmpfs(where: Path, size: str) -> Iterator[Path]:
-    """A tmpfs of ``size`` mounted at ``where`` (skips the test if mounting is not allowed)."""
+    """A tmpfs of ``size`` mounted at ``where`` (the tests run as root, as CI does: a failed mount fails)."""
     where.mkdir()
     done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)], capture_output=True)
-    if done.returncode:
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    assert done.returncode == 0, f"cannot mount a tmpfs (run the tests as root): {done.stderr.decode().strip()}"
     try:
         yield where
     finally:

@@ -151,7 +151,8 @@ def test_daemon_killed_mid_stream_stream_process_stops_the_arm_smoothly_and_exit
         assert process_gone(pid, within_s=10.0), "the stream process kept running without its daemon"
         assert at_rest(arm)
         after = arm.recorded_joints_rad()[at_kill - 1:]
-        assert 1 < len(after) < 250, f"{len(after)} setpoints after the kill: kept streaming?"
+        assert len(after) > 1, "nothing was sent after the kill: the arm stopped dead"
+        assert len(after) < 250, f"{len(after)} setpoints after the kill: kept streaming?"
         speeds = _speeds(after)
         assert speeds[-1] < 0.02 * speed_at_kill, "stopped dead instead of decelerating"
         # a jerk-limited stop: inside the acceleration limits all the way to rest
