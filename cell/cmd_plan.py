@@ -22,7 +22,7 @@ from planning.errors import InvalidContoursError, PlanningError, UnreadablePictu
 from planning.internal import InternalError, where
 from planning.ordering import METHODS
 from planning.pipeline import PlanRequest, PlanResult, plan, write_plan
-from planning.picture import _read_source
+from planning.picture import read_source
 from planning.placement import Placement
 from planning.readers.dispatch import sniff_format
 from planning.trajectory import TrajectoryParams
@@ -77,7 +77,7 @@ def request_from_args(picture: str, args: argparse.Namespace) -> PlanRequest:
     )
     if Path(picture).suffix.lower() == ".json":
         return PlanRequest(polylines=_read_polylines(picture), **common)
-    data = _read_source(picture)
+    data = read_source(picture)
     kind = sniff_format(data)
     drawing = drawing_options(args, kind if kind != "raster" else None, args.width_mm is not None)
     return PlanRequest(picture=data, placement=Placement(width_mm=args.width_mm), drawing=drawing, **common)

@@ -193,7 +193,9 @@ def simplify(points: np.ndarray, closed: bool, tol_mm: float) -> np.ndarray:
     return points[_kept_rows(rel32, kept32, closed)]
 
 
-def _check_limits(contours: Sequence[Contour], options: ExtractionOptions) -> None:
+def check_limits(contours: Sequence[Contour], options: ExtractionOptions) -> None:
+    """Raise TooManyContoursError / TooManyPointsError when ``contours`` exceed the limits of
+    ``options`` (every contour source calls this: pictures, polylines, drawings, raster modes)."""
     if len(contours) > options.max_contours:
         raise TooManyContoursError(
             f"{len(contours):,} contours exceed the limit of {options.max_contours:,}; "
@@ -207,7 +209,7 @@ def _check_limits(contours: Sequence[Contour], options: ExtractionOptions) -> No
         )
 
 
-def _report(
+def contour_report(
     source: str,
     image_size_px: tuple[int, int] | None,
     mm_per_px: float | None,
@@ -217,6 +219,7 @@ def _report(
     dropped: Counter[str],
     cleaned: CleaningCounts,
 ) -> ContourReport:
+    """The :class:`ContourReport` of the kept ``contours`` (mm) of one source."""
     return ContourReport(
         source=source,
         image_size_px=image_size_px,
@@ -354,8 +357,8 @@ def contours_from_picture(
             "draw strokes at least 2 px wide, or place the picture larger (width_mm) or lower "
             "the minimums"
         )
-    _check_limits(contours, options)
-    report = _report(
+    check_limits(contours, options)
+    report = contour_report(
         "picture", (shape[1], shape[0]), scale, size_mm, len(chains), contours, dropped, cleaned
     )
     log.info(
@@ -488,10 +491,10 @@ def contours_from_polylines(
             "over the same points has no path to trace; lower the tolerance or give distinct "
             "points"
         )
-    _check_limits(contours, options)
+    check_limits(contours, options)
     every = np.vstack([c.points for c in contours])
     extent = every.max(axis=0) - every.min(axis=0)
-    report = _report(
+    report = contour_report(
         "polylines", None, None, (float(extent[0]), float(extent[1])), len(polylines),
         contours, dropped, cleaned,
     )

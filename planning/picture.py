@@ -87,7 +87,8 @@ def picture_size(data: bytes) -> tuple[int, int]:
     return width, height
 
 
-def _read_source(source: bytes | bytearray | memoryview | str | os.PathLike[str]) -> bytes:
+def read_source(source: bytes | bytearray | memoryview | str | os.PathLike[str]) -> bytes:
+    """The bytes of a picture given as bytes or a file path (UnreadablePictureError if unreadable)."""
     if isinstance(source, (bytes, bytearray, memoryview)):
         return bytes(source)
     if isinstance(source, (str, os.PathLike)):
@@ -139,7 +140,7 @@ def load_grey(
     """
     if isinstance(max_pixels, bool) or not isinstance(max_pixels, int) or max_pixels <= 0:
         raise InvalidOptionsError(f"max_pixels must be a positive integer, got {max_pixels!r}")
-    data = _read_source(source)
+    data = read_source(source)
     if not data:
         where = f" ({source})" if isinstance(source, (str, os.PathLike)) else ""
         raise EmptyPictureError(f"the picture is empty (0 bytes){where}")

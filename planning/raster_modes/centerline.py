@@ -31,8 +31,8 @@ from planning.contours import (
     DROP_LENGTH,
     ContourReport,
     ExtractionOptions,
-    _check_limits,
-    _report,
+    check_limits,
+    contour_report,
     clean_given,
 )
 from planning.errors import NoContoursError
@@ -262,8 +262,8 @@ def contours_from_centerline(
             f"{options.min_length_mm} mm ({sum(dropped.values())} strokes dropped); place it larger "
             "(width_mm), lower min_length_mm, or check the threshold"
         )
-    _check_limits(contours, options)
-    report = _report("picture", (shape[1], shape[0]), scale, placement.size_mm(shape),
+    check_limits(contours, options)
+    report = contour_report("picture", (shape[1], shape[0]), scale, placement.size_mm(shape),
                      len(strokes) + dots, contours, dropped, cleaned)
     log.info("centre lines: %d strokes kept of %d, %.1f mm", report.kept, report.found, report.total_length_mm)
     return contours, report

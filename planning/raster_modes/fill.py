@@ -27,7 +27,7 @@ from shapely.geometry import LineString, MultiLineString, Polygon
 
 from planning.contour import Contour
 from planning.cleaning import CleaningCounts
-from planning.contours import DROP_AREA, ContourReport, ExtractionOptions, _check_limits, _report
+from planning.contours import DROP_AREA, ContourReport, ExtractionOptions, check_limits, contour_report
 from planning.errors import NoContoursError
 from planning.placement import Placement
 
@@ -164,8 +164,8 @@ def contours_from_fill(
             f"the {shape[1]} x {shape[0]} px picture has no ink region to fill with {spacing_mm} mm "
             f"hatching ({len(regions)} regions, {len(regions) - len(kept)} under {options.min_area_mm2} mm^2)"
         )
-    _check_limits(contours, options)
-    report = _report("picture", (shape[1], shape[0]), placement.scale(shape), placement.size_mm(shape),
+    check_limits(contours, options)
+    report = contour_report("picture", (shape[1], shape[0]), placement.scale(shape), placement.size_mm(shape),
                      len(contours) + sum(dropped.values()), contours, dropped, cleaned)
     log.info("fill %.2f mm at %.0f deg: %d regions -> %d strokes, %.1f mm", spacing_mm, angle_deg,
              len(kept), len(contours), report.total_length_mm)

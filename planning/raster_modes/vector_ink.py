@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from planning.contour import Contour
-from planning.contours import ContourReport, ExtractionOptions, _check_limits
+from planning.contours import ContourReport, ExtractionOptions, check_limits
 from planning.placement import Placement
 from planning.readers.options import DrawingOptions
 
@@ -64,7 +64,7 @@ def vector_mode(
     else:
         made, inner = contours_from_fill(mask, placement, extraction, drawing.fill_spacing_mm, drawing.fill_angle_deg)
     out = [*made, *strokes]
-    _check_limits(out, extraction)
+    check_limits(out, extraction)
     dropped = dict(inner.dropped)
     for reason, n in report.dropped.items():
         dropped[reason] = dropped.get(reason, 0) + n

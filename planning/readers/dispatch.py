@@ -16,7 +16,7 @@ import re
 from planning.contour import Contour
 from planning.contours import ContourReport, ExtractionOptions, contours_from_picture
 from planning.errors import UnreadablePictureError
-from planning.picture import _read_source, binarise, load_grey
+from planning.picture import read_source, binarise, load_grey
 from planning.placement import Placement
 from planning.readers.options import DrawingOptions
 
@@ -56,7 +56,7 @@ def contours_from_drawing(
     Raises:
         PlanningError subclasses only: each reader documents its own.
     """
-    data = _read_source(source)
+    data = read_source(source)
     kind = sniff_format(data) if data else "raster"
     if kind in ("svg", "dxf"):
         from planning.readers.vector import place_drawing

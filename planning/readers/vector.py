@@ -19,7 +19,7 @@ import numpy as np
 
 from planning.contour import Contour
 from planning.cleaning import CleaningCounts
-from planning.contours import MAX_COORD_MM, ContourReport, ExtractionOptions, _check_limits, _report, clean_given
+from planning.contours import MAX_COORD_MM, ContourReport, ExtractionOptions, check_limits, contour_report, clean_given
 from planning.errors import InvalidPlacementError, NoContoursError, TooManyPointsError
 from planning.placement import Placement
 from planning.readers.options import DrawingOptions
@@ -131,8 +131,8 @@ def place_drawing(
             f"the {drawing.source.upper()} holds nothing to draw ({reasons})"
             + ("; text must be converted to paths (outlines or a single-line font) before export" if text else "")
         )
-    _check_limits(contours, extraction)
-    report = _report(
+    check_limits(contours, extraction)
+    report = contour_report(
         drawing.source, None, None, (width * scale, height * scale), drawing.found, contours, dropped, cleaned
     )
     log.info("%s -> %d of %d paths kept, %d points", drawing.source, report.kept, report.found, report.total_points)
