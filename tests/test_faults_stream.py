@@ -154,10 +154,16 @@ def test_daemon_killed_mid_stream_stream_process_stops_the_arm_smoothly_and_exit
         assert len(after) > 1, "nothing was sent after the kill: the arm stopped dead"
         assert len(after) < 250, f"{len(after)} setpoints after the kill: kept streaming?"
         speeds = _speeds(after)
-        assert speeds[-1] < 0.02 * speed_at_kill, "stopped dead instead of decelerating"
+        # a jerk-limited approach to rest ends with a step of about jerk * T^2 / 6 (the velocity
+        # falls as jerk * t^2 / 2 over the last period); jerk * T^2 / 2 leaves room for the
+        # discretised final segment and is still far below the speed at the kill
+        limits = load_limits(ROBOT)
+        last_step_bound = float(limits.jerk_rad_s3.max()) * PERIOD_S**2 / 2.0
+        assert last_step_bound < 0.2 * speed_at_kill, (last_step_bound, speed_at_kill)
+        assert speeds[-1] < last_step_bound, "stopped dead instead of decelerating"
         # a jerk-limited stop: inside the acceleration limits all the way to rest
         acceleration = np.abs(np.diff(after, n=2, axis=0)) / PERIOD_S**2
-        assert np.all(acceleration <= load_limits(ROBOT).acceleration_rad_s2 * 1.05 + 1e-6)
+        assert np.all(acceleration <= limits.acceleration_rad_s2 * 1.05 + 1e-6)
 
         d = daemons(arm, sub="cell")  # same state folder
         with d.client() as c:
