@@ -162,6 +162,12 @@ class ExternalReferenceError(PictureError):
     code = "external_reference"
 
 
+class DecompressedTooLargeError(ContourLimitError):
+    """A compressed drawing (``.svgz``) inflates to more than the allowed size (a gzip bomb)."""
+
+    code = "decompressed_too_large"
+
+
 class DrawingTooDeepError(ContourLimitError):
     """Elements (SVG groups, ``<use>`` chains; DXF blocks inside blocks) nest deeper than allowed."""
 

@@ -5,7 +5,8 @@ every ``picture``.
 Formats are recognised by content, never by file name: SVG is XML whose root is ``<svg>``
 (a UTF-8 BOM and an XML declaration may come first), DXF is the text form's first group
 (``0`` / ``SECTION``, optionally after ``999`` comments) or the binary sentinel, PNG and JPEG
-their signatures. Compressed SVG (svgz) is refused: decompress it first.
+their signatures. Compressed SVG (``.svgz``, gzip) is inflated under a size budget
+(:mod:`planning.readers.svgz`) and must hold an SVG.
 """
 
 from __future__ import annotations
@@ -19,18 +20,21 @@ from planning.errors import UnreadablePictureError
 from planning.picture import read_source, binarise, load_grey
 from planning.placement import Placement
 from planning.readers.options import DrawingOptions
+from planning.readers.svgz import GZIP_MAGIC, inflate_svgz
 
 _SVG_HEAD = re.compile(rb"^(\xef\xbb\xbf)?\s*(<\?xml[^>]*>\s*)?(<!--.*?-->\s*|<!DOCTYPE[^>]*>\s*)*<(svg|[A-Za-z_][\w.-]*:svg)[\s>/]", re.S)
 _DXF_HEAD = re.compile(rb"^\s*(999\s*\r?\n[^\n]*\n\s*)*0\s*\r?\n\s*SECTION\s*\r?\n")
 DXF_BINARY = b"AutoCAD Binary DXF\r\n\x1a\x00"
-GZIP_MAGIC = b"\x1f\x8b"
 
 
 def sniff_format(data: bytes) -> str:
-    """"svg", "dxf" or "raster" (PNG/JPEG or anything else: the raster reader names the error)."""
+    """"svg", "dxf" or "raster" (PNG/JPEG or anything else: the raster reader names the error).
+
+    gzip data is taken for a compressed SVG; :func:`contours_from_drawing` inflates it and refuses
+    it if it holds anything else."""
     head = data[:4096]
     if head.startswith(GZIP_MAGIC):
-        raise UnreadablePictureError("compressed data (gzip, e.g. .svgz): decompress it to a plain SVG first")
+        return "svg"
     if _SVG_HEAD.match(head) or (head.lstrip().startswith(b"<") and b"<svg" in head):
         return "svg"
     if head.startswith(DXF_BINARY) or _DXF_HEAD.match(head):
@@ -57,6 +61,10 @@ def contours_from_drawing(
         PlanningError subclasses only: each reader documents its own.
     """
     data = read_source(source)
+    if data[:2] == GZIP_MAGIC:
+        data = inflate_svgz(data)
+        if sniff_format(data) != "svg":
+            raise UnreadablePictureError("compressed data (gzip) must hold an SVG drawing (.svgz)")
     kind = sniff_format(data) if data else "raster"
     if kind in ("svg", "dxf"):
         from planning.readers.vector import place_drawing
