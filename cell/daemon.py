@@ -303,13 +303,14 @@ class Daemon:
             self.publish(self.keys.rejected, {**outcome.to_reply(), "at": time.time()})
 
     def _info(self, job_id: str) -> dict[str, Any]:
-        record = self.store.get(job_id)
-        if record is None:
+        found = self.store.get_with_events(job_id)
+        if found is None:
             return _unknown_job(job_id)
+        record, events = found
         return {
             **record.summary(),
             "request": record.request,
-            "events": self.store.events(job_id),
+            "events": events,
             "plan": None if record.plan is None else plan_summary(record.plan),
             "execution": record.execution,
             "pruned": record.pruned,

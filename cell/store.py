@@ -339,9 +339,19 @@ class JobStore:
     def events(self, job_id: str) -> list[dict[str, Any]]:
         """Every state change of a job, oldest first: ``{"state", "at", "error"?}``."""
         with self._lock:
-            rows = self._db.execute(
-                "SELECT state, at, detail FROM events WHERE job_id = ? ORDER BY n", (job_id,)
-            ).fetchall()
+            return self._events(job_id)
+
+    def get_with_events(self, job_id: str) -> tuple[JobRecord, list[dict[str, Any]]] | None:
+        """The job and its state changes (as :meth:`events`) read together, so that retention
+        cannot delete the events between the two reads; None if there is no such job."""
+        with self._lock:
+            record = self._get(job_id)
+            return None if record is None else (record, self._events(job_id))
+
+    def _events(self, job_id: str) -> list[dict[str, Any]]:
+        rows = self._db.execute(
+            "SELECT state, at, detail FROM events WHERE job_id = ? ORDER BY n", (job_id,)
+        ).fetchall()
         out = []
         for state, at, detail in rows:
             event: dict[str, Any] = {"state": state, "at": at}

@@ -4,6 +4,7 @@ touched, that the work comes in bounded steps, and that the file shrinks; plus t
 from __future__ import annotations
 
 import sqlite3
+import threading
 import time
 from pathlib import Path
 
@@ -161,3 +162,25 @@ def test_settings_defaults_fractions_and_validation(tmp_path: Path) -> None:
         config.write_text(f"[retention]\n{bad}\n")
         with pytest.raises(SettingsError, match=word):
             load_settings(config)
+
+
+def test_a_job_read_during_deletion_comes_with_its_events_or_not_at_all(store: JobStore) -> None:
+    """``get_with_events`` (what ``jobs/<id>/info`` replies from) never pairs a job with the empty
+    event list a deletion between two reads would leave."""
+    ids = [f"race-{k}" for k in range(150)]
+    for job_id in ids:
+        _finish(store, job_id, JobState.DONE)
+    deleter = threading.Thread(target=lambda: retention_pass(store, lambda: _settings(rows_per_step=1), now=time.time() + 2.1 * DAY_S))
+    seen_with_events = 0
+    deleter.start()
+    while deleter.is_alive():
+        for job_id in ids:
+            found = store.get_with_events(job_id)
+            if found is None:
+                continue
+            record, events = found
+            assert [e["state"] for e in events] == ["queued", "planning", "ready", "running", "done"], (job_id, events)
+            assert record.state == JobState.DONE
+            seen_with_events += 1
+    deleter.join()
+    assert seen_with_events > 0 and all(store.get_with_events(j) is None for j in ids)
