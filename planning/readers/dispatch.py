@@ -74,12 +74,12 @@ def contours_from_drawing(
         else:
             from planning.readers.dxf import read_dxf as read
         document, scale = read(data, placement, drawing, extraction.max_points)
-        contours, report = place_drawing(document, placement, scale, extraction)
+        contours, report, regions = place_drawing(document, placement, scale, extraction)
         if drawing.mode == "outline":
             return contours, report
         from planning.raster_modes.vector_ink import vector_mode
 
-        return vector_mode(contours, report, extraction, drawing)
+        return vector_mode(contours, regions, report, extraction, drawing)
     if drawing.mode == "outline":
         return contours_from_picture(data, placement, extraction)
     mask = binarise(load_grey(data, extraction.max_pixels), extraction.threshold)

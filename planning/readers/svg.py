@@ -30,6 +30,7 @@ import numpy as np
 import svgelements as se
 
 from planning.errors import PlanningError, UnreadableDrawingError
+from planning.raster_modes.winding import FillRule
 from planning.readers.flatten import arc_steps, bezier_points, cubic_steps, quadratic_steps
 from planning.readers.options import DrawingOptions
 from planning.readers.vector import DocumentDrawing, PointBudget, plane_scale
@@ -65,6 +66,13 @@ def _paints(element: se.Shape) -> tuple[bool, bool]:
     filled = fill is not None and fill.value is not None and fill.alpha != 0
     stroked = stroke is not None and stroke.value is not None and stroke.alpha != 0
     return filled, stroked
+
+
+def _fill_rule(element: se.Shape) -> FillRule:
+    """The element's ``fill-rule`` (inherited from its groups, attribute or style); ``nonzero``,
+    SVG's initial value, when it is absent or not a valid rule."""
+    rule = str(element.values.get("fill-rule", "nonzero")).strip().lower()
+    return "evenodd" if rule == "evenodd" else "nonzero"
 
 
 def _subpaths(path: se.Path, affine: np.ndarray, tol_px: float, budget: PointBudget) -> list[tuple[np.ndarray, bool]]:
@@ -143,7 +151,7 @@ def _read_checked(data: bytes, placement: Placement, options: DrawingOptions, ma
     budget = PointBudget(max_points, "SVG")
     drawing = DocumentDrawing("svg", frame_mm=(0.0, 0.0, width_px * MM_PER_PX, height_px * MM_PER_PX), y_down=True)
     dropped: Counter[str] = Counter()
-    for element in doc.elements():
+    for number, element in enumerate(doc.elements()):
         if isinstance(element, se.Text):
             dropped[DROP_TEXT] += 1
             continue
@@ -165,6 +173,7 @@ def _read_checked(data: bytes, placement: Placement, options: DrawingOptions, ma
                 raise UnreadableDrawingError("an SVG path has a coordinate that is not a finite number")
             returns = len(points_px) > 2 and bool(np.allclose(points_px[0], points_px[-1], atol=1e-9, rtol=0.0))
             drawing.paths.append((points_px * MM_PER_PX, ends_with_z or returns or filled))
+            drawing.regions.append((number, _fill_rule(element) if filled else None))
     drawing.dropped = dropped
     drawing.found = len(drawing.paths) + sum(dropped.values())
     log.debug("svg %.1f x %.1f mm: %d paths, dropped %s", width_px * MM_PER_PX, height_px * MM_PER_PX,

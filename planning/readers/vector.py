@@ -22,6 +22,7 @@ from planning.cleaning import CleaningCounts
 from planning.contours import MAX_COORD_MM, ContourReport, ExtractionOptions, check_limits, contour_report, clean_given
 from planning.errors import InvalidPlacementError, NoContoursError, TooManyPointsError
 from planning.placement import Placement
+from planning.raster_modes.winding import FillRule
 from planning.readers.options import DrawingOptions
 
 log = logging.getLogger(__name__)
@@ -39,6 +40,10 @@ class DocumentDrawing:
         y_down: True when the document's y axis points down (SVG).
         found: drawable paths found (kept + dropped ones).
         dropped: reason -> elements or paths not drawn (text, images, invisible, degenerate).
+        regions: per path, the number of the element it belongs to and that element's fill rule
+            (SVG's ``fill-rule``), or None when the element is not filled (a stroke-only path is
+            a line in every mode, closed or not); empty for a format without fills (DXF), whose
+            closed paths then fill as one even-odd region (an outline inside another is a hole).
     """
 
     source: str
@@ -47,6 +52,7 @@ class DocumentDrawing:
     y_down: bool = False
     found: int = 0
     dropped: Counter[str] = field(default_factory=Counter)
+    regions: list[tuple[int, FillRule | None]] = field(default_factory=list)
 
 
 def plane_scale(placement: Placement, options: DrawingOptions, frame_width_mm: float, frame_height_mm: float) -> float:
@@ -95,8 +101,11 @@ def _clean(points: np.ndarray, closed: bool) -> np.ndarray:
 
 def place_drawing(
     drawing: DocumentDrawing, placement: Placement, scale: float, extraction: ExtractionOptions
-) -> tuple[list[Contour], ContourReport]:
+) -> tuple[list[Contour], ContourReport, list[tuple[int, FillRule | None]]]:
     """Map a document's paths onto the plane (see module docstring) and check the limits.
+
+    Returns the contours, their report, and per contour the element and fill rule it fills with
+    (``DocumentDrawing.regions``; one even-odd region when the drawing has none).
 
     Raises:
         NoContoursError: nothing drawable (every path degenerate, only text or images).
@@ -109,7 +118,9 @@ def place_drawing(
     dropped = Counter(drawing.dropped)
     contours: list[Contour] = []
     cleaned = CleaningCounts()
-    for points, closed in drawing.paths:
+    regions: list[tuple[int, FillRule | None]] = drawing.regions or [(0, "evenodd")] * len(drawing.paths)
+    kept_regions: list[tuple[int, FillRule | None]] = []
+    for (points, closed), region in zip(drawing.paths, regions, strict=True):
         with np.errstate(over="ignore", invalid="ignore"):
             rel = (points - centre) * scale
             plane = np.column_stack([rel[:, 0], flip * rel[:, 1]]) + origin
@@ -124,6 +135,7 @@ def place_drawing(
         else:
             cleaned += counts
             contours.append(Contour(pts, closed=closed))
+            kept_regions.append(region)
     if not contours:
         reasons = ", ".join(f"{n} {reason}" for reason, n in sorted(dropped.items())) or "no paths or curves"
         text = any("text" in reason for reason in dropped)
@@ -136,4 +148,4 @@ def place_drawing(
         drawing.source, None, None, (width * scale, height * scale), drawing.found, contours, dropped, cleaned
     )
     log.info("%s -> %d of %d paths kept, %d points", drawing.source, report.kept, report.found, report.total_points)
-    return contours, report
+    return contours, report, kept_regions
