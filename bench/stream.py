@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cell.cmd_fake_robot import load_limits
+from cell.robot import load_cell_robot
 from drivers.clock import PeriodicClock
 from drivers.jaka import JakaConfig, JakaDriver
 from drivers.realtime import set_thread_realtime
@@ -236,7 +236,7 @@ def _run(args: argparse.Namespace, seconds: float, loaded: bool, log_path: Path)
     sim_priority = None if priority is None else max(1, priority - 10)
     robot, command_port, status_port = start_fake_robot(args.model, log_path, sim_priority)
     try:
-        limits = load_limits(args.model)
+        limits = load_cell_robot(args.model)[1]
         config = replace(config, command_port=command_port, status_port=status_port)
         with JakaDriver(limits, config) as driver:
             driver.prepare()

@@ -4,7 +4,9 @@ Any JAKA TCP client (this project's driver or another) can connect to it. Reques
 (servo_j at debug level, with a count every 1000); Ctrl-C or SIGTERM closes it cleanly.
 ``--record FILE`` keeps every accepted setpoint and its arrival time (benches measure the send
 timing where it matters: at the arm). Like a real controller, it holds the last target when
-servo_j commands stop arriving.
+servo_j commands stop arriving. ``--model`` takes what ``cell.robot`` in cell.toml takes (a preset
+name, a robot TOML path, a TOML pointing to a URDF); the arm starts at that robot's home pose and
+checks the robot's limits (``cell/robot.py``: the same numbers the daemon plans and guards with).
 """
 
 from __future__ import annotations
@@ -13,28 +15,17 @@ import argparse
 import logging
 import signal
 import threading
-import tomllib
 from pathlib import Path
 from types import FrameType
 
 import numpy as np
 
 from cell.cli import add_command
-from config import config_path
-from drivers.limits import ArmLimits
-from drivers.sim import SimulatedArm
 
 log = logging.getLogger(__name__)
 
-
-def load_limits(model: str) -> ArmLimits:
-    """The ``[limits]`` table of ``config/robots/<model>.toml``."""
-    path = config_path("robots", f"{model}.toml")
-    with path.open("rb") as f:
-        table = tomllib.load(f)
-    if "limits" not in table:
-        raise ValueError(f"{path} has no [limits] table")
-    return ArmLimits.from_table(table["limits"])
+DEFAULT_MODEL = "jaka-zu7"
+"""The arm ``fake-robot`` simulates by default: the cell's default robot (config/cell.toml)."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,7 +34,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=10001, help="command port (0 = any free port)")
     parser.add_argument("--status-port", type=int, default=10000, help="status port (0 = any free port)")
-    parser.add_argument("--model", default="jaka-zu7", help="robot model in config/robots (default jaka-zu7)")
+    parser.add_argument(
+        "--model", default=DEFAULT_MODEL,
+        help=f"robot: a preset of config/robots, a robot TOML path, or a TOML pointing to a URDF (default {DEFAULT_MODEL})",
+    )
     parser.add_argument("--status-period", type=float, default=0.03, help="status stream period, s")
     parser.add_argument("--power-on-delay", type=float, default=1.0, help="time power-on takes, s")
     parser.add_argument(
@@ -56,9 +50,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT/SIGTERM; returns the exit code."""
+    from cell.robot import load_cell_robot  # imported here: ``fake-robot --help`` stays light
+    from drivers.sim import SimulatedArm
+    from planning.errors import RobotModelError
+
     try:
-        limits = load_limits(args.model)
-    except (OSError, ValueError, tomllib.TOMLDecodeError) as exc:
+        robot, limits = load_cell_robot(args.model)
+    except RobotModelError as exc:
         log.error("cannot load robot model %r: %s", args.model, exc)
         return 2
     stop = threading.Event()
@@ -75,11 +73,12 @@ def run(args: argparse.Namespace) -> int:
         status_port=args.status_port,
         status_period_s=args.status_period,
         power_on_delay_s=args.power_on_delay,
+        initial_joints_rad=robot.home_q,
         record=args.record is not None,
     )
     try:
         arm.start()
-        log.info("fake-robot %s ready: command port %d, status port %d", args.model, arm.command_port, arm.status_port)
+        log.info("fake-robot %s ready: command port %d, status port %d", robot.name, arm.command_port, arm.status_port)
         while not stop.wait(1.0):
             pass
     except OSError as exc:

@@ -15,6 +15,7 @@ import json
 import logging
 import sys
 from pathlib import Path
+from typing import Any
 
 from cell.cli import add_command
 from cell.drawing_args import add_drawing_options, drawing_options
@@ -25,7 +26,8 @@ from planning.pipeline import PlanRequest, PlanResult, plan, write_plan
 from planning.picture import read_source
 from planning.placement import Placement
 from planning.readers.dispatch import sniff_format
-from planning.trajectory import TrajectoryParams
+from planning.defaults import CELL_ROBOT, CELL_WIDTH_MM, OFFLINE_ROBOT, OFFLINE_WIDTH_MM
+from planning.trajectory.params import TrajectoryParams
 
 log = logging.getLogger(__name__)
 
@@ -44,14 +46,58 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="out", help="output folder for plan.json (default: out)")
     parser.add_argument("--method", default="aco", choices=sorted(METHODS), help="ordering method")
     parser.add_argument("--seed", type=int, default=0, help="random seed (plans are reproducible)")
-    parser.add_argument("--width-mm", type=float, help="picture width on the plane, mm (default 200; a DXF keeps its own size)")
+    parser.add_argument(
+        "--width-mm", type=float,
+        help=f"picture width on the plane, mm (default {OFFLINE_WIDTH_MM:g}, the paper's square; the cell's "
+        f"default is {CELL_WIDTH_MM:g}, config/cell.toml [planning] width_mm; a DXF keeps its own size)",
+    )
     parser.add_argument("--no-return", action="store_true", help="do not travel back to the start at the end")
-    parser.add_argument("--robot", default="paper-arm", help="robot preset or robot TOML path (default: paper-arm)")
-    parser.add_argument("--speed", type=float, default=TrajectoryParams.draw_speed_mm_s, help="drawing speed, mm/s")
-    parser.add_argument("--clearance-mm", type=float, default=TrajectoryParams.clearance_mm, help="travel height above the plane, mm")
+    parser.add_argument(
+        "--robot", default=OFFLINE_ROBOT,
+        help=f"robot preset, robot TOML path, or a TOML pointing to a URDF (default {OFFLINE_ROBOT}, the published "
+        f"method's arm; the cell's default is {CELL_ROBOT}, config/cell.toml [cell] robot)",
+    )
+    parser.add_argument("--speed", type=float, help=f"drawing speed, mm/s (default {_default('draw_speed_mm_s'):g})")
+    parser.add_argument(
+        "--clearance-mm", type=float, help=f"travel height above the plane, mm (default {_default('clearance_mm'):g})"
+    )
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", type=_setting,
+        help="any trajectory setting, as in config/cell.toml [planning.trajectory] (e.g. lift_speed_mm_s=100; "
+        "repeatable; a JSON value, e.g. blend_factors=[1,0.5,0])",
+    )
     add_drawing_options(parser)
     parser.add_argument("--plots", action="store_true",
                         help="also write joints.png, tool_path.png, order.png, convergence.png (needs matplotlib; ~1.5 s)")
+
+
+def _default(key: str) -> Any:
+    """The planner's default of trajectory setting ``key`` (the one place defaults are held)."""
+    return TrajectoryParams.model_fields[key].default
+
+
+def _setting(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` of ``--set``: the value parsed as JSON, else kept as text (validated later)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key.strip(), json.loads(value)
+    except json.JSONDecodeError:
+        return key.strip(), value
+
+
+def trajectory_from_args(args: argparse.Namespace) -> TrajectoryParams:
+    """The trajectory settings of the command line: ``--set`` pairs, then ``--speed`` and
+    ``--clearance-mm``; what is not given keeps the planner's default.
+
+    Raises:
+        TrajectoryError: an unknown key or an out-of-range value (the message names it).
+    """
+    fields = dict(args.set)
+    named = {"draw_speed_mm_s": args.speed, "clearance_mm": args.clearance_mm}
+    fields.update({k: v for k, v in named.items() if v is not None})
+    return TrajectoryParams(**fields)
 
 
 def _read_polylines(path: str) -> object:
@@ -73,7 +119,7 @@ def request_from_args(picture: str, args: argparse.Namespace) -> PlanRequest:
         seed=args.seed,
         return_to_start=not args.no_return,
         robot=args.robot,
-        trajectory=TrajectoryParams(draw_speed_mm_s=args.speed, clearance_mm=args.clearance_mm),
+        trajectory=trajectory_from_args(args),
     )
     if Path(picture).suffix.lower() == ".json":
         return PlanRequest(polylines=_read_polylines(picture), **common)

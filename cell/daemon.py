@@ -27,7 +27,6 @@ from typing import Any
 
 from cell import notify
 from cell.board import JobBoard
-from cell.cmd_fake_robot import load_limits
 from cell.executor import Executor
 from cell.instance import Instance
 from cell.intake import Intake, Refusal, reply_for
@@ -35,6 +34,7 @@ from cell.jobs import ErrorCode, JobState
 from cell.keys import CellKeys
 from cell.planner_worker import PlannerWorker
 from cell.retention import RetentionWorker
+from cell.robot import load_cell_robot
 from cell.scheduler import Scheduler
 from cell.settings import CellSettings, SettingsError, load_settings
 from cell.store import JobRecord, JobStore, plan_summary
@@ -42,7 +42,7 @@ from cell.zenoh_api import CellApi, Handlers, daemon_config, encode
 from drivers.jaka import JakaConfig
 from drivers.sim import SimulatedArm
 from drivers.stream_process import ProcessDriver
-from planning.kinematics.model import load_robot
+from planning.errors import RobotModelError
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +63,10 @@ class Daemon:
         self.config_path = config_path
         self.verbose = verbose
         self.settings: CellSettings = load_settings(config_path)
+        try:
+            self.robot, self.limits = load_cell_robot(self.settings.cell.robot)
+        except RobotModelError as exc:
+            raise SettingsError(f"{config_path or 'cell.toml'}: [cell] robot: {exc}") from exc
         self.keys = CellKeys(self.settings.key_prefix)
         self.api: CellApi | None = None
         self._stop = threading.Event()
@@ -122,8 +126,7 @@ class Daemon:
         recovered = store.recover()
         for record in recovered:
             log.info("restart: job %s is now %s", record.id, record.state.value)
-        robot = load_robot(s.cell.robot)
-        limits = load_limits(s.cell.robot)
+        robot, limits = self.robot, self.limits
         if s.driver.kind == "sim":
             if not self.verbose:
                 logging.getLogger("drivers.sim").setLevel(logging.WARNING)  # it logs every request
@@ -142,7 +145,7 @@ class Daemon:
         self.intake = Intake(
             board, s.jobs.max_payload_bytes, s.jobs.max_queued, s.planning.max_contours, s.planning.max_points
         )
-        planner = PlannerWorker(self.verbose)
+        planner = PlannerWorker(robot, self.verbose)
         planner.start()
         self.scheduler: Scheduler
         # the arm's driver and its send loop live in a stream process of their own

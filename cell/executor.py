@@ -352,7 +352,7 @@ class Executor:
         log.info("moving the arm to the plan's start (max joint offset %.3f rad)", float(np.max(np.abs(here - target))))
         try:
             segment = plan_segment(
-                here, target, lim.servo_velocity_rad_s * f, lim.acceleration_rad_s2 * f, lim.jerk_rad_s3 * f, plan.period_s
+                here, target, lim.v_max * f, lim.a_max * f, lim.j_max * f, plan.period_s
             )
         except TrajectoryError as exc:
             raise DriverError(f"cannot plan the move to the start: {exc}") from exc

@@ -156,7 +156,9 @@ class PlacementSpec(BaseModel):
     """Where a raster picture lands on the work plane. Give at most one of the two sizes."""
 
     model_config = _STRICT
-    width_mm: float | None = Field(default=None, gt=0, description="picture width on the plane, mm")
+    width_mm: float | None = Field(
+        default=None, gt=0, description="picture width on the plane, mm; neither size: the cell's [planning] width_mm"
+    )
     mm_per_px: float | None = Field(default=None, gt=0, description="size of one pixel, mm")
     origin_mm: Point = Field(default=(0.0, 0.0), description="where the picture centre lands, mm")
     y_up: bool = Field(default=True, description="image row 0 at the top (largest plane y)")
@@ -183,12 +185,25 @@ class JobSpec(BaseModel):
     )
     picture: RasterPicture | VectorPicture | ContourPicture
     placement: PlacementSpec = Field(default_factory=PlacementSpec)
-    drawing_speed_mm_s: float | None = Field(default=None, gt=0, le=1000, description="drawing speed, mm/s")
-    clearance_mm: float | None = Field(default=None, ge=0, le=500, description="travel height above the plane, mm")
-    method: str | None = Field(default=None, description=f"ordering method: {', '.join(sorted(METHODS))}")
-    seed: int | None = Field(default=None, ge=0, le=2**32 - 1, description="random seed of the ordering")
-    start_mm: Point | None = Field(default=None, description="tool start (x, y) on the plane, mm")
-    return_to_start: bool | None = Field(default=None, description="travel back to the start at the end")
+    drawing_speed_mm_s: float | None = Field(
+        default=None, gt=0, le=1000,
+        description="drawing speed, mm/s (> 0); absent: the cell's [planning.trajectory] draw_speed_mm_s",
+    )
+    clearance_mm: float | None = Field(
+        default=None, ge=0, le=500,
+        description="travel height above the plane, mm (above the cell's draw_height_mm); "
+        "absent: the cell's [planning.trajectory] clearance_mm",
+    )
+    method: str | None = Field(
+        default=None, description=f"ordering method: {', '.join(sorted(METHODS))}; absent: the cell's [planning] method"
+    )
+    seed: int | None = Field(
+        default=None, ge=0, le=2**32 - 1, description="random seed of the ordering; absent: the cell's [planning] seed"
+    )
+    start_mm: Point | None = Field(default=None, description="tool start (x, y) on the plane, mm; absent: below the home pose")
+    return_to_start: bool | None = Field(
+        default=None, description="travel back to the start at the end; absent: the cell's [planning] return_to_start"
+    )
     dry_run: bool = Field(default=False, description="plan and validate only, never move the arm")
     priority: int = Field(default=0, ge=-1000, le=1000, description="higher runs first; FIFO within a priority")
 

@@ -1,7 +1,10 @@
 """Turn a submitted job plus the cell's planning defaults into a :class:`PlanRequest`.
 
 Runs in the planner process: building the placement or the trajectory parameters may raise a
-:class:`~planning.errors.PlanningError` (e.g. ``invalid_placement``), which becomes the job's error.
+:class:`~planning.errors.PlanningError` (e.g. ``invalid_placement``, or ``trajectory_error`` for a
+job's ``clearance_mm`` not above the cell's ``draw_height_mm``), which becomes the job's error.
+A job field left out (None) takes the cell's value; a given one (never 0 for the speed: the job
+schema refuses it) replaces it.
 """
 
 from __future__ import annotations
@@ -9,20 +12,16 @@ from __future__ import annotations
 from cell.jobs import JobSpec, RasterPicture, VectorPicture
 from cell.settings import PlanningSection
 from planning.contours import ExtractionOptions
+from planning.kinematics import RobotModel
 from planning.pipeline import PlanRequest
 from planning.placement import Placement
 from planning.readers.options import DrawingOptions
-from planning.trajectory import TrajectoryParams
 
 
-def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str) -> PlanRequest:
+def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str | RobotModel) -> PlanRequest:
     """The planner's request for ``spec``; what the job leaves out comes from ``defaults``."""
-    trajectory = TrajectoryParams(
-        period_s=defaults.period_s,
-        draw_speed_mm_s=spec.drawing_speed_mm_s or defaults.drawing_speed_mm_s,
-        clearance_mm=defaults.clearance_mm if spec.clearance_mm is None else spec.clearance_mm,
-        draw_height_mm=defaults.draw_height_mm,
-    )
+    job_level = {"draw_speed_mm_s": spec.drawing_speed_mm_s, "clearance_mm": spec.clearance_mm}
+    trajectory = defaults.trajectory.with_(**{k: v for k, v in job_level.items() if v is not None})
     common = dict(
         robot=robot,
         trajectory=trajectory,

@@ -20,12 +20,15 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cell.jobs import ErrorCode
 from planning.internal import InternalError, where
+
+if TYPE_CHECKING:
+    from planning.kinematics import RobotModel
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +86,7 @@ def _internal_failure(job_id: str, exc: InternalError) -> PlanFailure:
     return PlanFailure(job_id, ErrorCode.INTERNAL_ERROR.value, str(exc), exc.details())
 
 
-def _plan_one(job_id: str, spec_json: dict[str, Any], defaults_json: dict[str, Any], robot: str) -> PlanOutcome:
+def _plan_one(job_id: str, spec_json: dict[str, Any], defaults_json: dict[str, Any], robot: RobotModel) -> PlanOutcome:
     """Plan one job (in the worker process); planning errors and bugs become :class:`PlanFailure`."""
     from cell.jobs import JobSpec
     from cell.plan_request import plan_request
@@ -155,11 +158,13 @@ def _worker_main(conn: multiprocessing.connection.Connection, verbose: bool) -> 
 class PlannerWorker:
     """The daemon's handle on the planner process (used from one thread at a time).
 
+    :param robot: the cell's robot model (the daemon's one loaded object): every job is planned for it.
     :param verbose: debug logging in the worker.
     """
 
-    def __init__(self, verbose: bool = False) -> None:
+    def __init__(self, robot: RobotModel, verbose: bool = False) -> None:
         self._ctx = multiprocessing.get_context("spawn")
+        self._robot = robot
         self._verbose = verbose
         self._process: multiprocessing.process.BaseProcess | None = None
         self._conn: multiprocessing.connection.Connection | None = None
@@ -188,11 +193,11 @@ class PlannerWorker:
         """A job is being planned."""
         return self.current is not None
 
-    def submit(self, job_id: str, spec_json: dict[str, Any], defaults_json: dict[str, Any], robot: str) -> None:
-        """Start planning a job (the worker must be idle)."""
+    def submit(self, job_id: str, spec_json: dict[str, Any], defaults_json: dict[str, Any]) -> None:
+        """Start planning a job for the cell's robot (the worker must be idle)."""
         if self.current is not None:
             raise RuntimeError(f"planner busy with {self.current}")
-        self._ensure_process().send((job_id, spec_json, defaults_json, robot))
+        self._ensure_process().send((job_id, spec_json, defaults_json, self._robot))
         self.current = job_id
         self.started_at = time.monotonic()
 

@@ -97,9 +97,7 @@ class Scheduler:
             log.info("job %s not planned: %s", record.id, exc)
             return
         settings = self._settings()
-        self.planner.submit(
-            record.id, record.request, settings.planning.model_dump(mode="json"), settings.cell.robot
-        )
+        self.planner.submit(record.id, record.request, settings.planning.model_dump(mode="json"))
 
     def _planned(self, outcome: PlanOutcome) -> None:
         record = self.board.store.get(outcome.job_id)

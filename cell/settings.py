@@ -1,6 +1,6 @@
 """The cell's configuration file (``cell.toml``) as a validated pydantic model.
 
-Relative paths in the file (state directory, zenoh config) are resolved against the folder
+Relative paths in the file (state directory, zenoh config, a robot TOML) are resolved against the folder
 holding the file. Unknown keys are errors, so a misspelt key never goes unnoticed.
 """
 
@@ -9,12 +9,14 @@ from __future__ import annotations
 import os
 import tomllib
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from config import config_path
+from config import config_path, is_robot_path
+from planning.defaults import CELL_ROBOT, CELL_WIDTH_MM, OFFLINE_ROBOT, OFFLINE_WIDTH_MM
 from planning.ordering import METHODS
+from planning.trajectory.params import TrajectoryParams, describe_errors
 
 DEFAULT_CONFIG = config_path("cell.toml")
 """The shipped configuration: the embedded default (peer mode on loopback, simulated arm)."""
@@ -29,7 +31,11 @@ class CellSection(_Section):
 
     id: str = Field(default="cell1", pattern=r"^[A-Za-z0-9_-]{1,64}$")
     state_dir: Path | None = None
-    robot: str = "jaka-zu7"
+    robot: str = Field(
+        default=CELL_ROBOT,
+        description="robot: a preset of config/robots, or a robot TOML path (relative to cell.toml's "
+        f"folder; the TOML may point to a URDF); the cell's default (tracecell plan's is {OFFLINE_ROBOT})",
+    )
 
 
 class ZenohSection(_Section):
@@ -59,21 +65,43 @@ class JobsSection(_Section):
     list_limit: int = Field(default=200, gt=0)
 
 
-class PlanningSection(_Section):
-    """Defaults for what a job leaves out, and the planner process's limits."""
+_MOVED_TO_TRAJECTORY = {
+    "drawing_speed_mm_s": "draw_speed_mm_s", "clearance_mm": "clearance_mm",
+    "draw_height_mm": "draw_height_mm", "period_s": "period_s",
+}
+"""Keys of older cell.toml files' ``[planning]`` table and their name in ``[planning.trajectory]``."""
 
-    width_mm: float = Field(default=150.0, gt=0)
+
+class PlanningSection(_Section):
+    """Defaults for what a job leaves out, and the planner process's limits.
+
+    ``trajectory`` is the ``[planning.trajectory]`` table, validated as and passed straight
+    through to :class:`planning.trajectory.params.TrajectoryParams` (its defaults are the only
+    ones); a job's ``drawing_speed_mm_s`` and ``clearance_mm`` replace its ``draw_speed_mm_s``
+    and ``clearance_mm``.
+    """
+
+    width_mm: float = Field(
+        default=CELL_WIDTH_MM, gt=0,
+        description=f"picture width, mm (the cell's default; tracecell plan's is {OFFLINE_WIDTH_MM:g})",
+    )
     method: str = "aco"
     seed: int = Field(default=0, ge=0)
-    drawing_speed_mm_s: float = Field(default=50.0, gt=0)
-    clearance_mm: float = Field(default=5.0, ge=0)
-    draw_height_mm: float = 0.0
     return_to_start: bool = True
-    period_s: float = Field(default=0.008, gt=0)
+    trajectory: TrajectoryParams = Field(default_factory=TrajectoryParams)
     timeout_s: float = Field(default=300.0, gt=0)
     max_pixels: int = Field(default=40_000_000, gt=0, description="largest picture, width x height, px")
     max_contours: int = Field(default=5000, gt=0, description="most contours (or polylines) in a job")
     max_points: int = Field(default=500_000, gt=0, description="most contour points over a whole job")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved_keys(cls, data: Any) -> Any:
+        moved = sorted(_MOVED_TO_TRAJECTORY.keys() & data.keys()) if isinstance(data, dict) else []
+        if moved:
+            where = ", ".join(f"{key} -> {_MOVED_TO_TRAJECTORY[key]}" for key in moved)
+            raise ValueError(f"these [planning] keys moved to the [planning.trajectory] table: {where}")
+        return data
 
     @field_validator("method")
     @classmethod
@@ -185,9 +213,11 @@ def load_settings(path: str | Path | None = None) -> CellSettings:
     except tomllib.TOMLDecodeError as exc:
         raise SettingsError(f"{path} is not valid TOML: {exc}") from exc
     except ValidationError as exc:
-        raise SettingsError(f"{path}: {exc}") from exc
+        raise SettingsError(f"{path}: {describe_errors(exc)}") from exc
     base = path.parent
     state = settings.cell.state_dir if settings.cell.state_dir is not None else default_state_dir()
     settings.cell.state_dir = (base / state.expanduser()).resolve()
     settings.zenoh.config = (base / settings.zenoh.config.expanduser()).resolve()
+    if is_robot_path(settings.cell.robot):
+        settings.cell.robot = str((base / Path(settings.cell.robot).expanduser()).resolve())
     return settings

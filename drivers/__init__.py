@@ -7,7 +7,7 @@ on the wire, in :mod:`drivers.jaka.protocol` (driver) and :mod:`drivers.sim.mode
 Modules
     base          Driver ABC, RobotState, StreamResult / SendStats / StreamProgress, StopReason
     errors        the exception hierarchy (DriverError and subclasses, robot messages kept)
-    limits        ArmLimits (from a robot model's ``[limits]`` table)
+    limits        ArmLimits (derived from the loaded robot model by cell/robot.py, servo cap applied)
     guard         the pre-send check (position limits, step-implied speed, finiteness)
     framing       incremental decoder of back-to-back JSON objects (driver and simulator)
     clock         absolute-time periodic deadlines

@@ -48,7 +48,7 @@ class LimitViolation:
 class SetpointGuard:
     """Checks setpoints against position limits and the step-implied speed.
 
-    :param limits: the arm's limits; the speed limit used is ``limits.servo_velocity_rad_s``.
+    :param limits: the arm's limits; the speed limit used is ``limits.v_max`` (the servo stream's).
     :param period_s: time between setpoints, s (the step of one period gives the speed).
     :param step_tolerance_rad: slack on each step, rad (e.g. the wire format's rounding).
     """
@@ -56,9 +56,9 @@ class SetpointGuard:
     def __init__(self, limits: ArmLimits, period_s: float, step_tolerance_rad: float = 0.0) -> None:
         if period_s <= 0:
             raise ValueError("period_s must be > 0")
-        self._min = limits.position_min_rad
-        self._max = limits.position_max_rad
-        self._speed = limits.servo_velocity_rad_s
+        self._min = limits.q_min
+        self._max = limits.q_max
+        self._speed = limits.v_max
         self._max_step = self._speed * period_s + step_tolerance_rad
         self._period_s = period_s
 

@@ -1,45 +1,42 @@
-"""Joint limits of an arm, as plain numpy arrays in SI units (rad, rad/s, rad/s^2, rad/s^3)."""
+"""Joint limits of an arm, as plain numpy arrays in SI units (rad, rad/s, rad/s^2, rad/s^3).
+
+Drivers may not import the planner, so they take this plain value; the cell derives it from
+the one loaded robot model in exactly one place (``cell/robot.py``). The field names are those
+of the planner's ``planning.kinematics.JointLimits`` and mean the same: in particular ``v_max``
+is the speed limit of servo streaming, the servo cap (JAKA servo mode: 180 deg/s) already
+applied by the robot loader (``planning/kinematics/model.py``), so planner, validator, guard,
+stop profiles and simulated arm all use one speed limit.
+"""
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-#: Joint speed limit of JAKA servo mode (180 deg/s), rad/s.
-SERVO_SPEED_LIMIT_RAD_S = math.pi
-
-_FIELDS = (
-    "position_min_rad",
-    "position_max_rad",
-    "velocity_rad_s",
-    "acceleration_rad_s2",
-    "jerk_rad_s3",
-)
+_FIELDS = ("q_min", "q_max", "v_max", "a_max", "j_max")
 
 
 @dataclass(frozen=True)
 class ArmLimits:
     """Per-joint limits; every field is a float array of one value per joint.
 
-    :param position_min_rad: lower position limits, rad.
-    :param position_max_rad: upper position limits, rad.
-    :param velocity_rad_s: speed limits, rad/s (> 0).
-    :param acceleration_rad_s2: acceleration limits, rad/s^2 (> 0).
-    :param jerk_rad_s3: jerk limits, rad/s^3 (> 0).
+    :param q_min: lower position limits, rad.
+    :param q_max: upper position limits, rad.
+    :param v_max: speed limits of the servo stream, rad/s (> 0).
+    :param a_max: acceleration limits, rad/s^2 (> 0).
+    :param j_max: jerk limits, rad/s^3 (> 0).
     """
 
-    position_min_rad: np.ndarray
-    position_max_rad: np.ndarray
-    velocity_rad_s: np.ndarray
-    acceleration_rad_s2: np.ndarray
-    jerk_rad_s3: np.ndarray
+    q_min: np.ndarray
+    q_max: np.ndarray
+    v_max: np.ndarray
+    a_max: np.ndarray
+    j_max: np.ndarray
 
     def __post_init__(self) -> None:
         arrays = {name: np.array(getattr(self, name), dtype=float) for name in _FIELDS}
-        n = arrays["position_min_rad"].shape
+        n = arrays["q_min"].shape
         for name, value in arrays.items():
             if value.ndim != 1 or value.shape != n or n[0] == 0:
                 raise ValueError(f"{name}: expected one value per joint, got shape {value.shape}")
@@ -47,8 +44,8 @@ class ArmLimits:
                 raise ValueError(f"{name}: values must be finite")
             value.setflags(write=False)
             object.__setattr__(self, name, value)
-        if np.any(arrays["position_min_rad"] >= arrays["position_max_rad"]):
-            raise ValueError("position_min_rad must be below position_max_rad for every joint")
+        if np.any(arrays["q_min"] >= arrays["q_max"]):
+            raise ValueError("q_min must be below q_max for every joint")
         for name in _FIELDS[2:]:
             if np.any(arrays[name] <= 0):
                 raise ValueError(f"{name}: values must be > 0")
@@ -56,17 +53,4 @@ class ArmLimits:
     @property
     def n_joints(self) -> int:
         """Number of joints."""
-        return int(self.position_min_rad.shape[0])
-
-    @property
-    def servo_velocity_rad_s(self) -> np.ndarray:
-        """Speed limit in servo mode: the stricter of the model's and the protocol's 180 deg/s, rad/s."""
-        return np.minimum(self.velocity_rad_s, SERVO_SPEED_LIMIT_RAD_S)
-
-    @classmethod
-    def from_table(cls, table: Mapping[str, Sequence[float]]) -> ArmLimits:
-        """Limits from a ``[limits]`` table of a robot model TOML file (keys as the field names)."""
-        missing = [name for name in _FIELDS if name not in table]
-        if missing:
-            raise ValueError(f"limits table lacks {', '.join(missing)}")
-        return cls(**{name: np.asarray(table[name], dtype=float) for name in _FIELDS})
+        return int(self.q_min.shape[0])

@@ -46,8 +46,8 @@ def deceleration_setpoints(
     Position limits are not considered here: the caller's pre-send check covers them.
     """
     n = limits.n_joints
-    v_max = limits.servo_velocity_rad_s
-    a_max = limits.acceleration_rad_s2
+    v_max = limits.v_max
+    a_max = limits.a_max
     otg = Ruckig(n, period_s)
     inp = InputParameter(n)
     inp.control_interface = ControlInterface.Velocity
@@ -59,7 +59,7 @@ def deceleration_setpoints(
     inp.target_acceleration = [0.0] * n
     inp.max_velocity = v_max.tolist()
     inp.max_acceleration = a_max.tolist()
-    inp.max_jerk = limits.jerk_rad_s3.tolist()
+    inp.max_jerk = limits.j_max.tolist()
     trajectory = Trajectory(n)
     result = otg.calculate(inp, trajectory)
     if result != Result.Working:

@@ -32,6 +32,7 @@ from planning.contours import (
     Polyline,
     contours_from_polylines,
 )
+from planning.defaults import OFFLINE_ROBOT
 from planning.errors import InvalidContoursError, ValidationFailedError
 from planning.internal import where
 from planning.kinematics import Kinematics, RobotModel, load_robot
@@ -66,7 +67,8 @@ class PlanRequest:
             plane below the robot's home pose.
         return_to_start: whether the free travel ends back at the start.
         random_shuffles: random orders averaged for the ``random_free_travel_mm`` baseline.
-        robot: a robot preset (``config/robots/``) or a robot TOML path.
+        robot: a loaded robot model, or a robot preset (``config/robots/``) or robot TOML path
+            to load (:func:`planning.kinematics.load_robot`).
         work_plane: where the picture's plane lies in the robot base frame; None = the robot's
             default work plane.
         trajectory: drawing speed, heights, Cartesian limits and the other trajectory settings.
@@ -82,7 +84,7 @@ class PlanRequest:
     start_mm: tuple[float, float] | None = None
     return_to_start: bool = True
     random_shuffles: int = 20
-    robot: str = "paper-arm"
+    robot: str | RobotModel = OFFLINE_ROBOT
     work_plane: WorkPlane | None = None
     trajectory: TrajectoryParams = field(default_factory=TrajectoryParams)
 
@@ -202,7 +204,7 @@ def plan(request: PlanRequest) -> PlanResult:
     """
     timings: dict[str, float] = {}
     with where("robot"):
-        robot = load_robot(request.robot)
+        robot = request.robot if isinstance(request.robot, RobotModel) else load_robot(request.robot)
         kinematics = Kinematics(robot)
         work_plane = request.work_plane or robot.default_work_plane
 

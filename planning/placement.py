@@ -16,10 +16,8 @@ from typing import cast
 
 import numpy as np
 
+from planning.defaults import OFFLINE_WIDTH_MM
 from planning.errors import InvalidPlacementError
-
-DEFAULT_WIDTH_MM = 200.0
-"""Picture width used when neither ``width_mm`` nor ``mm_per_px`` is given, mm."""
 
 
 def _check_positive(name: str, value: float) -> None:
@@ -38,7 +36,8 @@ class Placement:
     """Scale, position and orientation of a raster picture on the work plane.
 
     Give exactly one of ``width_mm`` and ``mm_per_px``; the other follows from the image width.
-    If neither is given, ``width_mm`` becomes :data:`DEFAULT_WIDTH_MM` (so ``Placement()`` places
+    If neither is given, ``width_mm`` becomes the offline default
+    :data:`planning.defaults.OFFLINE_WIDTH_MM` (the cell passes its own width; so ``Placement()`` places
     the picture 200 mm wide and ``Placement(mm_per_px=0.1)`` works without clearing the width).
 
     Attributes:
@@ -61,7 +60,7 @@ class Placement:
                 "not both: the other one follows from the image width"
             )
         if self.width_mm is None and self.mm_per_px is None:
-            object.__setattr__(self, "width_mm", DEFAULT_WIDTH_MM)
+            object.__setattr__(self, "width_mm", OFFLINE_WIDTH_MM)
         if self.width_mm is not None:
             _check_positive("width_mm", self.width_mm)
         if self.mm_per_px is not None:

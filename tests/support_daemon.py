@@ -25,7 +25,7 @@ import pytest
 
 from cell.board import JobBoard
 from cell.client import CellClient, CellClientError
-from cell.cmd_fake_robot import load_limits
+from cell.robot import load_cell_robot
 from cell.executor import Executor
 from cell.jobs import JobSpec, JobState
 from cell.keys import CellKeys
@@ -62,7 +62,7 @@ def job(contours: list[list[float]] = SQUARE, **fields: Any) -> dict[str, Any]:
 def make_arm(command_port: int = 0, status_port: int = 0, faults: SimFaults | None = None) -> SimulatedArm:
     """A started simulated arm at the robot's home position, recording what it accepts."""
     return SimulatedArm(
-        load_limits(ROBOT), command_port=command_port, status_port=status_port,
+        load_cell_robot(ROBOT)[1], command_port=command_port, status_port=status_port,
         initial_joints_rad=load_robot(ROBOT).home_q, faults=faults, record=True,
     ).start()
 
@@ -397,7 +397,7 @@ def run_job(ex: Executor, store: JobStore, job_id: str, setpoints: np.ndarray, p
 def running_executor(tmp_path: Path, arm: SimulatedArm, settings: DriverSection) -> Iterator[tuple[Executor, JobStore]]:
     """The daemon's executor on a real job store and, as in the daemon, the JAKA driver in a stream
     process of its own, connected to ``arm``; all closed after."""
-    limits = load_limits(ROBOT)
+    limits = load_cell_robot(ROBOT)[1]
     store = JobStore(tmp_path)
     board = JobBoard(store, Published(), KEYS)
     driver = ProcessDriver(limits, JakaConfig(command_port=arm.command_port, status_port=arm.status_port))

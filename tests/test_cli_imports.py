@@ -1,6 +1,7 @@
 """The command line imports what a command needs when it needs it (``bench/cli.py`` times it):
 ``import cell.cli`` and ``tracecell --help`` load none of the planner, Zenoh, pydantic or the
-numeric libraries, and a plan loads neither Zenoh, pydantic nor matplotlib. Checked on
+numeric libraries, and a plan loads neither Zenoh nor matplotlib (it does load pydantic: the
+trajectory settings are a pydantic model, planning/trajectory/params.py). Checked on
 ``sys.modules`` in a fresh interpreter: a deterministic property, not a timing."""
 
 from __future__ import annotations
@@ -47,13 +48,13 @@ def test_a_command_loads_only_its_own_module() -> None:
     assert "planning" not in loaded and "zenoh" not in loaded and "pydantic" not in loaded
 
 
-def test_a_plan_loads_no_zenoh_pydantic_or_matplotlib(tmp_path) -> None:
+def test_a_plan_loads_no_zenoh_or_matplotlib(tmp_path) -> None:
     shapes = tmp_path / "square.json"
     shapes.write_text(json.dumps([SQUARE]))
     loaded = heavy_modules_after(run_main(["plan", str(shapes), "--out", str(tmp_path / "out")]))
     assert (tmp_path / "out" / "plan.json").exists()
     assert {"planning", "scipy"} <= set(loaded)
-    assert not {"zenoh", "pydantic", "matplotlib"} & set(loaded)
+    assert not {"zenoh", "matplotlib"} & set(loaded)
 
 
 def test_every_command_is_listed_and_parses_its_own_options() -> None:

@@ -35,11 +35,11 @@ PERIOD = 0.008
 WIRE_TOL_RAD = math.radians(1e-6)
 #: JAKA Zu7 per docs/jaka-tcp-protocol.md, "Arm data" (acceleration 720 deg/s^2, jerk 10x of it per second)
 LIMITS = ArmLimits(
-    position_min_rad=np.radians([-360, -85, -175, -85, -360, -360]),
-    position_max_rad=np.radians([360, 265, 175, 265, 360, 360]),
-    velocity_rad_s=np.full(6, 3.14),
-    acceleration_rad_s2=np.full(6, math.radians(720)),
-    jerk_rad_s3=np.full(6, math.radians(7200)),
+    q_min=np.radians([-360, -85, -175, -85, -360, -360]),
+    q_max=np.radians([360, 265, 175, 265, 360, 360]),
+    v_max=np.full(6, 3.14),
+    a_max=np.full(6, math.radians(720)),
+    j_max=np.full(6, math.radians(7200)),
 )
 HOME = np.radians([0.0, 90.0, 0.0, 90.0, 0.0, 0.0])
 
@@ -246,7 +246,7 @@ def test_robot_that_stops_answering_is_a_lost_connection(ready: tuple[SimulatedA
 @pytest.mark.parametrize("omit_cmd_name", [False, True])
 def test_overspeed_refused_by_robot_is_a_robot_error(omit_cmd_name: bool) -> None:
     slow = ArmLimits(
-        LIMITS.position_min_rad, LIMITS.position_max_rad, np.full(6, 1.0), LIMITS.acceleration_rad_s2, LIMITS.jerk_rad_s3
+        LIMITS.q_min, LIMITS.q_max, np.full(6, 1.0), LIMITS.a_max, LIMITS.j_max
     )
     variant = SimVariant(omit_cmd_name_in_errors=omit_cmd_name)
     with SimulatedArm(slow, initial_joints_rad=HOME, variant=variant) as arm, make_driver(arm) as driver:
@@ -263,7 +263,7 @@ def test_overspeed_refused_by_robot_is_a_robot_error(omit_cmd_name: bool) -> Non
 
 def test_overspeed_silently_dropped_variant_is_not_recorded() -> None:
     slow = ArmLimits(
-        LIMITS.position_min_rad, LIMITS.position_max_rad, np.full(6, 1.0), LIMITS.acceleration_rad_s2, LIMITS.jerk_rad_s3
+        LIMITS.q_min, LIMITS.q_max, np.full(6, 1.0), LIMITS.a_max, LIMITS.j_max
     )
     with SimulatedArm(slow, initial_joints_rad=HOME, variant=SimVariant(overspeed="drop")) as arm:
         with make_driver(arm) as driver:
@@ -280,7 +280,7 @@ def approach_limit(joint: int, side: str, bad: int, step: float = 0.001) -> tupl
     """(start, setpoints): joint moves towards its limit at ``step`` rad per cycle, crossing it at ``bad``."""
     start = HOME.copy()
     sign = 1.0 if side == "max" else -1.0
-    limit = LIMITS.position_max_rad[joint] if side == "max" else LIMITS.position_min_rad[joint]
+    limit = LIMITS.q_max[joint] if side == "max" else LIMITS.q_min[joint]
     start[joint] = limit - sign * (bad + 0.5) * step
     setpoints = np.repeat(start[None], 2 * bad, axis=0)
     setpoints[:, joint] += sign * step * np.arange(1, 2 * bad + 1)
@@ -311,7 +311,7 @@ def test_limit_violation_is_never_sent(kind: str, joint: int) -> None:
     assert (result.violation.index, result.violation.joint, result.violation.kind) == (bad, joint, kind)
     assert result.sent == bad and result.last_accepted_index == bad - 1
     np.testing.assert_allclose(recorded, setpoints[:bad], atol=WIRE_TOL_RAD)
-    assert np.all(recorded >= LIMITS.position_min_rad) and np.all(recorded <= LIMITS.position_max_rad)
+    assert np.all(recorded >= LIMITS.q_min) and np.all(recorded <= LIMITS.q_max)
 
 
 def test_first_setpoint_must_be_near_the_actual_position(ready: tuple[SimulatedArm, JakaDriver]) -> None:
@@ -325,7 +325,7 @@ def test_first_setpoint_must_be_near_the_actual_position(ready: tuple[SimulatedA
 
 def test_guard_checks_the_first_step_from_every_reference() -> None:
     guard = SetpointGuard(LIMITS, PERIOD)
-    max_step = float(LIMITS.servo_velocity_rad_s[0]) * PERIOD  # rad
+    max_step = float(LIMITS.v_max[0]) * PERIOD  # rad
     actual, commanded = HOME, HOME + np.array([0.0, 0.0, 3 * max_step, 0.0, 0.0, 0.0])
     stack, names = np.array([actual, commanded]), ("actual position", "commanded position")
     assert guard.check(0, (actual + commanded) / 2, stack, names) is not None  # 1.5 steps from each
@@ -392,9 +392,9 @@ def assert_decelerated_to_rest(recorded: np.ndarray) -> None:
     a = np.diff(v, axis=0) / PERIOD
     j = np.diff(a, axis=0) / PERIOD
     # the last step of a jerk-limited stop averages j T^2 / 6 (~1.3e-3 rad/s): at rest on the grid
-    assert np.abs(v[-1]).max() <= LIMITS.jerk_rad_s3.max() * PERIOD**2 / 5
-    assert np.all(np.abs(a) <= LIMITS.acceleration_rad_s2 * 1.05 + 0.05)
-    assert np.all(np.abs(j) <= LIMITS.jerk_rad_s3 * 1.05 + 5.0), np.abs(j).max()
+    assert np.abs(v[-1]).max() <= LIMITS.j_max.max() * PERIOD**2 / 5
+    assert np.all(np.abs(a) <= LIMITS.a_max * 1.05 + 0.05)
+    assert np.all(np.abs(j) <= LIMITS.j_max * 1.05 + 5.0), np.abs(j).max()
 
 
 def test_cancel_decelerates_to_rest_within_limits(ready: tuple[SimulatedArm, JakaDriver]) -> None:

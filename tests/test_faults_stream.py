@@ -18,7 +18,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from cell.cmd_fake_robot import load_limits
+from cell.robot import load_cell_robot
 from drivers.sim import SimulatedArm
 from support_daemon import ArmCell as Cell
 from support_daemon import (  # noqa: F401  (daemons: fixture)
@@ -157,13 +157,13 @@ def test_daemon_killed_mid_stream_stream_process_stops_the_arm_smoothly_and_exit
         # a jerk-limited approach to rest ends with a step of about jerk * T^2 / 6 (the velocity
         # falls as jerk * t^2 / 2 over the last period); jerk * T^2 / 2 leaves room for the
         # discretised final segment and is still far below the speed at the kill
-        limits = load_limits(ROBOT)
-        last_step_bound = float(limits.jerk_rad_s3.max()) * PERIOD_S**2 / 2.0
+        limits = load_cell_robot(ROBOT)[1]
+        last_step_bound = float(limits.j_max.max()) * PERIOD_S**2 / 2.0
         assert last_step_bound < 0.2 * speed_at_kill, (last_step_bound, speed_at_kill)
         assert speeds[-1] < last_step_bound, "stopped dead instead of decelerating"
         # a jerk-limited stop: inside the acceleration limits all the way to rest
         acceleration = np.abs(np.diff(after, n=2, axis=0)) / PERIOD_S**2
-        assert np.all(acceleration <= limits.acceleration_rad_s2 * 1.05 + 1e-6)
+        assert np.all(acceleration <= limits.a_max * 1.05 + 1e-6)
 
         d = daemons(arm, sub="cell")  # same state folder
         with d.client() as c:

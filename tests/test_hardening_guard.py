@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cell.cmd_fake_robot import load_limits
+from cell.robot import load_cell_robot
 from cell.executor import Executor
 from cell.jobs import JobState
 from cell.settings import DriverSection
@@ -24,7 +24,7 @@ from cell.store import JobStore
 from drivers.sim import SimulatedArm
 from support_daemon import ROBOT, arm, at_rest, job, planned, run_job, running_executor  # noqa: F401  (arm: fixture)
 
-LIMITS = load_limits(ROBOT)
+LIMITS = load_cell_robot(ROBOT)[1]
 N_SETPOINTS = 250  # the first 2 s of a real plan: enough to stream, quick to run
 
 
@@ -53,9 +53,9 @@ def test_a_tampered_setpoint_never_reaches_the_arm(executor, arm, kind: str) -> 
     k = len(q) // 2
     bad = q[k].copy()
     if kind == "position_max":
-        bad[1] = LIMITS.position_max_rad[1] + 0.05
+        bad[1] = LIMITS.q_max[1] + 0.05
     elif kind == "velocity":  # inside the position range, but a step far beyond one period's reach
-        bad[0] = float(np.clip(q[k - 1, 0] + 0.2, LIMITS.position_min_rad[0], LIMITS.position_max_rad[0]))
+        bad[0] = float(np.clip(q[k - 1, 0] + 0.2, LIMITS.q_min[0], LIMITS.q_max[0]))
     else:
         bad[2] = float("nan")
     q[k] = bad
@@ -68,9 +68,9 @@ def test_a_tampered_setpoint_never_reaches_the_arm(executor, arm, kind: str) -> 
     assert len(recorded) >= k  # everything before the bad setpoint went out (then the stop)
     np.testing.assert_allclose(recorded[:k], q[:k], atol=1e-7)
     assert not any(np.allclose(row, bad, atol=1e-7, equal_nan=False) for row in recorded)
-    assert np.all(recorded >= LIMITS.position_min_rad) and np.all(recorded <= LIMITS.position_max_rad)
+    assert np.all(recorded >= LIMITS.q_min) and np.all(recorded <= LIMITS.q_max)
     steps = np.abs(np.diff(recorded, axis=0))
-    assert np.all(steps <= LIMITS.servo_velocity_rad_s * period_s + 1e-6)
+    assert np.all(steps <= LIMITS.v_max * period_s + 1e-6)
     assert at_rest(arm)
 
     n_before = arm.accepted_setpoints

@@ -31,7 +31,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from cell.board import JobBoard
-from cell.cmd_fake_robot import load_limits
+from cell.robot import load_cell_robot
 from cell.intake import Intake, Refusal
 from cell.jobs import ErrorCode, JobSpec, JobState
 from cell.plan_request import plan_request
@@ -245,7 +245,7 @@ def test_awkward_contours(polylines: list[list[list[float]]], tol: float) -> Non
         assert np.isfinite(c.points).all() and c.n_points >= (3 if c.closed else 2)
 
 
-LIMITS = load_limits(ROBOT)
+LIMITS = load_cell_robot(ROBOT)[1]
 
 
 @settings(FAST, max_examples=25)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cell.cmd_fake_robot import load_limits
+from cell.robot import load_cell_robot
 from cell.executor import Executor
 from cell.jobs import JobState
 from cell.settings import DriverSection
@@ -28,7 +28,7 @@ from planning.kinematics.model import load_robot
 from planning.trajectory.profiles import plan_segment
 from support_daemon import ROBOT, run_job, running_executor
 
-LIMITS = load_limits(ROBOT)
+LIMITS = load_cell_robot(ROBOT)[1]
 HOME = load_robot(ROBOT).home_q
 PERIOD_S = 0.008
 LAG_CYCLES = 100  # 0.8 s: longer than the time from one job's end to the next job's first setpoint
@@ -39,8 +39,8 @@ SECOND_START = HOME + np.array([0.2, 0.0, 0.1, 0.0, 0.0, 0.0])  # rad
 def _move(start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """Jerk-limited setpoints (rad) from ``start`` to ``end`` at half the servo limits, ``start`` first."""
     segment = plan_segment(
-        start, end, LIMITS.servo_velocity_rad_s * 0.5, LIMITS.acceleration_rad_s2 * 0.5,
-        LIMITS.jerk_rad_s3 * 0.5, PERIOD_S,
+        start, end, LIMITS.v_max * 0.5, LIMITS.a_max * 0.5,
+        LIMITS.j_max * 0.5, PERIOD_S,
     )
     steps = int(round(segment.duration_s / PERIOD_S))
     q, _, _ = segment.evaluate(np.arange(0, steps + 1) * PERIOD_S)
@@ -82,7 +82,7 @@ def test_move_to_the_start_begins_where_the_arm_is_not_where_a_lagging_status_sa
     assert second["state"] is JobState.DONE, second["error"]
     assert second["execution"]["stream"] == "plan"
     recorded = lagging_arm.recorded_joints_rad()
-    max_step = LIMITS.servo_velocity_rad_s * PERIOD_S + 1e-6
+    max_step = LIMITS.v_max * PERIOD_S + 1e-6
     # the move to the start left from where the first job ended
     assert np.all(np.abs(recorded[n_first] - FIRST_END) <= max_step)
     assert np.all(np.abs(np.diff(recorded, axis=0)) <= max_step)

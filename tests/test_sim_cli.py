@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 
-from cell.cmd_fake_robot import load_limits
+from cell.robot import load_cell_robot
 from drivers.jaka import JakaConfig, JakaDriver
 
 
@@ -28,7 +28,7 @@ def test_fake_robot_serves_a_driver_and_closes_on_sigterm() -> None:
                 ports = int(m.group(1)), int(m.group(2))
                 break
         assert ports is not None, "fake-robot did not report its ports"
-        limits = load_limits("jaka-zu7")
+        limits = load_cell_robot("jaka-zu7")[1]
         with JakaDriver(limits, JakaConfig(command_port=ports[0], status_port=ports[1])) as driver:
             driver.prepare()
             start = driver.state.joints_rad

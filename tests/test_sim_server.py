@@ -17,11 +17,11 @@ from drivers.limits import ArmLimits
 from drivers.sim import NOT_IN_SERVO_MSG, SimFaults, SimulatedArm, SimVariant
 
 LIMITS = ArmLimits(
-    position_min_rad=np.radians([-360, -85, -175, -85, -360, -360]),
-    position_max_rad=np.radians([360, 265, 175, 265, 360, 360]),
-    velocity_rad_s=np.full(6, 2.0),
-    acceleration_rad_s2=np.full(6, 12.0),
-    jerk_rad_s3=np.full(6, 120.0),
+    q_min=np.radians([-360, -85, -175, -85, -360, -360]),
+    q_max=np.radians([360, 265, 175, 265, 360, 360]),
+    v_max=np.full(6, 2.0),
+    a_max=np.full(6, 12.0),
+    j_max=np.full(6, 120.0),
 )
 START = np.radians([10.0, 90.0, -20.0, 90.0, 0.0, 5.0])
 

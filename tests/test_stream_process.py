@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from bench.stream import start_fake_robot
-from cell.cmd_fake_robot import load_limits
+from cell.robot import load_cell_robot
 from drivers.base import StopReason, StreamProgress
 from drivers.errors import CommandTimeoutError, DriverError, LimitViolationError, NotReadyError
 from drivers.jaka import JakaConfig
@@ -93,7 +93,7 @@ def test_cancel_decelerates_to_rest(driver: ProcessDriver, arm: SimulatedArm) ->
 
 def test_the_pre_send_check_runs_in_the_stream_process(driver: ProcessDriver, arm: SimulatedArm) -> None:
     q = motion(100)
-    q[40, 2] = LIMITS.position_max_rad[2] + 0.1
+    q[40, 2] = LIMITS.q_max[2] + 0.1
     result = driver.stream(q)
     assert result.reason is StopReason.LIMIT_VIOLATION
     assert isinstance(result.error, LimitViolationError)
@@ -169,7 +169,7 @@ def test_a_caller_holding_the_interpreter_for_a_second_delays_no_setpoint(tmp_pa
     while the streaming caller holds this interpreter's lock for a whole second."""
     record = tmp_path / "arm.npz"
     robot, command_port, status_port = start_fake_robot("jaka-zu7", tmp_path / "arm.log", None, ("--record", str(record)))
-    limits = load_limits("jaka-zu7")
+    limits = load_cell_robot("jaka-zu7")[1]
     driver = ProcessDriver(limits, JakaConfig(command_port=command_port, status_port=status_port))
     held: list[float] = []
 

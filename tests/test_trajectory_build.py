@@ -221,9 +221,7 @@ def test_an_error_in_the_forked_half_reaches_the_caller_as_itself(monkeypatch) -
 
 
 def replace_workers(params: TrajectoryParams, workers: int) -> TrajectoryParams:
-    from dataclasses import replace
-
-    return replace(params, workers=workers)
+    return params.with_(workers=workers)
 
 
 def test_forked_worker_returns_raises_dies_and_is_reaped() -> None:

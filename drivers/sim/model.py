@@ -74,7 +74,7 @@ PoseFn = Callable[[np.ndarray], np.ndarray]
 class ArmModel:
     """The simulated controller.
 
-    :param limits: joint limits (position check, speed limit with the 180 deg/s servo cap).
+    :param limits: joint limits (position check; ``v_max`` is the servo speed limit, as the controller's 180 deg/s cap).
     :param cycle_s: controller cycle, s.
     :param initial_joints_rad: start position, rad (default: middle of the position range, clipped to 0).
     :param variant: protocol variant switches (read live).
@@ -104,7 +104,7 @@ class ArmModel:
         self._tcp_pose = tcp_pose
         self._lock = threading.Lock()
         start = np.zeros(limits.n_joints) if initial_joints_rad is None else np.asarray(initial_joints_rad, float)
-        self._actual = np.clip(start, limits.position_min_rad, limits.position_max_rad)
+        self._actual = np.clip(start, limits.q_min, limits.q_max)
         self._target = self._actual.copy()  # last commanded position
         self._past: deque[np.ndarray] = deque([self._actual], maxlen=_MAX_STATUS_LAG + 1)  # one per tick
         self._buffer: deque[np.ndarray] = deque(maxlen=_MAX_BUFFER)
@@ -329,8 +329,8 @@ class ArmModel:
         speed = np.abs(target - self._target) / (steps * self.cycle_s)
         # the wire carries 1e-6 deg: allow that much rounding per step
         tolerance = math.radians(2e-6) / (steps * self.cycle_s)
-        if np.any(speed > self.limits.servo_velocity_rad_s + tolerance):
-            joint = int(np.argmax(speed - self.limits.servo_velocity_rad_s))
+        if np.any(speed > self.limits.v_max + tolerance):
+            joint = int(np.argmax(speed - self.limits.v_max))
             message = f"joint {joint + 1} target exceeds the speed limit ({math.degrees(speed[joint]):.1f} deg/s)"
             if self.variant.overspeed == "error":
                 raise Refusal("2", message)
@@ -382,7 +382,7 @@ class ArmModel:
             raise Refusal("1", "speed must be a positive number (deg/s)")
         target = joints + self._target if relative else joints
         self._check_position(target)
-        speed = min(math.radians(speed_deg) * self._rapid_rate, float(self.limits.velocity_rad_s.min()))
+        speed = min(math.radians(speed_deg) * self._rapid_rate, float(self.limits.v_max.min()))
         steps = max(1, math.ceil(float(np.abs(target - self._target).max()) / (speed * self.cycle_s)))
         start = self._target
         for i in range(1, steps + 1):
@@ -416,7 +416,7 @@ class ArmModel:
         return {}
 
     def _check_position(self, target: np.ndarray) -> None:
-        outside = (target < self.limits.position_min_rad) | (target > self.limits.position_max_rad)
+        outside = (target < self.limits.q_min) | (target > self.limits.q_max)
         if outside.any():
             joint = int(np.argmax(outside))
             raise Refusal("2", f"joint {joint + 1} target {math.degrees(target[joint]):.3f} deg beyond its limits")

@@ -9,9 +9,9 @@ A robot is described by a TOML file (``config/robots/<name>.toml`` for presets):
     # or: urdf = "arm.urdf" (relative to the TOML file), tool_frame = "flange"
     home_deg = [...]
     [limits]
-    position_min_rad = [...]        # D-H arms only: URDF arms read position and
-    position_max_rad = [...]        # velocity limits from the URDF
-    velocity_rad_s = [...]
+    position_min_rad = [...]        # URDF arms read position and velocity limits from the
+    position_max_rad = [...]        # URDF; these then only fill in joints whose URDF <limit>
+    velocity_rad_s = [...]          # lacks them (velocity 0 or absent, infinite position)
     acceleration_rad_s2 = [...]
     jerk_rad_s3 = [...]
     servo_velocity_cap_rad_s = 3.14159   # optional, default pi (see below)
@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from config import config_path
+from config import config_path, robot_file
 from planning.errors import RobotModelError
 from planning.kinematics.urdf import urdf_joint_limits
 from planning.workplane import WorkPlane
@@ -179,18 +179,22 @@ def available_robots() -> list[str]:
 
 
 def load_robot(name_or_path: str | Path) -> RobotModel:
-    """Load a preset by name (``"paper-arm"``, ``"jaka-zu7"``, ...) or a robot TOML by path.
+    """Load a preset by name (``"paper-arm"``, ``"jaka-zu7"``, ...) or a robot TOML by path (a
+    path when it ends in ``.toml`` or holds a ``/``: :func:`config.robot_file`); the TOML gives a
+    D-H table or points to a URDF.
 
     Raises RobotModelError for an unknown name, a missing/malformed file or invalid values.
     """
     text = str(name_or_path)
-    path = Path(text) if text.endswith(".toml") else config_path(_ROBOTS_DIR, f"{text}.toml")
+    path = robot_file(name_or_path)
     if not path.is_file():
         known = ", ".join(available_robots())
         raise RobotModelError(f"unknown robot {text!r} (no file {path}); presets: {known}")
     try:
         with path.open("rb") as f:
             data = tomllib.load(f)
+    except OSError as exc:
+        raise RobotModelError(f"cannot read robot file {path}: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise RobotModelError(f"robot file {path}: {exc}") from None
     try:
@@ -206,6 +210,28 @@ def _tool_transform(tool: dict) -> np.ndarray:
     return t
 
 
+def _urdf_limits(urdf: str, tool_frame: str, lim: dict, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position (rad) and velocity (rad/s) limits of a URDF arm: the URDF's where its
+    ``<limit>`` has them, else the TOML ``[limits]`` value of that joint."""
+    q_min, q_max, v_max = (np.array(a, dtype=np.float64) for a in urdf_joint_limits(urdf, tool_frame))
+    for key, urdf_values, missing in (
+        ("position_min_rad", q_min, ~np.isfinite(q_min)),
+        ("position_max_rad", q_max, ~np.isfinite(q_max)),
+        ("velocity_rad_s", v_max, ~(np.isfinite(v_max) & (v_max > 0))),
+    ):
+        if key in lim:
+            fallback = _vec6(lim[key], f"robot file {path}: [limits] {key}")
+            if not missing.any():
+                log.warning("%s: [limits] %s unused: the URDF gives it for every joint", path, key)
+            urdf_values[missing] = fallback[missing]
+        elif missing.any():
+            joints = ", ".join(str(j + 1) for j in np.flatnonzero(missing))
+            raise RobotModelError(
+                f"robot file {path}: the URDF gives no {key} for joint(s) {joints}; set [limits] {key}"
+            )
+    return q_min, q_max, v_max
+
+
 def _model_from_toml(data: dict, path: Path) -> RobotModel:
     kin = data["kinematics"]
     lim = data["limits"]
@@ -219,11 +245,7 @@ def _model_from_toml(data: dict, path: Path) -> RobotModel:
     elif "urdf" in kin:
         urdf = (path.parent / kin["urdf"]).resolve()
         urdf_path, tool_frame = str(urdf), kin["tool_frame"]
-        if {"position_min_rad", "position_max_rad", "velocity_rad_s"} & lim.keys():
-            raise RobotModelError(
-                f"robot file {path}: position and velocity limits of a URDF arm come from the URDF"
-            )
-        q_min, q_max, v_max = urdf_joint_limits(urdf_path, tool_frame)
+        q_min, q_max, v_max = _urdf_limits(urdf_path, tool_frame, lim, path)
     else:
         raise RobotModelError(f"robot file {path}: [kinematics] needs dh or urdf")
     cap = float(lim.get("servo_velocity_cap_rad_s", SERVO_VELOCITY_CAP_RAD_S))

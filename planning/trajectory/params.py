@@ -1,16 +1,42 @@
-"""Parameters of the trajectory stage (units: mm, rad, s)."""
+"""Parameters of the trajectory stage (units: mm, rad, s), as one validated pydantic model.
+
+The defaults here are the only ones: ``tracecell plan``, :class:`planning.pipeline.PlanRequest`
+and the cell (``config/cell.toml`` ``[planning.trajectory]``, passed through as this model) all
+start from them. Every constraint is a field constraint (or the one cross-field check below), so
+the cell's settings file and a direct construction refuse the same values with a message naming
+the key.
+"""
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from planning.errors import TrajectoryError
 
+_Fraction = Annotated[float, Field(ge=0, le=1)]
 
-@dataclass(frozen=True)
-class TrajectoryParams:
+
+def describe_errors(exc: ValidationError, prefix: str = "") -> str:
+    """One line per pydantic error: ``<prefix><key>: <message> (got <value>)``."""
+    lines = []
+    for err in exc.errors():
+        key = ".".join(str(part) for part in err["loc"])
+        got = f" (got {err['input']!r})" if err["type"] != "missing" and not isinstance(err["input"], dict) else ""
+        where = (prefix + key).rstrip(".")
+        lines.append(f"{where}: {err['msg']}{got}" if where else err["msg"])
+    return "; ".join(lines)
+
+
+class TrajectoryParams(BaseModel):
     """Everything the trajectory stage can be told; defaults suit a pen on the paper arm.
+
+    Immutable; unknown keys, NaN/inf and out-of-range values are refused. Constructing it
+    directly raises :class:`~planning.errors.TrajectoryError` (a planning error: a job's
+    ``trajectory_error``) naming the key; ``model_validate`` (a settings file) raises pydantic's
+    ``ValidationError`` with the key's location. ``model_copy(update=...)`` does not validate:
+    use ``params.with_(**changes)``.
 
     Attributes:
         period_s: servo period; every sample and every segment duration is a whole number of
@@ -68,58 +94,58 @@ class TrajectoryParams:
             :mod:`.contour_batch`).
     """
 
-    period_s: float = 0.008
-    draw_speed_mm_s: float = 50.0
-    draw_accel_mm_s2: float = 2000.0
-    draw_jerk_mm_s3: float = 100000.0
-    draw_height_mm: float = 0.0
-    clearance_mm: float = 5.0
-    smoothing_mm: float = 0.6
-    knot_spacing_mm: float = 0.3
-    corner_scale_mm: float = 0.6
-    corner_angle_deg: float = 40.0
-    deviation_budget_mm: float = 0.08
-    ik_spacing_mm: float = 0.3
-    curve_margin: float = 0.5
-    window_mm: float = 1.0
-    limit_margin: float = 0.98
-    min_speed_factor: float = 0.005
-    max_fit_iterations: int = 20
-    lift_speed_mm_s: float = 250.0
-    lift_accel_mm_s2: float = 10000.0
-    lift_jerk_mm_s3: float = 500000.0
-    blend_factors: tuple[float, ...] = (1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0)
-    clearance_step_mm: float = 5.0
-    max_extra_lift_mm: float = 60.0
-    height_tol_mm: float = 1e-3
-    workers: int = 2
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
-    def __post_init__(self) -> None:
-        positive = (
-            "period_s", "draw_speed_mm_s", "draw_accel_mm_s2", "draw_jerk_mm_s3",
-            "knot_spacing_mm", "ik_spacing_mm", "window_mm", "clearance_step_mm", "lift_speed_mm_s",
-            "lift_accel_mm_s2", "lift_jerk_mm_s3",
-            "height_tol_mm",
-        )
-        for name in positive:
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise TrajectoryError(f"{name} must be a finite number > 0, got {value!r}")
-        for name in ("smoothing_mm", "max_extra_lift_mm", "draw_height_mm", "corner_scale_mm",
-                     "corner_angle_deg", "deviation_budget_mm"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise TrajectoryError(f"{name} must be a finite number >= 0, got {value!r}")
+    period_s: float = Field(default=0.008, gt=0, description="servo period, s")
+    draw_speed_mm_s: float = Field(default=50.0, gt=0, description="drawing speed along the contour, mm/s")
+    draw_accel_mm_s2: float = Field(default=2000.0, gt=0, description="tangential acceleration limit of drawing, mm/s^2")
+    draw_jerk_mm_s3: float = Field(default=100000.0, gt=0, description="tangential jerk limit of drawing, mm/s^3")
+    draw_height_mm: float = Field(default=0.0, ge=0, description="tool contact height above the plane, mm")
+    clearance_mm: float = Field(default=5.0, ge=0, description="travel height above the plane, mm (> draw_height_mm)")
+    smoothing_mm: float = Field(default=0.6, ge=0, description="widest contour smoothing, mm")
+    knot_spacing_mm: float = Field(default=0.3, gt=0, description="spline knot spacing, mm")
+    corner_scale_mm: float = Field(default=0.6, ge=0, description="corner detection chord length, mm")
+    corner_angle_deg: float = Field(default=40.0, ge=0, description="corner detection turn angle, deg")
+    deviation_budget_mm: float = Field(default=0.08, ge=0, description="largest spline-to-contour distance, mm")
+    ik_spacing_mm: float = Field(default=0.3, gt=0, description="largest spacing of the IK samples, mm")
+    curve_margin: float = Field(default=0.5, gt=0, lt=1, description="share of joint a/j limits for path curvature")
+    window_mm: float = Field(default=1.0, gt=0, description="length of the drawing law's speed-cap windows, mm")
+    limit_margin: float = Field(default=0.98, gt=0, le=1, description="fraction of each joint limit a contour may use")
+    min_speed_factor: float = Field(default=0.005, gt=0, le=1, description="slowest fraction of the requested speed")
+    max_fit_iterations: int = Field(default=20, ge=1, description="most slow-down iterations per contour")
+    lift_speed_mm_s: float = Field(default=250.0, gt=0, description="lift/lower speed limit, mm/s")
+    lift_accel_mm_s2: float = Field(default=10000.0, gt=0, description="lift/lower acceleration limit, mm/s^2")
+    lift_jerk_mm_s3: float = Field(default=500000.0, gt=0, description="lift/lower jerk limit, mm/s^3")
+    blend_factors: tuple[_Fraction, ...] = Field(
+        default=(1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0), min_length=1,
+        description="fractions of the top lift/lower speed tried as the blend speed, each in [0, 1]",
+    )
+    clearance_step_mm: float = Field(default=5.0, gt=0, description="extra lift per retry, mm")
+    max_extra_lift_mm: float = Field(default=60.0, ge=0, description="most extra lift, mm")
+    height_tol_mm: float = Field(default=1e-3, gt=0, description="tolerance of the height checks, mm")
+    workers: Literal[1, 2] = Field(default=2, description="processes the contours are drawn on")
+
+    def __init__(self, **data: Any) -> None:
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:
+            raise TrajectoryError(f"invalid trajectory parameters: {describe_errors(exc)}") from None
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_booleans(cls, value: Any) -> Any:
+        if isinstance(value, bool):  # pydantic would read true/false as 1/0
+            raise ValueError(f"must be a number, not {value!r}")
+        return value
+
+    @model_validator(mode="after")
+    def _clearance_above_drawing(self) -> TrajectoryParams:
         if not self.clearance_mm > self.draw_height_mm:
-            raise TrajectoryError(
-                f"clearance_mm ({self.clearance_mm}) must be above draw_height_mm "
-                f"({self.draw_height_mm})"
+            raise ValueError(
+                f"clearance_mm ({self.clearance_mm}) must be above draw_height_mm ({self.draw_height_mm})"
             )
-        if not all(0 < x <= 1 for x in (self.limit_margin, self.min_speed_factor)) or not 0 < self.curve_margin < 1:
-            raise TrajectoryError("limit_margin and min_speed_factor must lie in (0, 1], curve_margin in (0, 1)")
-        if self.workers not in (1, 2):
-            raise TrajectoryError(f"workers must be 1 or 2, got {self.workers!r}")
-        if self.max_fit_iterations < 1 or not self.blend_factors:
-            raise TrajectoryError("max_fit_iterations must be >= 1 and blend_factors non-empty")
-        if any(not 0 <= b <= 1 for b in self.blend_factors):
-            raise TrajectoryError(f"blend_factors must lie in [0, 1], got {self.blend_factors}")
+        return self
+
+    def with_(self, **changes: Any) -> TrajectoryParams:
+        """A validated copy with ``changes`` (raises :class:`~planning.errors.TrajectoryError`)."""
+        return TrajectoryParams(**{**self.model_dump(), **changes})
