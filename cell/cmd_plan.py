@@ -97,7 +97,7 @@ def trajectory_from_args(args: argparse.Namespace) -> TrajectoryParams:
     fields = dict(args.set)
     named = {"draw_speed_mm_s": args.speed, "clearance_mm": args.clearance_mm}
     fields.update({k: v for k, v in named.items() if v is not None})
-    return TrajectoryParams(**fields)
+    return TrajectoryParams.checked(**fields)
 
 
 def _read_polylines(path: str) -> object:

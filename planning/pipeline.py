@@ -146,6 +146,7 @@ class PlanResult:
             "clearance_mm": params.clearance_mm,
             "period_s": self.trajectory.period_s,
             "draw_speed_mm_s": params.draw_speed_mm_s,
+            "trajectory_params": params.model_dump(mode="json"),
             "metrics": metrics,
             "validation": self.validation.to_dict(),
             "trajectory": traj,

@@ -32,11 +32,11 @@ def describe_errors(exc: ValidationError, prefix: str = "") -> str:
 class TrajectoryParams(BaseModel):
     """Everything the trajectory stage can be told; defaults suit a pen on the paper arm.
 
-    Immutable; unknown keys, NaN/inf and out-of-range values are refused. Constructing it
-    directly raises :class:`~planning.errors.TrajectoryError` (a planning error: a job's
-    ``trajectory_error``) naming the key; ``model_validate`` (a settings file) raises pydantic's
-    ``ValidationError`` with the key's location. ``model_copy(update=...)`` does not validate:
-    use ``params.with_(**changes)``.
+    Immutable; unknown keys, NaN/inf and out-of-range values are refused: constructing it (or
+    ``model_validate``, a settings file) raises pydantic's ``ValidationError`` with the key's
+    location; :meth:`checked` and :meth:`with_` raise :class:`~planning.errors.TrajectoryError`
+    instead (a planning error: a job's or a command line's ``trajectory_error``), naming the key.
+    ``model_copy(update=...)`` does not validate: use ``params.with_(**changes)``.
 
     Attributes:
         period_s: servo period; every sample and every segment duration is a whole number of
@@ -125,12 +125,6 @@ class TrajectoryParams(BaseModel):
     height_tol_mm: float = Field(default=1e-3, gt=0, description="tolerance of the height checks, mm")
     workers: Literal[1, 2] = Field(default=2, description="processes the contours are drawn on")
 
-    def __init__(self, **data: Any) -> None:
-        try:
-            super().__init__(**data)
-        except ValidationError as exc:
-            raise TrajectoryError(f"invalid trajectory parameters: {describe_errors(exc)}") from None
-
     @field_validator("*", mode="before")
     @classmethod
     def _no_booleans(cls, value: Any) -> Any:
@@ -146,6 +140,15 @@ class TrajectoryParams(BaseModel):
             )
         return self
 
+    @classmethod
+    def checked(cls, **fields: Any) -> TrajectoryParams:
+        """Validated parameters; a bad key or value raises :class:`~planning.errors.TrajectoryError`
+        (a planning error: a job's or a command line's input) naming it."""
+        try:
+            return cls(**fields)
+        except ValidationError as exc:
+            raise TrajectoryError(f"invalid trajectory parameters: {describe_errors(exc)}") from None
+
     def with_(self, **changes: Any) -> TrajectoryParams:
         """A validated copy with ``changes`` (raises :class:`~planning.errors.TrajectoryError`)."""
-        return TrajectoryParams(**{**self.model_dump(), **changes})
+        return self.checked(**{**self.model_dump(), **changes})
