@@ -39,7 +39,7 @@ def drawing_options(args: argparse.Namespace, vector_format: str | None, width_g
     fields = drawing_fields(args)
     if vector_format == "dxf" and not width_given:
         fields.setdefault("scale", "document")
-    return DrawingOptions(**fields)
+    return DrawingOptions.checked(**fields)
 
 
 _RASTER_FIELDS = ("mode", "fill_spacing_mm", "fill_angle_deg")

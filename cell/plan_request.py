@@ -25,11 +25,11 @@ def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str | RobotMod
     common = dict(
         robot=robot,
         trajectory=trajectory,
-        method=spec.method or defaults.method,
+        method=defaults.method if spec.method is None else spec.method,
         seed=defaults.seed if spec.seed is None else spec.seed,
         start_mm=spec.start_mm,
         return_to_start=defaults.return_to_start if spec.return_to_start is None else spec.return_to_start,
-        extraction=ExtractionOptions(
+        extraction=ExtractionOptions.checked(
             max_pixels=defaults.max_pixels, max_contours=defaults.max_contours, max_points=defaults.max_points
         ),
     )
@@ -37,7 +37,7 @@ def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str | RobotMod
         p = spec.picture
         place = spec.placement
         sized = place.width_mm is not None or place.mm_per_px is not None
-        scale = place.scale or ("document" if p.format == "dxf" and not sized else "width")
+        scale = place.scale if place.scale is not None else ("document" if p.format == "dxf" and not sized else "width")
         placement = Placement(
             width_mm=place.width_mm if sized else defaults.width_mm,
             mm_per_px=place.mm_per_px,
@@ -46,6 +46,6 @@ def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str | RobotMod
         )
         vector = dict(tolerance_mm=p.tolerance_mm, layers=None if p.layers is None else tuple(p.layers), scale=scale) \
             if isinstance(p, VectorPicture) else {}
-        drawing = DrawingOptions(mode=p.mode, fill_spacing_mm=p.fill_spacing_mm, fill_angle_deg=p.fill_angle_deg, **vector)
+        drawing = DrawingOptions.checked(mode=p.mode, fill_spacing_mm=p.fill_spacing_mm, fill_angle_deg=p.fill_angle_deg, **vector)
         return PlanRequest(picture=p.data(), placement=placement, drawing=drawing, **common)
     return PlanRequest(polylines=spec.picture.polylines(), **common)

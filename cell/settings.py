@@ -16,7 +16,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from config import config_path, is_robot_path
 from planning.defaults import CELL_ROBOT, CELL_WIDTH_MM, OFFLINE_ROBOT, OFFLINE_WIDTH_MM
 from planning.ordering import METHODS
-from planning.trajectory.params import TrajectoryParams, describe_errors
+from planning.options_model import describe_errors
+from planning.trajectory.params import TrajectoryParams
 
 DEFAULT_CONFIG = config_path("cell.toml")
 """The shipped configuration: the embedded default (peer mode on loopback, simulated arm)."""

@@ -26,6 +26,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from pydantic import Field
 
 from planning.cleaning import CleaningCounts, clean_chain
 from planning.contour import Contour
@@ -37,6 +38,7 @@ from planning.errors import (
     TooManyContoursError,
     TooManyPointsError,
 )
+from planning.options_model import SettingsModel
 from planning.picture import ThresholdOptions, binarise, load_grey
 from planning.placement import Placement
 
@@ -59,8 +61,7 @@ DROP_CLEANED = "collapsed_by_cleaning"
 """A contour that was nothing but spurs, retraces and tiny loops (:mod:`planning.cleaning`)."""
 
 
-@dataclass(frozen=True)
-class ExtractionOptions:
+class ExtractionOptions(SettingsModel):
     """How contours are extracted, filtered, simplified and bounded.
 
     Attributes:
@@ -74,30 +75,13 @@ class ExtractionOptions:
         max_points: most points accepted over all kept contours after simplification.
     """
 
-    threshold: ThresholdOptions = field(default_factory=ThresholdOptions)
-    min_area_mm2: float = 1.0
-    min_length_mm: float = 2.0
-    simplify_tol_mm: float = 0.0
-    max_pixels: int = 40_000_000
-    max_contours: int = 5000
-    max_points: int = 2_000_000
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.threshold, ThresholdOptions):
-            raise InvalidOptionsError(f"threshold must be ThresholdOptions, got {self.threshold!r}")
-        for name in ("min_area_mm2", "min_length_mm", "simplify_tol_mm"):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float))
-                or not math.isfinite(value)
-                or value < 0
-            ):
-                raise InvalidOptionsError(f"{name} must be a finite number >= 0, got {value!r}")
-        for name in ("max_pixels", "max_contours", "max_points"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-                raise InvalidOptionsError(f"{name} must be a positive integer, got {value!r}")
+    threshold: ThresholdOptions = Field(default_factory=ThresholdOptions)
+    min_area_mm2: float = Field(default=1.0, ge=0)
+    min_length_mm: float = Field(default=2.0, ge=0)
+    simplify_tol_mm: float = Field(default=0.0, ge=0)
+    max_pixels: int = Field(default=40_000_000, gt=0)
+    max_contours: int = Field(default=5000, gt=0)
+    max_points: int = Field(default=2_000_000, gt=0)
 
 
 @dataclass(frozen=True)

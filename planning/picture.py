@@ -10,13 +10,14 @@ from __future__ import annotations
 import logging
 import os
 import struct
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 import cv2
 import numpy as np
+from pydantic import Field
 
+from planning.options_model import SettingsModel
 from planning.errors import (
     EmptyPictureError,
     InvalidOptionsError,
@@ -165,8 +166,7 @@ def load_grey(
     return grey
 
 
-@dataclass(frozen=True)
-class ThresholdOptions:
+class ThresholdOptions(SettingsModel):
     """How a grey picture becomes foreground (to trace) and background.
 
     Attributes:
@@ -181,21 +181,9 @@ class ThresholdOptions:
     """
 
     method: Literal["otsu", "fixed"] = "otsu"
-    level: int = 128
+    level: int = Field(default=128, ge=0, le=255)
     invert: bool | None = None
-    min_contrast: int = 32
-
-    def __post_init__(self) -> None:
-        if self.method not in ("otsu", "fixed"):
-            raise InvalidOptionsError(
-                f"threshold method must be 'otsu' or 'fixed', got {self.method!r}"
-            )
-        for name in ("level", "min_contrast"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 255:
-                raise InvalidOptionsError(f"{name} must be an integer 0-255, got {value!r}")
-        if self.invert is not None and not isinstance(self.invert, bool):
-            raise InvalidOptionsError(f"invert must be True, False or None, got {self.invert!r}")
+    min_contrast: int = Field(default=32, ge=0, le=255)
 
 
 def _light_is_foreground(light: np.ndarray) -> bool:

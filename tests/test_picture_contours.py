@@ -203,12 +203,18 @@ def test_threshold_otsu_fixed_invert() -> None:
 
 
 def test_invalid_threshold_options() -> None:
-    with pytest.raises(InvalidOptionsError, match="'otsu' or 'fixed'"):
-        ThresholdOptions(method="mean")  # type: ignore[arg-type]
-    with pytest.raises(InvalidOptionsError, match="level must be an integer 0-255"):
-        ThresholdOptions(level=300)
-    with pytest.raises(InvalidOptionsError, match="min_area_mm2 must be a finite number"):
-        ExtractionOptions(min_area_mm2=-1.0)
+    with pytest.raises(InvalidOptionsError, match="method: Input should be 'otsu' or 'fixed'"):
+        ThresholdOptions.checked(method="mean")
+    with pytest.raises(InvalidOptionsError, match=r"level: Input should be less than or equal to 255 \(got 300\)"):
+        ThresholdOptions.checked(level=300)
+    with pytest.raises(InvalidOptionsError, match=r"min_area_mm2: Input should be greater than or equal to 0 \(got -1.0\)"):
+        ExtractionOptions.checked(min_area_mm2=-1.0)
+    with pytest.raises(InvalidOptionsError, match=r"threshold.level: Input should be greater than or equal to 0"):
+        ExtractionOptions.checked(threshold={"level": -1})
+    with pytest.raises(InvalidOptionsError, match="max_points: Value error, must be a number, not True"):
+        ExtractionOptions.checked(max_points=True)
+    with pytest.raises(ValueError, match="level"):  # direct construction: pydantic's own error
+        ThresholdOptions(level=-5)
 
 
 def test_png_jpeg_path_and_alpha(tmp_path) -> None:

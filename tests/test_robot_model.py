@@ -188,3 +188,11 @@ def test_daemon_and_fake_robot_run_a_robot_given_by_path(tmp_path: Path, kind: s
     # received the plan, setpoint for setpoint (to the wire's resolution)
     assert received.shape == expected.trajectory.q.shape
     np.testing.assert_allclose(received, wire_rad(expected.trajectory.q), atol=1e-9)
+
+
+def test_the_daemon_imports_no_command_module() -> None:
+    """The daemon's robot comes from cell/robot.py, not from a ``cell/cmd_*`` command module."""
+    probe = "import sys, cell.daemon; print(sorted(m for m in sys.modules if m.startswith('cell.cmd_')))"
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"

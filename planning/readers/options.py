@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
-from planning.errors import InvalidOptionsError
+from pydantic import Field, field_validator
+
+from planning.options_model import SettingsModel
 
 RasterMode = Literal["outline", "centerline", "fill"]
 RASTER_MODES: tuple[str, ...] = ("outline", "centerline", "fill")
@@ -17,8 +17,7 @@ SCALES: tuple[str, ...] = ("width", "document")
 """width: the placement's width_mm sets the size; document: the drawing's own physical size."""
 
 
-@dataclass(frozen=True)
-class DrawingOptions:
+class DrawingOptions(SettingsModel):
     """Settings of the readers that are not thresholds or size filters.
 
     Attributes:
@@ -36,30 +35,17 @@ class DrawingOptions:
     """
 
     mode: RasterMode = "outline"
-    fill_spacing_mm: float = 1.0
+    fill_spacing_mm: float = Field(default=1.0, ge=0.01)
     fill_angle_deg: float = 45.0
-    tolerance_mm: float = 0.02
+    tolerance_mm: float = Field(default=0.02, ge=1e-4)
     layers: tuple[str, ...] | None = None
     scale: Literal["width", "document"] = "width"
-    max_elements: int = 100_000
-    max_depth: int = 64
+    max_elements: int = Field(default=100_000, gt=0)
+    max_depth: int = Field(default=64, gt=0)
 
-    def __post_init__(self) -> None:
-        if self.mode not in RASTER_MODES:
-            raise InvalidOptionsError(f"mode must be one of {', '.join(RASTER_MODES)}, got {self.mode!r}")
-        if self.scale not in SCALES:
-            raise InvalidOptionsError(f"scale must be one of {', '.join(SCALES)}, got {self.scale!r}")
-        for name, low in (("fill_spacing_mm", 0.01), ("tolerance_mm", 1e-4)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < low:
-                raise InvalidOptionsError(f"{name} must be a finite number >= {low} mm, got {value!r}")
-        if isinstance(self.fill_angle_deg, bool) or not isinstance(self.fill_angle_deg, (int, float)) or not math.isfinite(self.fill_angle_deg):
-            raise InvalidOptionsError(f"fill_angle_deg must be a finite number of degrees, got {self.fill_angle_deg!r}")
-        if self.layers is not None:
-            if isinstance(self.layers, str) or not all(isinstance(n, str) for n in self.layers):
-                raise InvalidOptionsError(f"layers must be a list of layer names, got {self.layers!r}")
-            object.__setattr__(self, "layers", tuple(self.layers))
-        for name in ("max_elements", "max_depth"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-                raise InvalidOptionsError(f"{name} must be a positive integer, got {value!r}")
+    @field_validator("layers", mode="before")
+    @classmethod
+    def _names_not_a_string(cls, value: Any) -> Any:
+        if isinstance(value, str):  # pydantic would take it as a sequence of one-letter names
+            raise ValueError("layers must be a list of layer names, not one string")
+        return value

@@ -9,34 +9,21 @@ the key.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, model_validator
 
-from planning.errors import TrajectoryError
+from planning.errors import PlanningError, TrajectoryError
+from planning.options_model import SettingsModel
 
 _Fraction = Annotated[float, Field(ge=0, le=1)]
 
 
-def describe_errors(exc: ValidationError, prefix: str = "") -> str:
-    """One line per pydantic error: ``<prefix><key>: <message> (got <value>)``."""
-    lines = []
-    for err in exc.errors():
-        key = ".".join(str(part) for part in err["loc"])
-        got = f" (got {err['input']!r})" if err["type"] != "missing" and not isinstance(err["input"], dict) else ""
-        where = (prefix + key).rstrip(".")
-        lines.append(f"{where}: {err['msg']}{got}" if where else err["msg"])
-    return "; ".join(lines)
-
-
-class TrajectoryParams(BaseModel):
+class TrajectoryParams(SettingsModel):
     """Everything the trajectory stage can be told; defaults suit a pen on the paper arm.
 
-    Immutable; unknown keys, NaN/inf and out-of-range values are refused: constructing it (or
-    ``model_validate``, a settings file) raises pydantic's ``ValidationError`` with the key's
-    location; :meth:`checked` and :meth:`with_` raise :class:`~planning.errors.TrajectoryError`
-    instead (a planning error: a job's or a command line's ``trajectory_error``), naming the key.
-    ``model_copy(update=...)`` does not validate: use ``params.with_(**changes)``.
+    Validated as every planner settings model (:mod:`planning.options_model`); :meth:`checked`
+    and :meth:`with_` raise :class:`~planning.errors.TrajectoryError` (``trajectory_error``).
 
     Attributes:
         period_s: servo period; every sample and every segment duration is a whole number of
@@ -94,7 +81,7 @@ class TrajectoryParams(BaseModel):
             :mod:`.contour_batch`).
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+    invalid: ClassVar[type[PlanningError]] = TrajectoryError
 
     period_s: float = Field(default=0.008, gt=0, description="servo period, s")
     draw_speed_mm_s: float = Field(default=50.0, gt=0, description="drawing speed along the contour, mm/s")
@@ -125,13 +112,6 @@ class TrajectoryParams(BaseModel):
     height_tol_mm: float = Field(default=1e-3, gt=0, description="tolerance of the height checks, mm")
     workers: Literal[1, 2] = Field(default=2, description="processes the contours are drawn on")
 
-    @field_validator("*", mode="before")
-    @classmethod
-    def _no_booleans(cls, value: Any) -> Any:
-        if isinstance(value, bool):  # pydantic would read true/false as 1/0
-            raise ValueError(f"must be a number, not {value!r}")
-        return value
-
     @model_validator(mode="after")
     def _clearance_above_drawing(self) -> TrajectoryParams:
         if not self.clearance_mm > self.draw_height_mm:
@@ -139,16 +119,3 @@ class TrajectoryParams(BaseModel):
                 f"clearance_mm ({self.clearance_mm}) must be above draw_height_mm ({self.draw_height_mm})"
             )
         return self
-
-    @classmethod
-    def checked(cls, **fields: Any) -> TrajectoryParams:
-        """Validated parameters; a bad key or value raises :class:`~planning.errors.TrajectoryError`
-        (a planning error: a job's or a command line's input) naming it."""
-        try:
-            return cls(**fields)
-        except ValidationError as exc:
-            raise TrajectoryError(f"invalid trajectory parameters: {describe_errors(exc)}") from None
-
-    def with_(self, **changes: Any) -> TrajectoryParams:
-        """A validated copy with ``changes`` (raises :class:`~planning.errors.TrajectoryError`)."""
-        return self.checked(**{**self.model_dump(), **changes})
