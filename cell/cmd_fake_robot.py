@@ -36,7 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--status-port", type=int, default=10000, help="status port (0 = any free port)")
     parser.add_argument(
         "--model", default=DEFAULT_MODEL,
-        help=f"robot: a preset of config/robots, a robot TOML path, or a TOML pointing to a URDF (default {DEFAULT_MODEL})",
+        help="robot: a preset of config/robots, a robot TOML path, or a TOML pointing to a URDF "
+        f"(default {DEFAULT_MODEL})",
     )
     parser.add_argument("--status-period", type=float, default=0.03, help="status stream period, s")
     parser.add_argument("--power-on-delay", type=float, default=1.0, help="time power-on takes, s")

@@ -37,7 +37,8 @@ def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str | RobotMod
         p = spec.picture
         place = spec.placement
         sized = place.width_mm is not None or place.mm_per_px is not None
-        scale = place.scale if place.scale is not None else ("document" if p.format == "dxf" and not sized else "width")
+        default_scale = "document" if p.format == "dxf" and not sized else "width"
+        scale = default_scale if place.scale is None else place.scale
         placement = Placement(
             width_mm=place.width_mm if sized else defaults.width_mm,
             mm_per_px=place.mm_per_px,
@@ -46,6 +47,8 @@ def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str | RobotMod
         )
         vector = dict(tolerance_mm=p.tolerance_mm, layers=None if p.layers is None else tuple(p.layers), scale=scale) \
             if isinstance(p, VectorPicture) else {}
-        drawing = DrawingOptions.checked(mode=p.mode, fill_spacing_mm=p.fill_spacing_mm, fill_angle_deg=p.fill_angle_deg, **vector)
+        drawing = DrawingOptions.checked(
+            mode=p.mode, fill_spacing_mm=p.fill_spacing_mm, fill_angle_deg=p.fill_angle_deg, **vector
+        )
         return PlanRequest(picture=p.data(), placement=placement, drawing=drawing, **common)
     return PlanRequest(polylines=spec.picture.polylines(), **common)

@@ -1,7 +1,7 @@
 """The cell's configuration file (``cell.toml``) as a validated pydantic model.
 
-Relative paths in the file (state directory, zenoh config, a robot TOML) are resolved against the folder
-holding the file. Unknown keys are errors, so a misspelt key never goes unnoticed.
+Relative paths in the file (state directory, zenoh config, a robot TOML) are resolved against
+the folder holding the file. Unknown keys are errors, so a misspelt key never goes unnoticed.
 """
 
 from __future__ import annotations

@@ -33,7 +33,6 @@ from planning.contour import Contour
 from planning.errors import (
     FeatureTooSmallError,
     InvalidContoursError,
-    InvalidOptionsError,
     NoContoursError,
     TooManyContoursError,
     TooManyPointsError,

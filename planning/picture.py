@@ -17,13 +17,13 @@ import cv2
 import numpy as np
 from pydantic import Field
 
-from planning.options_model import SettingsModel
 from planning.errors import (
     EmptyPictureError,
     InvalidOptionsError,
     PictureTooLargeError,
     UnreadablePictureError,
 )
+from planning.options_model import SettingsModel
 
 log = logging.getLogger(__name__)
 
