@@ -45,7 +45,10 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", default="aco", choices=sorted(METHODS), help="ordering method")
     parser.add_argument("--seed", type=int, default=0, help="random seed (plans are reproducible)")
     parser.add_argument("--width-mm", type=float, help="picture width on the plane, mm (default 200; a DXF keeps its own size)")
-    parser.add_argument("--no-return", action="store_true", help="do not travel back to the start at the end")
+    parser.add_argument("--no-return", action="store_true",
+                        help="end lifted to the clearance above the last contour instead of back at the start")
+    parser.add_argument("--start-mm", type=float, nargs=2, metavar=("X", "Y"),
+                        help="start (and return) at the clearance above this plane point, mm (default: at home)")
     parser.add_argument("--robot", default="paper-arm", help="robot preset or robot TOML path (default: paper-arm)")
     parser.add_argument("--speed", type=float, default=TrajectoryParams.draw_speed_mm_s, help="drawing speed, mm/s")
     parser.add_argument("--clearance-mm", type=float, default=TrajectoryParams.clearance_mm, help="travel height above the plane, mm")
@@ -72,6 +75,7 @@ def request_from_args(picture: str, args: argparse.Namespace) -> PlanRequest:
         method=args.method,
         seed=args.seed,
         return_to_start=not args.no_return,
+        start_mm=None if args.start_mm is None else tuple(args.start_mm),
         robot=args.robot,
         trajectory=TrajectoryParams(draw_speed_mm_s=args.speed, clearance_mm=args.clearance_mm),
     )

@@ -62,9 +62,11 @@ class PlanRequest:
         drawing: raster mode (outline, centerline, fill), vector tolerance, DXF layers, scale.
         method: ordering method (see :data:`planning.ordering.METHODS`).
         seed: random seed of the ordering method (plans are reproducible).
-        start_mm: (x, y) mm in the plane frame where the tool starts; None = the point of the
-            plane below the robot's home pose.
-        return_to_start: whether the free travel ends back at the start.
+        start_mm: (x, y) mm in the plane frame the tool starts above (at the clearance height:
+            the trajectory's first state); None = at home (the ordering then starts from the
+            point of the plane below the home pose).
+        return_to_start: whether the trajectory ends back at its start state (else at rest
+            at the clearance height above the last contour's exit).
         random_shuffles: random orders averaged for the ``random_free_travel_mm`` baseline.
         robot: a robot preset (``config/robots/``) or a robot TOML path.
         work_plane: where the picture's plane lies in the robot base frame; None = the robot's
@@ -225,7 +227,8 @@ def plan(request: PlanRequest) -> PlanResult:
     t0 = time.perf_counter()
     with where("trajectory"):
         trajectory = build_trajectory(
-            contours, tour, kinematics, work_plane, request.trajectory, robot.home_q
+            contours, tour, kinematics, work_plane, request.trajectory, robot.home_q,
+            start_mm=request.start_mm, return_to_start=request.return_to_start,
         )
     timings["trajectory"] = time.perf_counter() - t0
 

@@ -5,12 +5,17 @@
    ``kinematics.first_unreachable`` in the configuration chosen from home; the first failure
    raises :class:`~planning.errors.UnreachableError` naming the contour and point, before any
    spline, IK path or ruckig work.
-2. Each contour in tour order: spline, raw IK (configuration carried on from the previous
+2. The start state: home, or the job's start point on the plane lifted to the clearance (IK in
+   the configuration chosen from home), at rest.
+3. Each contour in tour order: spline, raw IK (configuration carried on from the previous
    contour), fitted speed (:mod:`.limits_fit`), quintic samples, and the move into it
-   (:mod:`.transitions`: home -> first entry, exit -> next entry); on ``params.workers``
+   (:mod:`.transitions`: start -> first entry, exit -> next entry); on ``params.workers``
    processes (:mod:`.contour_batch`).
-3. The return: last exit -> home.
-4. Concatenation on one grid t_k = k * period with labels.
+4. The end: back to the start state (``return_to_start``), else straight up off the last exit
+   to the clearance (``retract``), at rest. So the free travel the ordering minimised (start ->
+   entries, exits -> entries, last exit -> start if returning; lengths in the plane) is the
+   in-plane travel the arm drives: every lift / lower leg is along the plane normal.
+5. Concatenation on one grid t_k = k * period with labels.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from planning.trajectory.contour_batch import JobPlanners, draw_all
 from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.joint_smoothing import smoothness_table
 from planning.trajectory.params import TrajectoryParams
-from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETURN, KIND_TRANSIT, SegmentInfo, Trajectory
+from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETRACT, KIND_RETURN, KIND_TRANSIT, SegmentInfo, Trajectory
 from planning.trajectory.transitions import Transit, TransitPlanner
 from planning.workplane import WorkPlane
 
@@ -65,6 +70,24 @@ def check_reachable(
     raise UnreachableError(bad, poses[bad, :3, 3], f"{what} cannot be reached; move or shrink the picture")
 
 
+def start_state(
+    kinematics: Kinematics, work_plane: WorkPlane, params: TrajectoryParams, home_q: np.ndarray,
+    start_mm: np.ndarray | None,
+) -> np.ndarray:
+    """(6,) joint angles (rad) the trajectory starts from: ``home_q``, or the tool
+    ``params.clearance_mm`` above plane point ``start_mm`` (mm) in the configuration chosen from
+    home. Raises UnreachableError if that pose cannot be reached."""
+    if start_mm is None:
+        return home_q
+    xy = np.asarray(start_mm, dtype=np.float64).reshape(1, 2)
+    pose = work_plane.tool_poses(xy, params.clearance_mm)
+    res = kinematics.ik(pose[0], home_q)
+    if res.first_failure() is not None:
+        raise UnreachableError(0, pose[0, :3, 3], f"the start point ({xy[0, 0]:.2f}, {xy[0, 1]:.2f}) mm lifted "
+                               f"{params.clearance_mm} mm above the plane cannot be reached; move start_mm")
+    return res.q[0]
+
+
 def build_trajectory(
     contours: Sequence[Contour],
     tour: Any,
@@ -72,8 +95,11 @@ def build_trajectory(
     work_plane: WorkPlane,
     params: TrajectoryParams,
     home_q: np.ndarray,
+    start_mm: np.ndarray | tuple[float, float] | None = None,
+    return_to_start: bool = True,
 ) -> Trajectory:
-    """One trajectory: home -> every contour in ``tour`` order -> home, every ``params.period_s``.
+    """One trajectory: start -> every contour in ``tour`` order -> start (or retract above the
+    last exit), every ``params.period_s``.
 
     Args:
         contours: the job's contours (mm, work-plane frame).
@@ -81,10 +107,15 @@ def build_trajectory(
         kinematics: the arm (its model's limits are used).
         work_plane: where the contours lie (base frame).
         params: speeds, heights, tolerances.
-        home_q: (6,) start and end joint angles, rad (at rest).
+        home_q: (6,) home joint angles, rad: the start when ``start_mm`` is None, and the seed
+            of every configuration choice.
+        start_mm: (x, y) plane point, mm, the tool starts ``params.clearance_mm`` above (None:
+            at home), the ``start`` of the tour's ordering problem.
+        return_to_start: end back at the start state (else at rest ``params.clearance_mm``
+            above the last exit).
 
     Raises:
-        UnreachableError: a drawing / clearance pose is unreachable (checked first).
+        UnreachableError: a drawing / clearance / start pose is unreachable (checked first).
         TrajectoryError: a contour cannot be fitted into the limits or a move cannot stay clear.
     """
     if len(tour.order) == 0:
@@ -94,13 +125,14 @@ def build_trajectory(
     order = [int(i) for i in tour.order]
     drawn = drawn_contours(contours, tour)
     check_reachable(drawn, order, kinematics, work_plane, params, home_q)
+    q_start = start_state(kinematics, work_plane, params, home_q, start_mm)
 
     planners = JobPlanners(ContourDrawer(kinematics, work_plane, limits, params),
                            TransitPlanner(kinematics, work_plane, limits, params))
     closed = [contours[ci].closed for ci in order]
-    drawings = draw_all(planners, drawn, closed, order, home_q, params.workers)
+    drawings = draw_all(planners, drawn, closed, order, q_start, params.workers)
     dt = params.period_s
-    parts: list[np.ndarray] = [home_q[None, :]]
+    parts: list[np.ndarray] = [q_start[None, :]]
     infos: list[SegmentInfo] = []
     n = 1  # samples so far
 
@@ -118,7 +150,12 @@ def build_trajectory(
         infos.append(SegmentInfo(KIND_DRAW, ci, n, n + len(q_draw) - 1, (n - 1) * dt, (n - 1 + len(q_draw)) * dt,
                                  speed_mm_s=drawing.speed_mm_s, speed_factor=drawing.speed_factor))
         n += len(q_draw)
-    add_move(KIND_RETURN, planners.mover.plan(drawings[-1].q_exit, home_q, drawn[-1][-1], None))
+    q_exit, xy_exit = drawings[-1].q_exit, drawn[-1][-1]
+    if return_to_start:
+        add_move(KIND_RETURN, planners.mover.plan(q_exit, q_start, xy_exit, None))
+    else:
+        q_top = planners.mover.ik_above(xy_exit, np.array([params.clearance_mm]), q_exit)[0]
+        add_move(KIND_RETRACT, planners.mover.plan(q_exit, q_top, xy_exit, None))
 
     q = np.vstack(parts)
     labels = np.empty(len(q), dtype=object)

@@ -15,6 +15,9 @@ KIND_APPROACH = "approach"
 KIND_DRAW = "draw"
 KIND_TRANSIT = "transit"
 KIND_RETURN = "return"
+KIND_RETRACT = "retract"
+"""The end of a job that does not return to its start: straight up off the last exit to the
+clearance, at rest there."""
 
 
 @dataclass(frozen=True)
@@ -22,7 +25,7 @@ class SegmentInfo:
     """One labelled part of the trajectory.
 
     Attributes:
-        kind: "approach", "draw", "transit" or "return".
+        kind: "approach", "draw", "transit", "return" or "retract".
         contour: index into the job's contours for "draw" (None otherwise).
         start, end: first and last sample index (inclusive); consecutive parts share no sample,
             the first sample of a part follows the last of the previous one by one period.
@@ -64,12 +67,15 @@ class SegmentInfo:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Joint trajectory at a uniform period, from home back to home (or to the last exit).
+    """Joint trajectory at a uniform period, from the start state back to it (or lifted above
+    the last exit: see :func:`planning.trajectory.assemble.build_trajectory`).
 
     Attributes:
         t: (N,) s, t_k = k * period.
-        q: (N, 6) joint angles, rad. Sample 0 is the start state (home, at rest).
-        segment: (N,) labels: "approach", "draw:<contour index>", "transit", "return"; sample 0
+        q: (N, 6) joint angles, rad. Sample 0 is the start state (home, or the job's start point
+            lifted to the clearance; at rest).
+        segment: (N,) labels: "approach", "draw:<contour index>", "transit", "return" or
+            "retract"; sample 0
             carries the first part's label.
         period_s: sample period, s.
         segments: the labelled parts in time order.
@@ -104,8 +110,8 @@ class Trajectory:
 
     @property
     def transit_time_s(self) -> float:
-        """Time spent moving without drawing (approach, transits, return), s."""
-        return self._time_of((KIND_APPROACH, KIND_TRANSIT, KIND_RETURN))
+        """Time spent moving without drawing (approach, transits, return or retract), s."""
+        return self._time_of((KIND_APPROACH, KIND_TRANSIT, KIND_RETURN, KIND_RETRACT))
 
     @property
     def slowed(self) -> tuple[SegmentInfo, ...]:
