@@ -42,6 +42,7 @@ from cell.zenoh_api import CellApi, Handlers, daemon_config, encode
 from drivers.jaka import JakaConfig
 from drivers.sim import SimulatedArm
 from drivers.stream_process import ProcessDriver
+from planning.kinematics import Kinematics
 from planning.kinematics.model import load_robot
 
 log = logging.getLogger(__name__)
@@ -149,7 +150,8 @@ class Daemon:
         self.stream_driver = ProcessDriver(
             limits, jaka, s.driver.stream_silence_s, log_level=logging.DEBUG if self.verbose else logging.INFO
         )
-        executor = Executor(self.stream_driver, limits, lambda: self.settings.driver, board, lambda: self.scheduler.wake())
+        executor = Executor(self.stream_driver, Kinematics(robot), lambda: self.settings.driver, board,
+                            lambda: self.scheduler.wake())
         self.executor = executor
         self.scheduler = Scheduler(board, planner, executor, lambda: self.settings)
         handlers = Handlers(self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list, self._plan)

@@ -8,8 +8,11 @@ setpoint. That process dying or hanging mid-stream fails the job ``stream_proces
 
 For each job: bring the arm to ready (connect, power, enable, servo mode; retried every
 ``driver.reconnect_period_s`` while it is unavailable — the job stays ``ready`` meanwhile), move
-it to the plan's first setpoint if it is elsewhere (a jerk-limited joint move at
-``driver.reposition_speed_fraction`` of the limits, e.g. after an interrupted job), then stream.
+it to the plan's first setpoint if it is elsewhere (e.g. after an interrupted job: planned like
+every move of a plan, lifting straight off the plane first if the tool is below the clearance,
+at ``driver.reposition_speed_fraction`` of the limits, and validated by the plan validator;
+see :mod:`planning.reposition`: a move that cannot be planned or fails validation fails the
+job ``reposition_failed`` and nothing is sent), then stream.
 Each stream starts from the arm *at rest* as seen in fresh status packets (see
 :meth:`Executor._wait_at_rest`): a status packet that predates preparing the arm, or an actual
 position still trailing the controller's commanded one, is never the start of a move.
@@ -39,9 +42,8 @@ from cell.settings import DriverSection
 from cell.store import StoreError
 from drivers.base import Driver, RobotState, StopReason, StreamProgress, StreamResult
 from drivers.errors import DriverError, StatusSilentError
-from drivers.limits import ArmLimits
-from planning.errors import TrajectoryError
-from planning.trajectory.profiles import plan_segment
+from planning.kinematics import Kinematics
+from planning.reposition import Reposition, plan_reposition
 
 log = logging.getLogger(__name__)
 
@@ -104,7 +106,7 @@ class Executor:
     """Owns the driver; runs the jobs handed to it on its own thread.
 
     :param driver: the arm (not yet connected).
-    :param limits: the arm's limits (repositioning move).
+    :param kinematics: the arm's model (plans and validates the move to a plan's start).
     :param settings: returns the current ``[driver]`` settings (re-read on each use: SIGHUP).
     :param board: where job states go.
     :param on_idle: called (on the executor thread) whenever it becomes free for the next job.
@@ -113,13 +115,13 @@ class Executor:
     def __init__(
         self,
         driver: Driver,
-        limits: ArmLimits,
+        kinematics: Kinematics,
         settings: Callable[[], DriverSection],
         board: JobBoard,
         on_idle: Callable[[], None],
     ) -> None:
         self.driver = driver
-        self.limits = limits
+        self.kinematics = kinematics
         self._settings = settings
         self.board = board
         self._on_idle = on_idle
@@ -296,9 +298,19 @@ class Executor:
             log.info("job %s not started: %s", job_id, exc)
             return
         started_at = time.time()
+        move = self._reposition(plan)
+        if move is not None and not move.passed:
+            log.error("job %s: %s; nothing is sent", job_id, move.message())
+            self.board.transition(
+                job_id, JobState.FAILED, execution={"stream": "reposition", "reposition": move.to_dict()},
+                error={"error": ErrorCode.REPOSITION_FAILED.value, "message": move.message()},
+            )
+            return
         self._streaming = True
         try:
-            result, kind = self._reposition(plan, slot), "reposition"
+            result, kind = None, "reposition"
+            if move is not None:
+                result = self.driver.stream(move.q, plan.period_s, cancel=slot.cancel)
             if result is None or result.reason is StopReason.COMPLETED:
                 kind = "plan"
                 if result is not None:
@@ -312,6 +324,8 @@ class Executor:
         finally:
             self._streaming = False
         execution = execution_doc(result, started_at, kind)
+        if move is not None:
+            execution["reposition"] = move.to_dict()
         if result.reason is StopReason.COMPLETED:
             self.board.transition(job_id, JobState.DONE, execution=execution)
         elif result.reason is StopReason.CANCELLED:
@@ -341,25 +355,17 @@ class Executor:
         except StoreError as exc:
             log.info("job %s: %s", slot.plan.job_id, exc)
 
-    def _reposition(self, plan: PlannedJob, slot: _Slot) -> StreamResult | None:
-        """Move the arm to the plan's first setpoint if it is not there (None: already there)."""
+    def _reposition(self, plan: PlannedJob) -> Reposition | None:
+        """The validated move from where the arm is at rest to the plan's first setpoint
+        (None: already there, within ``driver.reposition_tolerance_rad``)."""
         here = self._wait_at_rest()
         target = plan.setpoints[0]
-        if np.max(np.abs(here - target)) <= self._settings().reposition_tolerance_rad:
+        offset = float(np.max(np.abs(here - target)))
+        if offset <= self._settings().reposition_tolerance_rad:
             return None
-        f = self._settings().reposition_speed_fraction
-        lim = self.limits
-        log.info("moving the arm to the plan's start (max joint offset %.3f rad)", float(np.max(np.abs(here - target))))
-        try:
-            segment = plan_segment(
-                here, target, lim.servo_velocity_rad_s * f, lim.acceleration_rad_s2 * f, lim.jerk_rad_s3 * f, plan.period_s
-            )
-        except TrajectoryError as exc:
-            raise DriverError(f"cannot plan the move to the start: {exc}") from exc
-        steps = max(1, int(round(segment.duration_s / plan.period_s)))
-        q, _, _ = segment.evaluate(np.arange(1, steps + 1) * plan.period_s)
-        q[-1] = target
-        return self.driver.stream(q, plan.period_s, cancel=slot.cancel)
+        log.info("planning the move to the plan's start (max joint offset %.3f rad)", offset)
+        return plan_reposition(self.kinematics, plan.work_plane, plan.trajectory_params, here, target,
+                               self._settings().reposition_speed_fraction)
 
     def _wait_at_rest(self) -> np.ndarray:
         """Where the arm is at rest, rad, from two status packets received after this call.

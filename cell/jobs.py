@@ -64,6 +64,7 @@ class ErrorCode(str, enum.Enum):
     INTERNAL_ERROR = "internal_error"
     DAEMON_RESTARTED = "daemon_restarted"
     EXECUTOR_ERROR = "executor_error"
+    REPOSITION_FAILED = "reposition_failed"
 
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)

@@ -20,12 +20,16 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cell.jobs import ErrorCode
 from planning.internal import InternalError, where
+
+if TYPE_CHECKING:  # the daemon's import of this module stays light; the worker imports the planner
+    from planning.trajectory.params import TrajectoryParams
+    from planning.workplane import WorkPlane
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +49,9 @@ class PlannedJob:
         period_s: setpoint period, s.
         labels: (N,) segment label per setpoint ("approach", "draw:<contour>", "transit", "return").
         planning_time_s: wall time the worker spent, s.
+        work_plane: the plane the job was planned on (base frame).
+        trajectory_params: the trajectory settings it was planned with (the move to its start
+            is planned and validated with them).
     """
 
     job_id: str
@@ -54,6 +61,8 @@ class PlannedJob:
     period_s: float
     labels: np.ndarray
     planning_time_s: float
+    work_plane: WorkPlane
+    trajectory_params: TrajectoryParams
 
 
 @dataclass(frozen=True)
@@ -113,6 +122,8 @@ def _plan_one(job_id: str, spec_json: dict[str, Any], defaults_json: dict[str, A
         period_s=float(traj.period_s),
         labels=np.asarray(traj.segment, dtype=str),
         planning_time_s=time.perf_counter() - t0,
+        work_plane=result.work_plane,
+        trajectory_params=result.request.trajectory,
     )
 
 

@@ -36,8 +36,10 @@ from cell.store import JobStore
 from drivers.jaka import JakaConfig
 from drivers.sim import SimFaults, SimulatedArm
 from drivers.stream_process import ProcessDriver
+from planning.kinematics import Kinematics
 from planning.kinematics.model import load_robot
 from planning.pipeline import PlanResult, plan
+from planning.trajectory import TrajectoryParams
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = "paper-arm"
@@ -384,7 +386,9 @@ def run_job(ex: Executor, store: JobStore, job_id: str, setpoints: np.ndarray, p
     store.insert(job_id, job(id=job_id))
     store.transition(job_id, JobState.PLANNING)
     store.transition(job_id, JobState.READY)
-    plan = PlannedJob(job_id, {}, True, setpoints, period_s, np.full(len(setpoints), "draw:0"), 0.0)
+    model = load_robot(ROBOT)
+    plan = PlannedJob(job_id, {}, True, setpoints, period_s, np.full(len(setpoints), "draw:0"), 0.0,
+                      model.default_work_plane, TrajectoryParams(period_s=period_s))
     assert ex.offer(plan)
     deadline = time.monotonic() + 30
     while not (record := store.get(job_id)).state.final:
@@ -401,7 +405,7 @@ def running_executor(tmp_path: Path, arm: SimulatedArm, settings: DriverSection)
     store = JobStore(tmp_path)
     board = JobBoard(store, Published(), KEYS)
     driver = ProcessDriver(limits, JakaConfig(command_port=arm.command_port, status_port=arm.status_port))
-    ex = Executor(driver, limits, lambda: settings, board, threading.Event().set)
+    ex = Executor(driver, Kinematics(load_robot(ROBOT)), lambda: settings, board, threading.Event().set)
     ex.start()
     try:
         yield ex, store

@@ -142,13 +142,14 @@ class LegLine:
     per (blend, deceleration, margin): the lift off a closed contour's exit and the lower onto
     its entry run along the same line."""
 
-    def __init__(self, planner: "TransitPlanner", xy: np.ndarray, q_bottom: np.ndarray, top_mm: float) -> None:
+    def __init__(self, planner: "TransitPlanner", xy: np.ndarray, q_bottom: np.ndarray, top_mm: float,
+                 bottom_mm: float | None = None) -> None:
         p, lim = planner.params, planner.limits
         self.caps = np.array([p.lift_speed_mm_s, p.lift_accel_mm_s2, p.lift_jerk_mm_s3])
         self.xy = np.asarray(xy, dtype=np.float64)
         self.q_bottom = np.asarray(q_bottom, dtype=np.float64)
         self.top_mm = top_mm
-        self.bottom_mm = p.draw_height_mm
+        self.bottom_mm = p.draw_height_mm if bottom_mm is None else bottom_mm
         n = max(int(np.ceil((top_mm - self.bottom_mm) / _LEG_GRID_MM)), 5)
         h = np.linspace(self.bottom_mm, top_mm, n + 1)
         self.path = make_interp_spline(h, planner.ik_above(self.xy, h, self.q_bottom), k=5)
@@ -297,13 +298,14 @@ class TransitPlanner:
             raise UnreachableError(bad, poses[bad, :3, 3], f"lift leg above ({xy[0]:.2f}, {xy[1]:.2f}) mm")
         return res.q
 
-    def line(self, xy: np.ndarray, q_bottom: np.ndarray, top_mm: float) -> LegLine:
-        """The leg line above ``xy`` (mm) from ``q_bottom`` (rad) to ``top_mm``, reused when the
-        same point, bottom state and top come again (a closed contour's exit is its entry)."""
+    def line(self, xy: np.ndarray, q_bottom: np.ndarray, top_mm: float, bottom_mm: float | None = None) -> LegLine:
+        """The leg line above ``xy`` (mm) from ``q_bottom`` (rad) at ``bottom_mm`` (default the
+        contact height) to ``top_mm``, reused when the same point, bottom state and top come
+        again (a closed contour's exit is its entry)."""
         key = (float(xy[0]), float(xy[1]), float(top_mm))
         line = self._lines.get(key)
-        if line is None or not np.array_equal(line.q_bottom, q_bottom):
-            line = self._lines[key] = LegLine(self, xy, q_bottom, top_mm)
+        if line is None or not np.array_equal(line.q_bottom, q_bottom) or (bottom_mm is not None and line.bottom_mm != bottom_mm):
+            line = self._lines[key] = LegLine(self, xy, q_bottom, top_mm, bottom_mm)
         return line
 
     def _candidate(
@@ -394,13 +396,16 @@ class TransitPlanner:
             f"after {_MAX_FITS} slower plans of its legs"
         )
 
-    def plan(self, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray | None, xy_to: np.ndarray | None) -> Transit:
+    def plan(self, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray | None, xy_to: np.ndarray | None,
+             lift_from_mm: float | None = None) -> Transit:
         """Move from rest at ``q_from`` to rest at ``q_to`` (rad).
 
         Args:
             xy_from: plane point (mm) the move lifts off from (a contour exit), or None (home:
                 no lift leg).
             xy_to: plane point (mm) the move lowers onto (a contour entry), or None (home).
+            lift_from_mm: height above the plane the lift leg starts at (the tool's at
+                ``q_from``), mm; None: the contact height.
 
         Raises:
             TrajectoryError: no candidate keeps the travel above the clearance, or the limit
@@ -412,7 +417,7 @@ class TransitPlanner:
         extra = 0.0
         while extra <= p.max_extra_lift_mm + 1e-9:
             top = p.clearance_mm + extra
-            lines = (None if xy_from is None else self.line(xy_from, q_from, top),
+            lines = (None if xy_from is None else self.line(xy_from, q_from, top, lift_from_mm),
                      None if xy_to is None else self.line(xy_to, q_to, top))
             move = self._fit(q_from, q_to, lines, extra)
             if move is not None:
