@@ -160,7 +160,8 @@ class Streamer:
                 reason, error = fault
                 break
             wire = link.wire_rad(target)
-            violation = self._guard.check(sent + decel_sent, wire, previous, previous_names)
+            before = history[-2] if sent + decel_sent >= 2 else None  # two sent setpoints before this one
+            violation = self._guard.check(sent + decel_sent, wire, previous, previous_names, before)
             if violation is not None:
                 log.error("stream stopped before sending: %s", violation)
                 reason, error = StopReason.LIMIT_VIOLATION, LimitViolationError(violation)

@@ -25,7 +25,7 @@ from drivers.errors import (
     StateTimeoutError,
     StatusSilentError,
 )
-from drivers.guard import SetpointGuard
+from drivers.guard import ACCELERATION_MARGIN, SetpointGuard
 from drivers.jaka import JakaConfig, JakaDriver
 from drivers.limits import ArmLimits
 from drivers.sim import SimFaults, SimulatedArm, SimVariant
@@ -289,7 +289,7 @@ def approach_limit(joint: int, side: str, bad: int, step: float = 0.001) -> tupl
 
 @pytest.mark.parametrize(
     ("kind", "joint"),
-    [("position_max", 2), ("position_min", 1), ("velocity", 4), ("not_finite", 0)],
+    [("position_max", 2), ("position_min", 1), ("velocity", 4), ("acceleration", 3), ("not_finite", 0)],
 )
 def test_limit_violation_is_never_sent(kind: str, joint: int) -> None:
     bad = 70
@@ -299,6 +299,9 @@ def test_limit_violation_is_never_sent(kind: str, joint: int) -> None:
         start, setpoints = HOME, motion(120)
         if kind == "velocity":
             setpoints[bad:, joint] += 0.1  # 12.5 rad/s for one step
+        elif kind == "acceleration":  # the speed jumps by 0.5 rad/s in one period: 62.5 rad/s^2
+            setpoints[bad:, joint] += 0.5 * PERIOD * np.arange(1, len(setpoints) - bad + 1)
+            assert np.abs(np.diff(setpoints, axis=0)).max() / PERIOD < LIMITS.servo_velocity_rad_s.min()
         else:
             setpoints[bad, joint] = np.nan
     with SimulatedArm(LIMITS, initial_joints_rad=start) as arm, make_driver(arm) as driver:
@@ -337,6 +340,30 @@ def test_guard_checks_the_first_step_from_every_reference() -> None:
     assert guard.check(3, actual, actual) is None  # a single reference, shape (n,)
     with pytest.raises(ValueError, match="names"):
         guard.check(0, actual, stack, names[:1])
+
+
+def test_guard_refuses_an_acceleration_beyond_its_margin() -> None:
+    """Two steps within the speed cap whose difference is an acceleration over the limit x the
+    documented margin are refused (value and limit in rad/s^2); within the margin they pass; the
+    start of a stream (no setpoint before the previous) is not checked for acceleration."""
+    guard = SetpointGuard(LIMITS, PERIOD)
+    a_lim = float(LIMITS.acceleration_rad_s2[1])
+    v0 = 1.0  # rad/s, well inside the 3.14 rad/s cap
+    before = HOME
+    previous = HOME + np.array([0.0, v0 * PERIOD, 0.0, 0.0, 0.0, 0.0])
+
+    def after(accel: float) -> np.ndarray:
+        return previous + np.array([0.0, (v0 + accel * PERIOD) * PERIOD, 0.0, 0.0, 0.0, 0.0])
+
+    assert guard.check(2, after(0.99 * ACCELERATION_MARGIN * a_lim), previous, before=before) is None
+    assert guard.check(2, after(-0.99 * ACCELERATION_MARGIN * a_lim), previous, before=before) is None
+    violation = guard.check(2, after(-1.01 * ACCELERATION_MARGIN * a_lim), previous, before=before)
+    assert violation is not None
+    assert (violation.index, violation.joint, violation.kind) == (2, 1, "acceleration")
+    assert violation.value == pytest.approx(1.01 * ACCELERATION_MARGIN * a_lim, rel=1e-6)
+    assert violation.limit == pytest.approx(ACCELERATION_MARGIN * a_lim)
+    assert "rad/s^2" in str(violation)
+    assert guard.check(1, after(-1.01 * ACCELERATION_MARGIN * a_lim), previous) is None  # no `before`
 
 
 def test_first_setpoint_must_be_near_the_commanded_position_too() -> None:
