@@ -20,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Exit codes: 0 after a clean stop, 2 for a bad configuration, 1 if it cannot start."""
+    """Exit codes: 0 after a clean stop, 2 for a bad configuration, 1 if it cannot start (or
+    another daemon holds the cell), 70 if the executor thread died (systemd restarts it)."""
     logsetup.configure(args.verbose)
     from cell.daemon import Daemon  # imported here: the other sub-commands stay light
 

@@ -6,6 +6,9 @@ and exit 0. SIGHUP reloads ``cell.toml``: planning defaults, job limits, shutdow
 driver retry/reposition settings and publication rates apply at once; the cell id, Zenoh
 endpoints, robot and driver connection are read only at start (a restart applies them).
 systemd: READY=1 once the API is up, WATCHDOG=1 from the main loop, STOPPING=1 on shutdown.
+A dead executor thread (see :mod:`cell.executor`) is never silent: the main loop sees it, the
+daemon shuts down as on SIGTERM and exits with :data:`EXIT_EXECUTOR_DIED`, so systemd's
+``Restart=on-failure`` starts a fresh one (the job that was running comes back ``interrupted``).
 
 One cell id, one daemon (cell/holder.py): before it opens its state folder or touches the arm,
 the daemon checks on the network that no other daemon serves its cell id; if one does, it exits
@@ -47,6 +50,9 @@ from planning.kinematics.model import load_robot
 
 log = logging.getLogger(__name__)
 
+EXIT_EXECUTOR_DIED = 70
+"""Exit status after the executor thread died (EX_SOFTWARE): systemd restarts the daemon."""
+
 _RESTART_ONLY = ("cell", "sim")
 _DRIVER_AT_START = {"kind", "host", "command_port", "status_port", "status_timeout_s", "stream_silence_s"}
 # zenoh settings a SIGHUP needs no restart for: the publication rates apply at once, the claim is made only at start
@@ -84,7 +90,8 @@ class Daemon:
     # -- run ------------------------------------------------------------------------------------
 
     def run(self) -> int:
-        """Serve until SIGTERM/SIGINT (exit code 0); 1 if another daemon holds the cell."""
+        """Serve until SIGTERM/SIGINT (exit code 0); 1 if another daemon holds the cell;
+        :data:`EXIT_EXECUTOR_DIED` if the executor thread died."""
         previous = self._install_signals()
         try:
             s = self.settings
@@ -112,6 +119,8 @@ class Daemon:
             self._main_loop()
         finally:
             self._shutdown()
+        if self.executor.death is not None:
+            return EXIT_EXECUTOR_DIED
         return 0 if self._displaced_by is None else 1
 
     def _start(self, s: CellSettings) -> None:
@@ -190,6 +199,10 @@ class Daemon:
         next_beat = next_joints = now
         next_dog = now if watchdog else float("inf")
         while not self._stop.is_set():
+            if not self.executor.alive:
+                log.critical("the executor thread died (%s): stopping, exit status %d for a restart",
+                             self.executor.death, EXIT_EXECUTOR_DIED)
+                return
             now = time.monotonic()
             if now >= next_beat:
                 self._heartbeat()

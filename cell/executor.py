@@ -22,6 +22,14 @@ Outcomes: every setpoint accepted -> ``done``; cancel -> the driver decelerates 
 error code and the driver's message; the driver is then reset and the next job waits until the
 arm is ready again. Each job first confirms the arm (prepare again), so an arm lost while idle
 holds the job in ``ready`` rather than failing it.
+
+A dead executor is never silent. Any other exception while a job is handed over (a bug, e.g. a
+``ValueError`` re-raised from the stream process) is logged with its traceback, the arm is
+brought to a controlled stop (the driver is reset: a stream still running decelerates to rest,
+servo mode is left), the job fails ``internal_error`` and the thread carries on with the next
+job. Whatever escapes that (an exception while handling it, or a ``BaseException``) ends the
+thread; :attr:`Executor.alive` turns false and :attr:`Executor.death` holds the exception, and
+the daemon then exits with a non-zero status so that systemd restarts it (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -134,6 +142,7 @@ class Executor:
         self._streaming = False
         self._last_error = ""
         self._next_attempt = 0.0
+        self._death: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="tracecell-executor")
 
     # -- control (any thread) -----------------------------------------------------------------
@@ -141,6 +150,16 @@ class Executor:
     def start(self) -> None:
         """Start the executor thread (it connects to the arm right away)."""
         self._thread.start()
+
+    @property
+    def alive(self) -> bool:
+        """The thread was started and has not died (False once :attr:`death` is set)."""
+        return self._death is None and (self._thread.is_alive() or self._thread.ident is None)
+
+    @property
+    def death(self) -> BaseException | None:
+        """What ended the thread, or None while it runs (or after a clean :meth:`close`)."""
+        return self._death
 
     @property
     def idle(self) -> bool:
@@ -215,6 +234,21 @@ class Executor:
     # -- executor thread --------------------------------------------------------------------------
 
     def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as exc:
+            self._death = exc
+            log.critical("the executor thread died: %s: %s", type(exc).__name__, exc, exc_info=True)
+            with self._lock:
+                slot, self._slot = self._slot, None
+            if slot is not None:
+                try:
+                    self._fail_quietly(slot.plan.job_id, f"the executor died: {type(exc).__name__}: {exc}",
+                                       ErrorCode.INTERNAL_ERROR)
+                except Exception:  # the daemon exits on the death anyway; a restart recovers the job
+                    log.exception("job %s: could not be failed", slot.plan.job_id)
+
+    def _loop(self) -> None:
         while not self._closing.is_set():
             with self._lock:
                 slot = self._slot
@@ -229,6 +263,11 @@ class Executor:
                 log.exception("executing job %s failed: %s", slot.plan.job_id, exc)
                 self._fail_quietly(slot.plan.job_id, f"{type(exc).__name__}: {exc}")
                 self._reset(str(exc))
+            except Exception as exc:  # a bug: stop the arm, fail the job, carry on
+                log.exception("job %s: internal error in the executor: %s", slot.plan.job_id, exc)
+                self._reset(f"internal error: {type(exc).__name__}: {exc}")  # a running stream decelerates first
+                self._fail_quietly(slot.plan.job_id, f"internal error in the executor: {type(exc).__name__}: {exc}",
+                                   ErrorCode.INTERNAL_ERROR)
             with self._lock:
                 self._slot = None
             if not self._closing.is_set():
@@ -339,11 +378,9 @@ class Executor:
             )
             self._reset(f"{result.reason.value}: {message}")
 
-    def _fail_quietly(self, job_id: str, message: str) -> None:
+    def _fail_quietly(self, job_id: str, message: str, code: ErrorCode = ErrorCode.EXECUTOR_ERROR) -> None:
         try:
-            self.board.transition(
-                job_id, JobState.FAILED, error={"error": ErrorCode.EXECUTOR_ERROR.value, "message": message}
-            )
+            self.board.transition(job_id, JobState.FAILED, error={"error": code.value, "message": message})
         except StoreError as exc:
             log.info("job %s: %s", job_id, exc)
 

@@ -1,17 +1,24 @@
 """The move from wherever the arm is to a plan's first state, planned and validated like any move.
 
 After an interrupted job, a cancel or a manual jog the arm may be anywhere, the tool possibly
-on the paper. The move to the plan's start is planned by the job's own move planner
+on the paper, and tilted (a stop decelerates in joint space, so the tool leaves the drawing
+orientation a little). The move to the plan's start is planned by the job's own move planner
 (:class:`planning.trajectory.transitions.TransitPlanner`): if the tool is below the clearance
-height it first lifts straight along the plane normal, from the height it is at, to the
-clearance (a tool below the contact height, i.e. pressed into the work, is refused: no move is
-planned from there); then it travels at or above the clearance to the plan's first state (home, or the
-job's start point lifted to the clearance: see
+height it first lifts straight along the plane normal, keeping its orientation, from the height
+it is at to the clearance; then it travels at or above the clearance to the plan's first state
+(home, or the job's start point lifted to the clearance: see
 :func:`planning.trajectory.assemble.build_trajectory`, so no lower leg is needed). The joint
 limits are scaled by a speed fraction for the plan and checked unscaled by the same validator
 as every plan (:func:`planning.validation.validate`: limits by finite differences, clearance
 of the move with its lift leg, manipulability). A move that cannot be planned, or whose
 validation fails, is returned as failed and must not be streamed.
+
+A stop during a lower leg can leave the tool slightly below the contact height (pressed into
+the work). Up to :data:`MAX_START_BELOW_CONTACT_MM` the move still lifts straight up from
+there: it is planned and validated against the work plane shifted down along its normal to
+the tool's height (with the clearance raised by as much, so the travel height above the real
+plane is unchanged), i.e. no sample may go lower than where the tool already is. Deeper than
+that is refused (no move is planned: bring the tool clear by hand).
 """
 
 from __future__ import annotations
@@ -34,6 +41,24 @@ log = logging.getLogger(__name__)
 
 KIND_REPOSITION = "reposition"
 """Segment label of the move to a plan's start."""
+
+MAX_START_BELOW_CONTACT_MM = 2.0
+"""Deepest start below the contact height a move still lifts from, mm (see module docstring)."""
+
+
+class _HoldingOrientation(TransitPlanner):
+    """The job's move planner, its legs keeping the tool orientation ``rotation`` (3, 3) (base
+    frame) instead of the plane's drawing orientation: a lift straight up from a tilted tool."""
+
+    def __init__(self, kinematics: Kinematics, work_plane: WorkPlane, limits: JointLimits,
+                 params: TrajectoryParams, rotation: np.ndarray) -> None:
+        super().__init__(kinematics, work_plane, limits, params)
+        self.rotation = np.asarray(rotation, dtype=np.float64)
+
+    def leg_poses(self, xy: np.ndarray, heights: np.ndarray) -> np.ndarray:
+        poses = super().leg_poses(xy, heights)
+        poses[:, :3, :3] = self.rotation
+        return poses
 
 
 @dataclass(frozen=True)
@@ -120,21 +145,28 @@ def plan_reposition(
     """
     q_here = np.asarray(q_here, dtype=np.float64)
     q_target = np.asarray(q_target, dtype=np.float64)
-    tool = work_plane.to_plane(kinematics.fk(q_here)[None, :3, 3])[0]
-    height = float(tool[2])
+    pose = kinematics.fk(q_here)
+    tool = work_plane.to_plane(pose[None, :3, 3])[0]
+    height = start_height = float(tool[2])
     lift = height < params.clearance_mm - params.height_tol_mm
     lift_mm = params.clearance_mm - height if lift else 0.0
-    if height < params.draw_height_mm - params.height_tol_mm:
+    depth = params.draw_height_mm - height
+    if depth > MAX_START_BELOW_CONTACT_MM:
         return Reposition(np.empty((0, q_here.size)), height, lift_mm, 0.0, None,
-                          f"the tool is {params.draw_height_mm - height:.3f} mm below the contact height "
-                          f"({params.draw_height_mm} mm above the work plane): no move is planned from there; "
-                          "bring the tool clear of the work by hand")
-    planner = TransitPlanner(kinematics, work_plane, scaled(kinematics.model.limits, speed_fraction), params)
+                          f"the tool is {depth:.3f} mm below the contact height ({params.draw_height_mm} mm above "
+                          f"the work plane, more than {MAX_START_BELOW_CONTACT_MM} mm): no move is planned from "
+                          "there; bring the tool clear of the work by hand")
+    if depth > 0.0:  # pressed in a little: no sample lower than the tool is now (module docstring)
+        work_plane = WorkPlane(work_plane.origin_mm - depth * work_plane.normal, work_plane.rotation)
+        params = replace(params, clearance_mm=params.clearance_mm + depth)
+        height = params.draw_height_mm
+    planner = _HoldingOrientation(kinematics, work_plane, scaled(kinematics.model.limits, speed_fraction), params,
+                                  pose[:3, :3])
     try:
         move = planner.plan(q_here, q_target, tool[:2] if lift else None, None, lift_from_mm=height if lift else None)
     except PlanningError as exc:
         log.warning("the move to the plan's start cannot be planned: %s", exc)
-        return Reposition(np.empty((0, q_here.size)), height, lift_mm, 0.0, None,
+        return Reposition(np.empty((0, q_here.size)), start_height, lift_mm, 0.0, None,
                           f"the move to the plan's start cannot be planned: {exc}")
     dt = params.period_s
     q = np.vstack([q_here, move.q])
@@ -146,6 +178,6 @@ def plan_reposition(
         smoothness=(), smoothness_spline_samples=(), requested_speed_mm_s=params.draw_speed_mm_s,
     )
     report = validate(traj, kinematics, kinematics.model.limits, [], _NoContours(), work_plane, params)
-    log.info("move to the plan's start: lift %.2f mm from %.2f mm, %.3f s, validation %s", lift_mm, height,
+    log.info("move to the plan's start: lift %.2f mm from %.3f mm, %.3f s, validation %s", lift_mm, start_height,
              move.duration_s, "passed" if report.passed else f"FAILED {dict(report.failure_counts)}")
-    return Reposition(move.q, height, lift_mm, move.duration_s, report)
+    return Reposition(move.q, start_height, lift_mm, move.duration_s, report)

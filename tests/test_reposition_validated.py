@@ -21,7 +21,8 @@ from cell.jobs import JobState
 from cell.settings import DriverSection
 from drivers.sim import SimulatedArm
 from planning.kinematics import Kinematics, load_robot
-from planning.reposition import plan_reposition
+from drivers.stop_profile import deceleration_setpoints, estimate_motion
+from planning.reposition import MAX_START_BELOW_CONTACT_MM, plan_reposition
 from planning.trajectory import TrajectoryParams
 from support_daemon import ROBOT, job, planned, run_job, running_executor
 
@@ -72,6 +73,37 @@ def test_from_above_the_clearance_it_does_not_lift() -> None:
     assert move.passed, move.message()
     assert move.lift_mm == 0.0
     assert in_plane(move.q)[:, 2].min() >= PARAMS.clearance_mm - PARAMS.height_tol_mm
+
+
+def stopped_states() -> list[np.ndarray]:
+    """Where the arm comes to rest when a real plan is stopped (the streamer's own stop profile
+    from its three-point motion estimate) on the approach's descent and while drawing: tilted
+    a little, some below the contact height."""
+    traj = planned(job(id="stopped")).trajectory
+    draw = next(s for s in traj.segments if s.kind == "draw")
+    ks = list(range(draw.start - 40, draw.start + 3, 3)) + list(range(draw.start + 50, draw.end, 300))
+    out = []
+    for k in ks:
+        p, v, a = estimate_motion(traj.q[k - 2: k + 1], traj.period_s)
+        out.append(deceleration_setpoints(p, v, a, load_limits(ROBOT), traj.period_s)[-1])
+    return out
+
+
+def test_every_stop_on_a_descent_or_contour_lifts_straight_up_and_validates() -> None:
+    states = stopped_states()
+    heights = in_plane(np.array(states))[:, 2]
+    assert heights.min() < PARAMS.draw_height_mm - PARAMS.height_tol_mm  # some are pressed in
+    assert heights.min() > PARAMS.draw_height_mm - MAX_START_BELOW_CONTACT_MM
+    for here, h0 in zip(states, heights):
+        move = plan_reposition(KIN, PLANE, PARAMS, here, MODEL.home_q, FRACTION)
+        assert move.passed, (h0, move.message())
+        local = in_plane(np.vstack([here, move.q]))
+        top = int(np.argmax(local[:, 2] >= PARAMS.clearance_mm - PARAMS.height_tol_mm))
+        assert np.abs(local[: top + 1, :2] - local[0, :2]).max() < 1e-3
+        assert local[:, 2].min() >= min(h0, PARAMS.draw_height_mm) - PARAMS.height_tol_mm
+        # the tool keeps its orientation on the lift
+        rot = KIN.fk(np.vstack([here, move.q[:top]]))[:, :3, :3]
+        assert np.abs(rot - rot[0]).max() < 1e-6
 
 
 def test_a_tool_below_the_contact_height_is_refused() -> None:

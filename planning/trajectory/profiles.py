@@ -134,6 +134,8 @@ def plan_segment(
         result = otg.calculate(inp, traj)
     except RuckigError as exc:
         raise TrajectoryError(f"ruckig rejected the segment: {exc}") from exc
+    except ValueError as exc:  # a result code the binding's enum lacks (e.g. -101, duration out of range)
+        raise TrajectoryError(f"ruckig could not plan the segment: {exc}") from exc
     if result != Result.Working and result != Result.Finished:
         raise TrajectoryError(f"ruckig could not plan the segment: {result}")
     profiles = traj.profiles[0]

@@ -289,9 +289,14 @@ class TransitPlanner:
         self._lines: dict[tuple[float, float, float], LegLine] = {}
         self._tops: list[Top] = [(b, _TOP_DECELERATION if b > 0 else 0.0) for b in params.blend_factors]
 
+    def leg_poses(self, xy: np.ndarray, heights: np.ndarray) -> np.ndarray:
+        """(N, 4, 4) tool poses (mm) ``heights`` (N,) mm above plane point ``xy`` (mm) along a
+        leg: the plane's drawing orientation."""
+        return self.plane.tool_poses(np.repeat(np.asarray(xy, dtype=np.float64).reshape(1, 2), len(heights), axis=0), heights)
+
     def ik_above(self, xy: np.ndarray, heights: np.ndarray, q_seed: np.ndarray) -> np.ndarray:
-        """(N, 6) IK (rad) of the tool ``heights`` (N,) mm above plane point ``xy`` (mm)."""
-        poses = self.plane.tool_poses(np.repeat(np.asarray(xy, dtype=np.float64).reshape(1, 2), len(heights), axis=0), heights)
+        """(N, 6) IK (rad) of the leg poses ``heights`` (N,) mm above plane point ``xy`` (mm)."""
+        poses = self.leg_poses(xy, heights)
         res = self.kin.ik_path(poses, q_seed)
         bad = res.first_failure()
         if bad is not None:
