@@ -155,33 +155,45 @@ class Daemon:
         return self.process
 
     def start(self, timeout_s: float = 30.0) -> Daemon:
-        """Start the process and wait until its API answers."""
+        """Start the process and wait until its API answers; a daemon that does not come up is
+        killed before the failure is raised (nothing is left running)."""
         process = self.spawn()
         deadline = time.monotonic() + timeout_s
-        with self.client(timeout_s=1.0) as c:
-            while True:
-                try:
-                    c.list(1)
-                    return self
-                except CellClientError:
-                    assert process.poll() is None, self.log.read_text()
-                    assert time.monotonic() < deadline, "daemon did not come up"
+        try:
+            with self.client(timeout_s=1.0) as c:
+                while True:
+                    try:
+                        c.list(1)
+                        return self
+                    except CellClientError:
+                        assert process.poll() is None, self.log.read_text()
+                        assert time.monotonic() < deadline, "daemon did not come up"
+        except BaseException:
+            self.kill()
+            raise
 
     def client(self, timeout_s: float = 10.0) -> CellClient:
         """A client session on this daemon (close it: use ``with``)."""
         return CellClient(self.keys, [self.endpoint], timeout_s)
 
     def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 30.0) -> int:
-        """Signal the process and wait for its exit code."""
+        """Signal the process and wait for its exit code; one still running after ``timeout_s``
+        is killed (kill -9) and the stop fails."""
         assert self.process is not None
         if self.process.poll() is None:
             self.process.send_signal(sig)
-        return self.process.wait(timeout_s)
+        try:
+            return self.process.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.kill()
+            raise AssertionError(f"the daemon did not exit within {timeout_s} s of signal {sig}: killed") from None
 
     def kill(self) -> None:
-        """kill -9, and reap it."""
-        assert self.process is not None
-        self.process.kill()
+        """kill -9 (if it still runs), and reap it."""
+        if self.process is None:
+            return
+        if self.process.poll() is None:
+            self.process.kill()
         self.process.wait(10)
 
     def alive(self) -> bool:
@@ -209,18 +221,28 @@ def daemon_factory(tmp_path: Path) -> tuple[DaemonFactory, list[Daemon]]:
              site_dir: Path | None = None) -> Daemon:
         folder = tmp_path / sub if sub else tmp_path
         folder.mkdir(exist_ok=True)
-        d = Daemon(folder, arm, extra, state_dir, site_dir=site_dir).start()
-        started.append(d)
-        return d
+        d = Daemon(folder, arm, extra, state_dir, site_dir=site_dir)
+        started.append(d)  # before it starts: a start that fails is stopped too
+        return d.start()
 
     return make, started
 
 
 def stop_all(started: list[Daemon]) -> None:
-    """SIGTERM every daemon still running; each must exit 0."""
+    """SIGTERM every daemon still running (kill -9 after 30 s); each must exit 0. Every one is
+    stopped before the first failure is raised."""
+    failures: list[str] = []
     for d in started:
-        if d.alive():
-            assert d.stop() == 0, d.log.read_text()
+        if not d.alive():
+            continue
+        try:
+            code = d.stop()
+        except AssertionError as exc:
+            failures.append(f"{d.tmp}: {exc}")
+            continue
+        if code != 0:
+            failures.append(f"{d.tmp}: exit {code}\n{d.log.read_text()[-4000:]}")
+    assert not failures, "\n".join(failures)
 
 
 @pytest.fixture()
@@ -272,7 +294,11 @@ class ArmCell:
 
     def __init__(self, tmp: Path, job_doc: Callable[[str], dict[str, Any]], follow_s: float = 40.0) -> None:
         self.arm = make_arm()
-        self.daemon = Daemon(tmp, self.arm, driver_extra="reposition_speed_fraction = 1.0\n").start()
+        try:
+            self.daemon = Daemon(tmp, self.arm, driver_extra="reposition_speed_fraction = 1.0\n").start()
+        except BaseException:
+            self.arm.close()
+            raise
         self.client: CellClient = self.daemon.client()
         self.submitted: list[str] = []
         self._job_doc = job_doc

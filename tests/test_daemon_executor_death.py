@@ -23,17 +23,8 @@ from cell.daemon import EXIT_EXECUTOR_DIED
 from cell.store import JobStore
 from drivers.sim import SimulatedArm
 from planning.kinematics import Kinematics, load_robot
-from support_daemon import ROBOT, SLOW_MM_S, Daemon, at_rest, job, make_arm, settled_count, wait_state
+from support_daemon import ROBOT, SLOW_MM_S, Daemon, at_rest, job, make_arm, settled_count, stop_all, wait_state
 from support_executor_faults import INJECTED, site_dir
-
-
-def stop_or_kill(daemon: Daemon) -> None:
-    """Teardown: SIGTERM, then kill -9 if it does not exit within 30 s."""
-    if daemon.alive():
-        try:
-            daemon.stop(timeout_s=30)
-        except Exception:
-            daemon.kill()
 
 
 def test_an_exception_mid_stream_fails_the_job_stops_the_arm_and_the_executor_goes_on(tmp_path: Path) -> None:
@@ -62,8 +53,10 @@ def test_an_exception_mid_stream_fails_the_job_stops_the_arm_and_the_executor_go
         assert d.stop() == 0, d.log.read_text()
         assert "internal error in the executor: ValueError" in d.log.read_text()
     finally:
-        stop_or_kill(d)
-        arm.close()
+        try:
+            stop_all([d])
+        finally:
+            arm.close()
 
 
 def near_the_plane() -> SimulatedArm:
@@ -96,8 +89,8 @@ def test_a_dead_executor_thread_exits_the_daemon_non_zero_and_a_restart_runs_the
         assert victim.state.value == "failed" and victim.error["error"] == "internal_error", victim
         assert later.state.value in {"queued", "planning", "ready"}
         assert arm.recorded_setpoints() == []  # nothing was sent for the victim
-        restarted = Daemon(tmp_path / "again", arm, state_dir=d.state_dir)
         (tmp_path / "again").mkdir()
+        restarted = Daemon(tmp_path / "again", arm, state_dir=d.state_dir)
         started.append(restarted)
         restarted.start()
         with restarted.client() as c:
@@ -107,6 +100,7 @@ def test_a_dead_executor_thread_exits_the_daemon_non_zero_and_a_restart_runs_the
         assert len(recorded) > 0 and np.isfinite(recorded).all()
         assert restarted.stop() == 0
     finally:
-        for daemon in started:
-            stop_or_kill(daemon)
-        arm.close()
+        try:
+            stop_all(started)
+        finally:
+            arm.close()

@@ -18,8 +18,10 @@ import pytest
 import zenoh
 
 from cell.store import JobStore
+from cell.cmd_fake_robot import load_limits
 from support_daemon import (  # noqa: F401  (arm, daemons: fixtures)
     KEYS,
+    ROBOT,
     ROOT,
     SLOW_MM_S,
     SQUARE,
@@ -100,21 +102,34 @@ def test_cancel_while_planning_drops_the_plan(daemons, arm):
 def test_cancel_while_running_decelerates_the_arm_to_rest(daemons, arm):
     d = daemons(arm)
     doc = job(id="long", drawing_speed_mm_s=SLOW_MM_S)
+    expected = planned(doc).trajectory
+    draw_start = next(s.start for s in expected.segments if s.kind == "draw")
     with d.client() as c:
         c.submit(doc)
         wait_state(c, "long", {"running"})
-        time.sleep(1.5)
+        deadline = time.monotonic() + 30
+        while arm.accepted_setpoints < draw_start + 50:  # drawing, the tool moving
+            assert time.monotonic() < deadline, arm.accepted_setpoints
+            time.sleep(0.01)
         reply = c.cancel("long")
         assert reply.get("cancel") == "requested", reply
         final = c.follow("long", timeout_s=30)
+        execution = c.info("long")["execution"]
     assert final["state"] == "cancelled"
     assert at_rest(arm)
-    n_plan = len(planned(doc).trajectory.q)
-    info_execution = final.get("execution") or {}
-    assert arm.accepted_setpoints < n_plan
-    steps = np.abs(np.diff(arm.recorded_joints_rad()[-30:], axis=0)).max(axis=1)
-    assert steps[-1] <= steps.max()  # slowing down at the end, not cut off at speed
-    assert info_execution == {} or info_execution["reason"] == "cancelled"
+    assert execution["stream"] == "plan" and execution["reason"] == "cancelled", execution
+    assert execution["decel_sent"] > 0
+    recorded = arm.recorded_joints_rad()
+    assert len(recorded) == execution["sent"] + execution["decel_sent"] < len(expected.q)
+    np.testing.assert_allclose(recorded[: execution["sent"]], expected.q[: execution["sent"]], atol=1e-7)
+    # slowing down to rest, not cut off at speed: the stop profile's last step is within the
+    # jerk limit's reach of rest (j T^3 / 2 per joint), far below the step at the cancel
+    steps = np.abs(np.diff(recorded, axis=0))
+    at_cancel = steps[execution["sent"] - 2].max()
+    assert at_cancel > 0
+    j_max = load_limits(ROBOT).jerk_rad_s3
+    assert np.all(steps[-1] <= j_max * expected.period_s**3 / 2 + 1e-7), steps[-1]
+    assert steps[-1].max() < 0.05 * at_cancel
 
 
 def test_arm_dropping_the_connection_fails_the_job_and_the_next_runs_after_it_is_back(daemons, arm):

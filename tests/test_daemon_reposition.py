@@ -29,6 +29,7 @@ from support_daemon import (
     make_arm,
     planned,
     settled_count,
+    stop_all,
     wait_state,
 )
 
@@ -73,13 +74,10 @@ def interrupted(tmp_path: Path) -> Iterator[dict]:
         yield {"arm": arm, "n_slow": n_slow, "slow": info_slow, "final": final, "plan": result.trajectory,
                "clearance_mm": result.request.trajectory.clearance_mm}
     finally:
-        for d in started:
-            if d.alive():
-                try:
-                    d.stop(timeout_s=30)
-                except Exception:
-                    d.kill()
-        arm.close()
+        try:
+            stop_all(started)
+        finally:
+            arm.close()
 
 
 def test_interrupted_job_is_never_resumed(interrupted: dict) -> None:
