@@ -381,6 +381,27 @@ def process_stopped(pid: int, within_s: float) -> bool:
         time.sleep(0.01)
 
 
+def wait_accepted(arm: SimulatedArm, n: int, within_s: float = 30.0) -> int:
+    """Wait until ``arm`` has accepted at least ``n`` setpoints (a positive event: e.g. a stream
+    well into its plan); the count then."""
+    deadline = time.monotonic() + within_s
+    while (count := arm.accepted_setpoints) < n:
+        assert time.monotonic() < deadline, f"the arm accepted {count} of {n} setpoints within {within_s} s"
+        time.sleep(0.01)
+    return count
+
+
+def submit_until_drawing(client: CellClient, arm: SimulatedArm, doc: dict[str, Any], into: int = 50) -> Any:
+    """Submit ``doc`` and wait until the arm has accepted ``into`` setpoints of its first
+    contour (the pen on the paper, moving); the job's planned trajectory."""
+    traj = planned(doc).trajectory
+    draw_start = next(s.start for s in traj.segments if s.kind == "draw")
+    client.submit(doc)
+    wait_state(client, doc["id"], {"running"})
+    wait_accepted(arm, draw_start + into)
+    return traj
+
+
 def settled_count(read: Callable[[], int], quiet_s: float = 0.1, within_s: float = 5.0) -> int:
     """A counter's value once it has not changed for ``quiet_s`` (what was in flight has
     arrived); raises if it keeps changing for ``within_s``."""

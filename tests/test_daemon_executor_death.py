@@ -13,7 +13,6 @@ simulated arm over TCP, and exceptions provoked through third-party calls only
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,7 @@ from cell.daemon import EXIT_EXECUTOR_DIED
 from cell.store import JobStore
 from drivers.sim import SimulatedArm
 from planning.kinematics import Kinematics, load_robot
-from support_daemon import ROBOT, SLOW_MM_S, Daemon, at_rest, job, make_arm, settled_count, stop_all, wait_state
+from support_daemon import ROBOT, SLOW_MM_S, Daemon, at_rest, job, make_arm, settled_count, stop_all, wait_accepted, wait_state
 from support_executor_faults import INJECTED, site_dir
 
 
@@ -35,10 +34,7 @@ def test_an_exception_mid_stream_fails_the_job_stops_the_arm_and_the_executor_go
         with d.client() as c:
             c.submit(job(id="victim", drawing_speed_mm_s=SLOW_MM_S))
             wait_state(c, "victim", {"running"})
-            deadline = time.monotonic() + 30
-            while arm.accepted_setpoints < 100:  # moving along the plan
-                assert time.monotonic() < deadline
-                time.sleep(0.01)
+            wait_accepted(arm, 100)  # moving along the plan
             assert c.cancel("victim").get("cancel") == "requested"
             final = c.follow("victim", timeout_s=30)
             assert final["state"] == "failed", final

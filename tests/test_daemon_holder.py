@@ -216,7 +216,13 @@ def test_two_daemons_started_together_end_with_exactly_one_serving(tmp_path, sta
         assert winner.process is not None and loser.process is not None
         _serving(winner)
         router.wait_beat(KEYS.status, winner.process.pid)
-        time.sleep(0.5)  # a few more heartbeats
+        # three more of the winner's heartbeats (0.2 s apart), all after the loser exited: what the
+        # loser could have published in flight has had that long to arrive
+        assert loser.process.poll() is not None
+        deadline = time.monotonic() + 20
+        while len([b for b in router.publications(KEYS.status) if b["instance"]["pid"] == winner.process.pid]) < 4:
+            assert time.monotonic() < deadline, "the winner's heartbeats stopped"
+            time.sleep(0.05)
         assert {doc["instance"]["pid"] for doc in router.publications()} == {winner.process.pid}
         assert len(router.list_replies()) == 1
         log = loser.log.read_text()

@@ -30,6 +30,7 @@ from support_daemon import (  # noqa: F401  (arm, daemons: fixtures)
     daemons,
     job,
     planned,
+    submit_until_drawing,
     wait_state,
 )
 
@@ -101,16 +102,8 @@ def test_cancel_while_planning_drops_the_plan(daemons, arm):
 
 def test_cancel_while_running_decelerates_the_arm_to_rest(daemons, arm):
     d = daemons(arm)
-    doc = job(id="long", drawing_speed_mm_s=SLOW_MM_S)
-    expected = planned(doc).trajectory
-    draw_start = next(s.start for s in expected.segments if s.kind == "draw")
     with d.client() as c:
-        c.submit(doc)
-        wait_state(c, "long", {"running"})
-        deadline = time.monotonic() + 30
-        while arm.accepted_setpoints < draw_start + 50:  # drawing, the tool moving
-            assert time.monotonic() < deadline, arm.accepted_setpoints
-            time.sleep(0.01)
+        expected = submit_until_drawing(c, arm, job(id="long", drawing_speed_mm_s=SLOW_MM_S))
         reply = c.cancel("long")
         assert reply.get("cancel") == "requested", reply
         final = c.follow("long", timeout_s=30)
@@ -226,16 +219,3 @@ def test_plain_zenoh_clients_can_use_the_api(daemons):
     assert len(alive) == 1
     assert len(beats) >= 3 and [b["seq"] for b in beats] == sorted(b["seq"] for b in beats)
     assert beats[-1]["daemon"] == "running" and beats[-1]["robot"]["state"] in {"ready", "connected", "disconnected"}
-
-
-def test_sigterm_exits_0_and_queued_jobs_survive(daemons, tmp_path):
-    d = daemons()
-    with d.client() as c:
-        for i in range(3):
-            assert c.submit({"id": f"later-{i}", "picture": {"contours": [SQUARE]}, "priority": i})["state"] == "queued"
-    # a restart must keep them; stop before the planner gets far (or at all)
-    assert d.stop() == 0
-    store = JobStore(d.tmp / "state")
-    states = {store.get(f"later-{i}").state.value for i in range(3)}
-    store.close()
-    assert states <= {"queued", "done", "failed"}

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cell.client import CellClient
 from cell.store import JobStore
 from support_daemon import SLOW_MM_S, Daemon, arm, job, planned, stop_all, wait_state  # noqa: F401  (arm: fixture)
 
@@ -46,15 +47,21 @@ def test_a_plan_that_fails_validation_is_never_streamed(tmp_path: Path, arm) -> 
         stop_all([d])
 
 
+def hold_the_queue(c: CellClient, running: str, ready: str) -> None:
+    """A slow job ``running`` on the arm and the one plan ahead ``ready``: jobs submitted after
+    this stay ``queued`` (the scheduler plans one job ahead)."""
+    c.submit(job(id=running, drawing_speed_mm_s=SLOW_MM_S))
+    wait_state(c, running, {"running"})
+    c.submit(job(id=ready))
+    wait_state(c, ready, {"ready"})
+
+
 def test_queue_full_is_the_refusal_code(tmp_path: Path, arm) -> None:
     d = Daemon(tmp_path, arm, extra="[jobs]\nmax_queued = 2\n")
     try:
         d.start()
         with d.client() as c:
-            c.submit(job(id="running", drawing_speed_mm_s=SLOW_MM_S))
-            wait_state(c, "running", {"running"})
-            c.submit(job(id="ready"))
-            wait_state(c, "ready", {"ready"})  # the one plan ahead: the rest stay queued
+            hold_the_queue(c, "running", "ready")
             assert c.submit(job(id="q1")) == {"id": "q1", "state": "queued"}
             assert c.submit(job(id="q2")) == {"id": "q2", "state": "queued"}
             refused = c.submit(job(id="q3"))
@@ -75,10 +82,7 @@ def test_queued_jobs_survive_sigterm_and_restart_and_run_in_priority_order(tmp_p
     try:
         first.start()
         with first.client() as c:
-            c.submit(job(id="busy", drawing_speed_mm_s=SLOW_MM_S))
-            wait_state(c, "busy", {"running"})
-            c.submit(job(id="ahead"))
-            wait_state(c, "ahead", {"ready"})  # everything submitted after this stays queued
+            hold_the_queue(c, "busy", "ahead")
             for job_id, priority in priorities.items():
                 assert c.submit(job(id=job_id, priority=priority)) == {"id": job_id, "state": "queued"}
         assert first.stop() == 0, first.log.read_text()

@@ -12,7 +12,6 @@ execution document).
 from __future__ import annotations
 
 import signal
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -30,7 +29,7 @@ from support_daemon import (
     planned,
     settled_count,
     stop_all,
-    wait_state,
+    submit_until_drawing,
 )
 
 LEG_XY_TOL_MM = 1e-3
@@ -48,16 +47,9 @@ def interrupted(tmp_path: Path) -> Iterator[dict]:
         first = Daemon(tmp_path, arm)
         started.append(first)
         first.start()
-        slow = job(id="slow", drawing_speed_mm_s=SLOW_MM_S)
-        slow_plan = planned(slow).trajectory
-        draw_start = next(s.start for s in slow_plan.segments if s.kind == "draw")
         with first.client() as c:
-            c.submit(slow)
-            wait_state(c, "slow", {"running"})
-            deadline = time.monotonic() + 30
-            while arm.accepted_setpoints < draw_start + DRAW_MARGIN:  # the pen is on the paper
-                assert time.monotonic() < deadline, arm.accepted_setpoints
-                time.sleep(0.01)
+            slow_plan = submit_until_drawing(c, arm, job(id="slow", drawing_speed_mm_s=SLOW_MM_S), DRAW_MARGIN)
+        draw_start = next(s.start for s in slow_plan.segments if s.kind == "draw")
         assert first.stop(signal.SIGTERM) == 0, first.log.read_text()
         assert at_rest(arm)
         n_slow = settled_count(lambda: arm.accepted_setpoints)

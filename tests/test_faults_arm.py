@@ -5,7 +5,8 @@ or the arm coming back faulty so that preparing it fails) and mid-stream, and a 
 times in a row. For each row: the job's final state and reason, the arm at rest and sent nothing
 after the fault, and the daemon serving the next job once the arm is back or cleared. One daemon
 and one arm (power-cycled when a fault is sticky) serve the whole module; the last test checks
-that every job submitted is accounted for exactly once. The table is in docs/reliability.md.
+that every job submitted (its own included, so the check holds in any order) is accounted for
+exactly once. The table is in docs/reliability.md.
 """
 
 from __future__ import annotations
@@ -154,6 +155,9 @@ def test_arm_coming_back_faulty_holds_the_job_ready_until_cleared(
 
 
 def test_every_job_is_accounted_for_once(cell: Cell) -> None:
+    """Whichever tests of the module ran before (or none: run alone), every job submitted to the
+    daemon is listed exactly once, finished; this test's own job makes the check never empty."""
+    assert cell.run("accounting")["state"] == "done"
     listed = cell.client.list(500)
     ids = [j["id"] for j in listed["jobs"]]
     assert sorted(ids) == sorted(cell.submitted), "lost or duplicated jobs"

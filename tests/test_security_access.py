@@ -90,7 +90,11 @@ def test_operator_job_runs_and_a_viewer_can_neither_submit_nor_cancel(cell: Cell
         assert final["state"] == "done", final
         events = [e["state"] for e in op.info("op-square")["events"]]
         listed = {j["id"] for j in op.list()["jobs"]}
-        time.sleep(0.3)  # a put that got through would be stored by now
+        # the router refused the viewer's put (a positive event after it was handled): it was dropped
+        deadline = time.monotonic() + 10
+        while not any("Username(viewer)" in line and KEYS.enqueue in line for line in cell.router.refusals()["acl"]):
+            assert time.monotonic() < deadline, cell.router.refusals()["acl"]
+            time.sleep(0.05)
         assert "viewer-get" not in cell.job_ids() and "viewer-put" not in cell.job_ids()
         assert "viewer-get" not in listed and "viewer-put" not in listed
         # the operator may cancel
