@@ -103,7 +103,7 @@ def test_cancel_while_planning_drops_the_plan(daemons, arm):
 def test_cancel_while_running_decelerates_the_arm_to_rest(daemons, arm):
     d = daemons(arm)
     with d.client() as c:
-        expected = submit_until_drawing(c, arm, job(id="long", drawing_speed_mm_s=SLOW_MM_S))
+        expected = submit_until_drawing(c, arm, job(id="long"))  # 40 mm/s: well beyond the jerk's reach of rest
         reply = c.cancel("long")
         assert reply.get("cancel") == "requested", reply
         final = c.follow("long", timeout_s=30)
@@ -115,14 +115,13 @@ def test_cancel_while_running_decelerates_the_arm_to_rest(daemons, arm):
     recorded = arm.recorded_joints_rad()
     assert len(recorded) == execution["sent"] + execution["decel_sent"] < len(expected.q)
     np.testing.assert_allclose(recorded[: execution["sent"]], expected.q[: execution["sent"]], atol=1e-7)
-    # slowing down to rest, not cut off at speed: the stop profile's last step is within the
-    # jerk limit's reach of rest (j T^3 / 2 per joint), far below the step at the cancel
+    # slowing down to rest, not cut off at speed: at the cancel some joint stepped farther than
+    # the jerk limit lets it come to rest from in one period (j T^3 / 2), and the last step is
+    # within that reach on every joint
+    bound = load_limits(ROBOT).jerk_rad_s3 * expected.period_s**3 / 2
     steps = np.abs(np.diff(recorded, axis=0))
-    at_cancel = steps[execution["sent"] - 2].max()
-    assert at_cancel > 0
-    j_max = load_limits(ROBOT).jerk_rad_s3
-    assert np.all(steps[-1] <= j_max * expected.period_s**3 / 2 + 1e-7), steps[-1]
-    assert steps[-1].max() < 0.05 * at_cancel
+    assert np.any(steps[execution["sent"] - 2] > bound), (steps[execution["sent"] - 2], bound)
+    assert np.all(steps[-1] <= bound + 1e-7), (steps[-1], bound)
 
 
 def test_arm_dropping_the_connection_fails_the_job_and_the_next_runs_after_it_is_back(daemons, arm):
