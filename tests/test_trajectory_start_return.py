@@ -63,7 +63,10 @@ def test_reported_free_travel_is_the_driven_one(name: str, request: pytest.Fixtu
     result: PlanResult = request.getfixturevalue(name)
     n_moves = len(moves(result))
     assert n_moves == len(result.tour.order) + 1
-    assert recomputed_free_travel(result) == pytest.approx(result.tour.free_travel_mm, abs=CHORD_TOL_MM * n_moves)
+    recomputed = recomputed_free_travel(result)
+    print(f"\n{name}: metrics.free_travel_mm {result.tour.free_travel_mm:.4f} mm, recomputed by FK {recomputed:.4f} mm "
+          f"({n_moves} moves)")
+    assert recomputed == pytest.approx(result.tour.free_travel_mm, abs=CHORD_TOL_MM * n_moves)
 
 
 @pytest.mark.parametrize("name", ["no_return", "from_start"])
