@@ -51,7 +51,10 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
         help=f"picture width on the plane, mm (default {OFFLINE_WIDTH_MM:g}, the paper's square; the cell's "
         f"default is {CELL_WIDTH_MM:g}, config/cell.toml [planning] width_mm; a DXF keeps its own size)",
     )
-    parser.add_argument("--no-return", action="store_true", help="do not travel back to the start at the end")
+    parser.add_argument("--no-return", action="store_true",
+                        help="end lifted to the clearance above the last contour instead of back at the start")
+    parser.add_argument("--start-mm", type=float, nargs=2, metavar=("X", "Y"),
+                        help="start (and return) at the clearance above this plane point, mm (default: at home)")
     parser.add_argument(
         "--robot", default=OFFLINE_ROBOT,
         help=f"robot preset, robot TOML path, or a TOML pointing to a URDF (default {OFFLINE_ROBOT}, the published "
@@ -118,6 +121,7 @@ def request_from_args(picture: str, args: argparse.Namespace) -> PlanRequest:
         method=args.method,
         seed=args.seed,
         return_to_start=not args.no_return,
+        start_mm=None if args.start_mm is None else tuple(args.start_mm),
         robot=args.robot,
         trajectory=trajectory_from_args(args),
     )

@@ -8,8 +8,11 @@ setpoint. That process dying or hanging mid-stream fails the job ``stream_proces
 
 For each job: bring the arm to ready (connect, power, enable, servo mode; retried every
 ``driver.reconnect_period_s`` while it is unavailable — the job stays ``ready`` meanwhile), move
-it to the plan's first setpoint if it is elsewhere (a jerk-limited joint move at
-``driver.reposition_speed_fraction`` of the limits, e.g. after an interrupted job), then stream.
+it to the plan's first setpoint if it is elsewhere (e.g. after an interrupted job: planned like
+every move of a plan, lifting straight off the plane first if the tool is below the clearance,
+at ``driver.reposition_speed_fraction`` of the limits, and validated by the plan validator;
+see :mod:`planning.reposition`: a move that cannot be planned or fails validation fails the
+job ``reposition_failed`` and nothing is sent), then stream.
 Each stream starts from the arm *at rest* as seen in fresh status packets (see
 :meth:`Executor._wait_at_rest`): a status packet that predates preparing the arm, or an actual
 position still trailing the controller's commanded one, is never the start of a move.
@@ -19,6 +22,14 @@ Outcomes: every setpoint accepted -> ``done``; cancel -> the driver decelerates 
 error code and the driver's message; the driver is then reset and the next job waits until the
 arm is ready again. Each job first confirms the arm (prepare again), so an arm lost while idle
 holds the job in ``ready`` rather than failing it.
+
+A dead executor is never silent. Any other exception while a job is handed over (a bug, e.g. a
+``ValueError`` re-raised from the stream process) is logged with its traceback, the arm is
+brought to a controlled stop (the driver is reset: a stream still running decelerates to rest,
+servo mode is left), the job fails ``internal_error`` and the thread carries on with the next
+job. Whatever escapes that (an exception while handling it, or a ``BaseException``) ends the
+thread; :attr:`Executor.alive` turns false and :attr:`Executor.death` holds the exception, and
+the daemon then exits with a non-zero status so that systemd restarts it (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -39,9 +50,8 @@ from cell.settings import DriverSection
 from cell.store import StoreError
 from drivers.base import Driver, RobotState, StopReason, StreamProgress, StreamResult
 from drivers.errors import DriverError, StatusSilentError
-from drivers.limits import ArmLimits
-from planning.errors import TrajectoryError
-from planning.trajectory.profiles import plan_segment
+from planning.kinematics import Kinematics
+from planning.reposition import Reposition, plan_reposition
 
 log = logging.getLogger(__name__)
 
@@ -104,7 +114,7 @@ class Executor:
     """Owns the driver; runs the jobs handed to it on its own thread.
 
     :param driver: the arm (not yet connected).
-    :param limits: the arm's limits (repositioning move).
+    :param kinematics: the arm's model (plans and validates the move to a plan's start).
     :param settings: returns the current ``[driver]`` settings (re-read on each use: SIGHUP).
     :param board: where job states go.
     :param on_idle: called (on the executor thread) whenever it becomes free for the next job.
@@ -113,13 +123,13 @@ class Executor:
     def __init__(
         self,
         driver: Driver,
-        limits: ArmLimits,
+        kinematics: Kinematics,
         settings: Callable[[], DriverSection],
         board: JobBoard,
         on_idle: Callable[[], None],
     ) -> None:
         self.driver = driver
-        self.limits = limits
+        self.kinematics = kinematics
         self._settings = settings
         self.board = board
         self._on_idle = on_idle
@@ -132,6 +142,7 @@ class Executor:
         self._streaming = False
         self._last_error = ""
         self._next_attempt = 0.0
+        self._death: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="tracecell-executor")
 
     # -- control (any thread) -----------------------------------------------------------------
@@ -139,6 +150,16 @@ class Executor:
     def start(self) -> None:
         """Start the executor thread (it connects to the arm right away)."""
         self._thread.start()
+
+    @property
+    def alive(self) -> bool:
+        """The thread was started and has not died (False once :attr:`death` is set)."""
+        return self._death is None and (self._thread.is_alive() or self._thread.ident is None)
+
+    @property
+    def death(self) -> BaseException | None:
+        """What ended the thread, or None while it runs (or after a clean :meth:`close`)."""
+        return self._death
 
     @property
     def idle(self) -> bool:
@@ -213,6 +234,21 @@ class Executor:
     # -- executor thread --------------------------------------------------------------------------
 
     def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as exc:
+            self._death = exc
+            log.critical("the executor thread died: %s: %s", type(exc).__name__, exc, exc_info=True)
+            with self._lock:
+                slot, self._slot = self._slot, None
+            if slot is not None:
+                try:
+                    self._fail_quietly(slot.plan.job_id, f"the executor died: {type(exc).__name__}: {exc}",
+                                       ErrorCode.INTERNAL_ERROR)
+                except Exception:  # the daemon exits on the death anyway; a restart recovers the job
+                    log.exception("job %s: could not be failed", slot.plan.job_id)
+
+    def _loop(self) -> None:
         while not self._closing.is_set():
             with self._lock:
                 slot = self._slot
@@ -227,6 +263,11 @@ class Executor:
                 log.exception("executing job %s failed: %s", slot.plan.job_id, exc)
                 self._fail_quietly(slot.plan.job_id, f"{type(exc).__name__}: {exc}")
                 self._reset(str(exc))
+            except Exception as exc:  # a bug: stop the arm, fail the job, carry on
+                log.exception("job %s: internal error in the executor: %s", slot.plan.job_id, exc)
+                self._reset(f"internal error: {type(exc).__name__}: {exc}")  # a running stream decelerates first
+                self._fail_quietly(slot.plan.job_id, f"internal error in the executor: {type(exc).__name__}: {exc}",
+                                   ErrorCode.INTERNAL_ERROR)
             with self._lock:
                 self._slot = None
             if not self._closing.is_set():
@@ -296,9 +337,19 @@ class Executor:
             log.info("job %s not started: %s", job_id, exc)
             return
         started_at = time.time()
+        move = self._reposition(plan)
+        if move is not None and not move.passed:
+            log.error("job %s: %s; nothing is sent", job_id, move.message())
+            self.board.transition(
+                job_id, JobState.FAILED, execution={"stream": "reposition", "reposition": move.to_dict()},
+                error={"error": ErrorCode.REPOSITION_FAILED.value, "message": move.message()},
+            )
+            return
         self._streaming = True
         try:
-            result, kind = self._reposition(plan, slot), "reposition"
+            result, kind = None, "reposition"
+            if move is not None:
+                result = self.driver.stream(move.q, plan.period_s, cancel=slot.cancel)
             if result is None or result.reason is StopReason.COMPLETED:
                 kind = "plan"
                 if result is not None:
@@ -312,6 +363,8 @@ class Executor:
         finally:
             self._streaming = False
         execution = execution_doc(result, started_at, kind)
+        if move is not None:
+            execution["reposition"] = move.to_dict()
         if result.reason is StopReason.COMPLETED:
             self.board.transition(job_id, JobState.DONE, execution=execution)
         elif result.reason is StopReason.CANCELLED:
@@ -325,11 +378,9 @@ class Executor:
             )
             self._reset(f"{result.reason.value}: {message}")
 
-    def _fail_quietly(self, job_id: str, message: str) -> None:
+    def _fail_quietly(self, job_id: str, message: str, code: ErrorCode = ErrorCode.EXECUTOR_ERROR) -> None:
         try:
-            self.board.transition(
-                job_id, JobState.FAILED, error={"error": ErrorCode.EXECUTOR_ERROR.value, "message": message}
-            )
+            self.board.transition(job_id, JobState.FAILED, error={"error": code.value, "message": message})
         except StoreError as exc:
             log.info("job %s: %s", job_id, exc)
 
@@ -341,25 +392,17 @@ class Executor:
         except StoreError as exc:
             log.info("job %s: %s", slot.plan.job_id, exc)
 
-    def _reposition(self, plan: PlannedJob, slot: _Slot) -> StreamResult | None:
-        """Move the arm to the plan's first setpoint if it is not there (None: already there)."""
+    def _reposition(self, plan: PlannedJob) -> Reposition | None:
+        """The validated move from where the arm is at rest to the plan's first setpoint
+        (None: already there, within ``driver.reposition_tolerance_rad``)."""
         here = self._wait_at_rest()
         target = plan.setpoints[0]
-        if np.max(np.abs(here - target)) <= self._settings().reposition_tolerance_rad:
+        offset = float(np.max(np.abs(here - target)))
+        if offset <= self._settings().reposition_tolerance_rad:
             return None
-        f = self._settings().reposition_speed_fraction
-        lim = self.limits
-        log.info("moving the arm to the plan's start (max joint offset %.3f rad)", float(np.max(np.abs(here - target))))
-        try:
-            segment = plan_segment(
-                here, target, lim.v_max * f, lim.a_max * f, lim.j_max * f, plan.period_s
-            )
-        except TrajectoryError as exc:
-            raise DriverError(f"cannot plan the move to the start: {exc}") from exc
-        steps = max(1, int(round(segment.duration_s / plan.period_s)))
-        q, _, _ = segment.evaluate(np.arange(1, steps + 1) * plan.period_s)
-        q[-1] = target
-        return self.driver.stream(q, plan.period_s, cancel=slot.cancel)
+        log.info("planning the move to the plan's start (max joint offset %.3f rad)", offset)
+        return plan_reposition(self.kinematics, plan.work_plane, plan.trajectory_params, here, target,
+                               self._settings().reposition_speed_fraction)
 
     def _wait_at_rest(self) -> np.ndarray:
         """Where the arm is at rest, rad, from two status packets received after this call.

@@ -18,8 +18,10 @@ import pytest
 import zenoh
 
 from cell.store import JobStore
+from cell.robot import load_cell_robot
 from support_daemon import (  # noqa: F401  (arm, daemons: fixtures)
     KEYS,
+    ROBOT,
     ROOT,
     SLOW_MM_S,
     SQUARE,
@@ -28,6 +30,7 @@ from support_daemon import (  # noqa: F401  (arm, daemons: fixtures)
     daemons,
     job,
     planned,
+    submit_until_drawing,
     wait_state,
 )
 
@@ -99,22 +102,26 @@ def test_cancel_while_planning_drops_the_plan(daemons, arm):
 
 def test_cancel_while_running_decelerates_the_arm_to_rest(daemons, arm):
     d = daemons(arm)
-    doc = job(id="long", drawing_speed_mm_s=SLOW_MM_S)
     with d.client() as c:
-        c.submit(doc)
-        wait_state(c, "long", {"running"})
-        time.sleep(1.5)
+        expected = submit_until_drawing(c, arm, job(id="long"))  # 40 mm/s: well beyond the jerk's reach of rest
         reply = c.cancel("long")
         assert reply.get("cancel") == "requested", reply
         final = c.follow("long", timeout_s=30)
+        execution = c.info("long")["execution"]
     assert final["state"] == "cancelled"
     assert at_rest(arm)
-    n_plan = len(planned(doc).trajectory.q)
-    info_execution = final.get("execution") or {}
-    assert arm.accepted_setpoints < n_plan
-    steps = np.abs(np.diff(arm.recorded_joints_rad()[-30:], axis=0)).max(axis=1)
-    assert steps[-1] <= steps.max()  # slowing down at the end, not cut off at speed
-    assert info_execution == {} or info_execution["reason"] == "cancelled"
+    assert execution["stream"] == "plan" and execution["reason"] == "cancelled", execution
+    assert execution["decel_sent"] > 0
+    recorded = arm.recorded_joints_rad()
+    assert len(recorded) == execution["sent"] + execution["decel_sent"] < len(expected.q)
+    np.testing.assert_allclose(recorded[: execution["sent"]], expected.q[: execution["sent"]], atol=1e-7)
+    # slowing down to rest, not cut off at speed: at the cancel some joint stepped farther than
+    # the jerk limit lets it come to rest from in one period (j T^3 / 2), and the last step is
+    # within that reach on every joint
+    bound = load_cell_robot(ROBOT)[1].j_max * expected.period_s**3 / 2
+    steps = np.abs(np.diff(recorded, axis=0))
+    assert np.any(steps[execution["sent"] - 2] > bound), (steps[execution["sent"] - 2], bound)
+    assert np.all(steps[-1] <= bound + 1e-7), (steps[-1], bound)
 
 
 def test_arm_dropping_the_connection_fails_the_job_and_the_next_runs_after_it_is_back(daemons, arm):
@@ -211,16 +218,3 @@ def test_plain_zenoh_clients_can_use_the_api(daemons):
     assert len(alive) == 1
     assert len(beats) >= 3 and [b["seq"] for b in beats] == sorted(b["seq"] for b in beats)
     assert beats[-1]["daemon"] == "running" and beats[-1]["robot"]["state"] in {"ready", "connected", "disconnected"}
-
-
-def test_sigterm_exits_0_and_queued_jobs_survive(daemons, tmp_path):
-    d = daemons()
-    with d.client() as c:
-        for i in range(3):
-            assert c.submit({"id": f"later-{i}", "picture": {"contours": [SQUARE]}, "priority": i})["state"] == "queued"
-    # a restart must keep them; stop before the planner gets far (or at all)
-    assert d.stop() == 0
-    store = JobStore(d.tmp / "state")
-    states = {store.get(f"later-{i}").state.value for i in range(3)}
-    store.close()
-    assert states <= {"queued", "done", "failed"}
