@@ -158,7 +158,7 @@ def plan_reposition(
                           "there; bring the tool clear of the work by hand")
     if depth > 0.0:  # pressed in a little: no sample lower than the tool is now (module docstring)
         work_plane = WorkPlane(work_plane.origin_mm - depth * work_plane.normal, work_plane.rotation)
-        params = replace(params, clearance_mm=params.clearance_mm + depth)
+        params = params.with_(clearance_mm=params.clearance_mm + depth)
         height = params.draw_height_mm
     planner = _HoldingOrientation(kinematics, work_plane, scaled(kinematics.model.limits, speed_fraction), params,
                                   pose[:3, :3])
