@@ -3,7 +3,7 @@
 The speed-limit curve already caps the windows of the time law at corners; what it cannot
 predict (the tangential and cross terms, the 8 ms sampling) is caught here. Each iteration
 samples the contour, takes the finite-difference ratios |v|/v_max, |a|/a_max, |j|/j_max per
-sample (the validator's definition), finds the windows the offending samples (and their
+sample (the validator's definition; rest states padded at both ends), finds the windows the offending samples (and their
 difference stencils) fall in, with one neighbour on each side, and scales those windows' speed caps and tangential limits by
 ``limit_margin * min(1 / r_v, 1 / sqrt(r_a), 1 / cbrt(r_j))`` (at least by the margin), until
 nothing exceeds. Each new law shifts the sampling phase along the whole contour, so on a long
@@ -28,6 +28,11 @@ from planning.trajectory.drawing import ContourDrawer, PreparedContour, SampledC
 from planning.trajectory.params import TrajectoryParams
 
 log = logging.getLogger(__name__)
+
+_REST_PAD = 3
+"""Copies of the rest states before and after a contour's samples in the limit check: every
+difference stencil that touches the contour sees its at-rest ends (as the validator does across
+the contour's boundary with the moves)."""
 
 
 @dataclass(frozen=True)
@@ -62,15 +67,19 @@ def fit_contour(
     half = params.max_fit_iterations // 2
     for iteration in range(params.max_fit_iterations):
         sampled = drawer.sample(prepared, scale)
-        ratio = sample_ratios(sampled.q, params.period_s, limits.v_max, limits.a_max, limits.j_max)
-        over = np.flatnonzero(ratio.max(axis=1) > 1.0)
+        # rest before and after: the stencils across the contour's ends (into the moves) count
+        padded = np.vstack([np.repeat(sampled.q[:1], _REST_PAD, axis=0), sampled.q,
+                            np.repeat(sampled.q[-1:], _REST_PAD, axis=0)])
+        ratio = sample_ratios(padded, params.period_s, limits.v_max, limits.a_max, limits.j_max)
+        over_padded = np.flatnonzero(ratio.max(axis=1) > 1.0)
+        over = np.clip(over_padded - _REST_PAD, 0, len(sampled.s) - 1)
         if over.size == 0:
             factor = drawer.nominal_duration(prepared) / sampled.duration_s
             if factor < 0.999:
                 log.debug("%s drawn at %.0f %% of the requested speed to fit the joint limits", label, 100 * factor)
             usage = limit_ratios(sampled.q, params.period_s, limits.v_max, limits.a_max, limits.j_max)
             return FittedContour(sampled, sampled.caps, min(factor, 1.0), usage)
-        r = ratio[over]
+        r = ratio[over_padded]
         margin = params.limit_margin ** (1 + max(iteration - half, 0))
         step = margin * np.minimum.reduce([1.0 / np.maximum(r[:, 0], 1.0),
                                                         np.maximum(r[:, 1], 1.0) ** -0.5,

@@ -7,6 +7,13 @@ from dataclasses import dataclass
 
 from planning.errors import TrajectoryError
 
+DRAW_LAW_TOPP = "topp"
+"""Drawing time law: time-optimal path parameterisation under the joint limits, then a
+jerk-limited pass (:mod:`.topp`)."""
+DRAW_LAW_WINDOWS = "windows"
+"""Drawing time law of earlier releases: the requested speed capped window by window from the
+speed-limit curve (:mod:`.speed_limits`, :mod:`.timing`); kept as the benchmark's baseline."""
+
 
 @dataclass(frozen=True)
 class TrajectoryParams:
@@ -42,7 +49,14 @@ class TrajectoryParams:
         curve_margin: fraction of each joint's acceleration and jerk limit the corner speed
             limit (:mod:`.speed_limits`) may spend on path curvature; the rest bounds the
             tangential acceleration and jerk of the drawing law, 0 < margin < 1.
-        window_mm: length of the drawing law's speed-cap windows (:mod:`.timing`), mm.
+        window_mm: length of the ``windows`` law's speed-cap windows (:mod:`.timing`), mm.
+        draw_law: ``"topp"`` (default; :mod:`.topp`) or ``"windows"`` (the earlier law).
+        topp_grid_mm: arc-length step of the ``topp`` law's grid, mm.
+        topp_accel_share: fraction of each joint's acceleration limit the ``topp`` passes may
+            use (the rest absorbs the jerk-limited pass and the 8 ms sampling), 0 < share <= 1.
+        topp_smoothing_periods: duration of the ``topp`` law's jerk-limited pass windows, in
+            servo periods (> 0; longer: gentler acceleration ramps, slower corners).
+        fit_window_mm: length of the windows the ``topp`` law's limit fit slows down, mm.
         limit_margin: a contour is slowed until every joint's finite-difference v, a and j stay
             within this fraction of its limit (leaves room for rounding), 0 < margin <= 1.
         min_speed_factor: slowest fraction of the requested speed a window of a contour may be
@@ -82,6 +96,11 @@ class TrajectoryParams:
     ik_spacing_mm: float = 0.3
     curve_margin: float = 0.5
     window_mm: float = 1.0
+    draw_law: str = DRAW_LAW_TOPP
+    topp_grid_mm: float = 0.1
+    topp_accel_share: float = 0.9
+    topp_smoothing_periods: float = 3.0
+    fit_window_mm: float = 0.25
     limit_margin: float = 0.98
     min_speed_factor: float = 0.005
     max_fit_iterations: int = 20
@@ -97,7 +116,8 @@ class TrajectoryParams:
     def __post_init__(self) -> None:
         positive = (
             "period_s", "draw_speed_mm_s", "draw_accel_mm_s2", "draw_jerk_mm_s3",
-            "knot_spacing_mm", "ik_spacing_mm", "window_mm", "clearance_step_mm", "lift_speed_mm_s",
+            "knot_spacing_mm", "ik_spacing_mm", "window_mm", "topp_grid_mm", "topp_smoothing_periods",
+            "fit_window_mm", "clearance_step_mm", "lift_speed_mm_s",
             "lift_accel_mm_s2", "lift_jerk_mm_s3",
             "height_tol_mm",
         )
@@ -117,6 +137,10 @@ class TrajectoryParams:
             )
         if not all(0 < x <= 1 for x in (self.limit_margin, self.min_speed_factor)) or not 0 < self.curve_margin < 1:
             raise TrajectoryError("limit_margin and min_speed_factor must lie in (0, 1], curve_margin in (0, 1)")
+        if self.draw_law not in (DRAW_LAW_TOPP, DRAW_LAW_WINDOWS):
+            raise TrajectoryError(f"draw_law must be {DRAW_LAW_TOPP!r} or {DRAW_LAW_WINDOWS!r}, got {self.draw_law!r}")
+        if not 0 < self.topp_accel_share <= 1:
+            raise TrajectoryError(f"topp_accel_share must lie in (0, 1], got {self.topp_accel_share!r}")
         if self.workers not in (1, 2):
             raise TrajectoryError(f"workers must be 1 or 2, got {self.workers!r}")
         if self.max_fit_iterations < 1 or not self.blend_factors:

@@ -1,0 +1,219 @@
+"""Time-optimal path parameterisation (TOPP) of a joint path q(s) and its jerk-limited pass.
+
+The drawing time law of :data:`~planning.trajectory.params.DRAW_LAW_TOPP` (units mm, rad, s;
+s is arc length along the contour's Cartesian spline, q(s) its joint path):
+
+1. **Constraints on a uniform grid** of s (step ``topp_grid_mm``). With x = sdot^2 and
+   u = sddot, joint velocity and acceleration give qdot = q' sdot, qddot = q' u + q'' x, so
+   |q_k' u + q_k'' x| <= a_k is linear in (u, x) (TOPP-RA's form); the job's tangential
+   acceleration |u| <= a_tan and the tool speed x <= v^2 are added, and the joint jerk's
+   curvature term at constant speed |q_k'''| sdot^3 <= m j_k (m = ``curve_margin``) caps x
+   point by point. :func:`max_velocity_curve` gives the largest x for which some u is feasible
+   (closed form, every pairwise condition is linear in x).
+2. **Forward / backward passes** (:func:`topp_passes`): the largest x reachable from rest with
+   the largest feasible u, and the largest from which rest can still be reached with the
+   largest feasible deceleration; the pointwise minimum is the jerk-free time-optimal profile
+   (the classic numerical-integration TOPP, which TOPP-RA's reachability sets reproduce).
+3. **Jerk-limited pass** (:func:`smooth_in_time`): the profile has bang-bang path
+   accelerations (infinite jerk). It is eroded (running minimum) and then averaged twice over
+   windows of a fixed DURATION (``topp_smoothing_periods`` servo periods) centred on each grid
+   point, measured in the profile's own time: an average of eroded values over symmetric
+   windows never exceeds the original at the window's centre, so the smoothed profile stays
+   below the time-optimal one (hence inside its constraints) while its path acceleration
+   becomes continuous and ramps over about one window (the joint jerk the validator sees is
+   a change of acceleration over a few periods). Windows in time, not in arc length, keep the
+   ramps as short at a slow corner as on a straight.
+4. **Rest ends**: a profile from rest whose acceleration also starts at zero needs
+   sdot ~ s^(2/3) (s = j t^3 / 6); the smoothed profile is raised to
+   min(TOPP, that jerk envelope) at both ends (:func:`rest_envelope`).
+
+:class:`PathLaw` turns the profile into s(t) (cubic Hermite in t through the grid, each
+interval's time from the trapezoid rule 2 h / (sdot_i + sdot_i+1), the two end intervals the
+cubic s ~ t^3 from rest, zero acceleration at rest), stretched to a whole number of periods. What the sampled motion really does (8 ms finite differences, the clamped
+joint path's ends) is checked by :mod:`.limits_fit`, which lowers the speed cap of the windows
+where a sample exceeds a limit and runs the passes again.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline
+
+_TINY = 1e-12
+
+
+def max_velocity_curve(d1: np.ndarray, d2: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
+                       v_req: float, a_tan: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Largest x = sdot^2 (mm^2/s^2) at each grid point for which some sddot is feasible, and the
+    coefficients alpha, beta (N, dofs) of the acceleration bounds
+    -alpha - beta x <= sddot <= alpha - beta x (joint k; with |sddot| <= a_tan).
+
+    Args:
+        d1, d2: (N, dofs) q' (rad/mm) and q'' (rad/mm^2) at the grid points.
+        v_max, a_max: (dofs,) joint limits, rad/s, rad/s^2.
+        v_req: tool speed cap, mm/s; a_tan: tangential acceleration limit, mm/s^2.
+    """
+    g = np.abs(d1) + _TINY
+    alpha = a_max / g
+    beta = np.where(d1 >= 0, 1.0, -1.0) * d2 / g
+    # -alpha_j - beta_j x <= alpha_k - beta_k x  <=>  (beta_k - beta_j) x <= alpha_j + alpha_k
+    diff = beta[:, None, :] - beta[:, :, None]
+    num = alpha[:, :, None] + alpha[:, None, :]
+    pair = np.where(diff > 0, num / np.where(diff > 0, diff, 1.0), np.inf).min(axis=(1, 2))
+    # -a_tan <= alpha_k - beta_k x  and  -alpha_k - beta_k x <= a_tan
+    ab = np.abs(beta)
+    tan = np.where(ab > 0, (alpha + a_tan) / np.where(ab > 0, ab, 1.0), np.inf).min(axis=1)
+    vel = np.min((v_max / g) ** 2, axis=1)
+    return np.minimum(np.minimum(pair, tan), np.minimum(vel, v_req * v_req)), alpha, beta
+
+
+def topp_passes(x_max: np.ndarray, alpha: np.ndarray, beta: np.ndarray, step: float, a_tan: float) -> np.ndarray:
+    """Pointwise largest feasible sdot (mm/s) below the curve ``x_max`` (N,) (mm^2/s^2) on a
+    uniform grid of step ``step`` (mm), rest at both ends, with the acceleration bounds of
+    :func:`max_velocity_curve` (forward pass: largest acceleration, backward: largest
+    deceleration; a step whose best acceleration is negative keeps x, as the curve allows)."""
+    x = np.array(x_max, dtype=np.float64)
+    n = len(x)
+    x[0] = x[-1] = 0.0
+    two_h = 2.0 * step
+    al, be, xs = alpha.tolist(), beta.tolist(), x.tolist()
+    for i in range(n - 1):
+        xi = xs[i]
+        hi = a_tan
+        for a_k, b_k in zip(al[i], be[i]):
+            c = a_k - b_k * xi
+            if c < hi:
+                hi = c
+        nxt = xi + two_h * hi if hi > 0.0 else xi
+        if nxt < xs[i + 1]:
+            xs[i + 1] = nxt
+    for i in range(n - 1, 0, -1):
+        xi = xs[i]
+        dec = a_tan
+        for a_k, b_k in zip(al[i], be[i]):
+            c = a_k + b_k * xi
+            if c < dec:
+                dec = c
+        prv = xi + two_h * dec if dec > 0.0 else xi
+        if prv < xs[i - 1]:
+            xs[i - 1] = prv
+    return np.sqrt(np.maximum(np.array(xs), 0.0))
+
+
+def topp_profile(d1: np.ndarray, d2: np.ndarray, step: float, v_max: np.ndarray, a_max: np.ndarray,
+                 v_req: float, a_tan: float) -> np.ndarray:
+    """The jerk-free time-optimal sdot (mm/s) on a uniform grid (step mm) with path derivatives
+    d1 = q', d2 = q'' (N, dofs) there, rest at both ends: :func:`max_velocity_curve` then
+    :func:`topp_passes`."""
+    x, alpha, beta = max_velocity_curve(d1, d2, v_max, a_max, v_req, a_tan)
+    return topp_passes(x, alpha, beta, step, a_tan)
+
+
+def interval_times(sdot: np.ndarray, step: float) -> np.ndarray:
+    """(N - 1,) time over each grid interval at the profile ``sdot`` (mm/s), s."""
+    return 2.0 * step / np.maximum(sdot[1:] + sdot[:-1], _TINY)
+
+
+def _range_min(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """min(values[lo_i .. hi_i]) for each i (inclusive, lo <= hi), by a sparse table."""
+    table = [values]
+    length = 1
+    while 2 * length <= len(values):
+        prev = table[-1]
+        table.append(np.minimum(prev[:-length], prev[length:]))
+        length *= 2
+    span = hi - lo + 1
+    level = np.floor(np.log2(span)).astype(np.intp)
+    out = np.empty(len(lo))
+    for k in np.unique(level):
+        sel = level == k
+        row = table[k]
+        out[sel] = np.minimum(row[lo[sel]], row[hi[sel] - (1 << k) + 1])
+    return out
+
+
+def _range_mean(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """mean(values[lo_i .. hi_i]) for each i (inclusive)."""
+    c = np.r_[0.0, np.cumsum(values)]
+    return (c[hi + 1] - c[lo]) / (hi - lo + 1)
+
+
+def smooth_in_time(sdot: np.ndarray, step: float, width_s: float) -> np.ndarray:
+    """The jerk-limited pass (module docstring, 3): ``sdot`` (N,) mm/s on a uniform grid (step
+    mm) eroded over windows of 2 ``width_s`` and then averaged twice over windows of
+    ``width_s`` (s, in the profile's own time, centred on each point). The result is <= sdot
+    everywhere and 0 wherever sdot is 0 within width_s of it."""
+    t = np.r_[0.0, np.cumsum(interval_times(sdot, step))]
+
+    def window(half: float) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.searchsorted(t, t - half, side="left")
+        hi = np.searchsorted(t, t + half, side="right") - 1
+        return lo, np.maximum(hi, lo)
+
+    out = _range_min(sdot, *window(width_s))
+    lo, hi = window(0.5 * width_s)
+    for _ in range(2):
+        out = _range_mean(out, lo, hi)
+    return np.minimum(out, sdot)
+
+
+def rest_envelope(s: np.ndarray, length_mm: float, jerk_mm_s3: float) -> np.ndarray:
+    """sdot (mm/s) of a motion from rest with zero acceleration at constant path jerk j, at arc
+    length s from the nearer end (s = j t^3 / 6, sdot = j t^2 / 2): (j / 2) (6 d / j)^(2/3)."""
+    d = np.minimum(s, length_mm - s).clip(0.0)
+    return 0.5 * jerk_mm_s3 * np.cbrt(6.0 * d / jerk_mm_s3) ** 2
+
+
+@dataclass(frozen=True)
+class PathLaw:
+    """s(t) of one contour from a path-speed profile on a grid, rest to rest, whole periods.
+
+    Attributes:
+        s: (N,) grid, 0 .. L, mm.
+        sdot: (N,) path speed there (0 at both ends), mm/s, before the stretch to whole periods.
+        period_s: the servo period, s.
+    """
+
+    s: np.ndarray
+    sdot: np.ndarray
+    period_s: float
+    t: np.ndarray = field(init=False, repr=False, compare=False)
+    _spline: CubicHermiteSpline = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        step = float(self.s[1] - self.s[0])
+        dt = interval_times(self.sdot, step)
+        # the end intervals start / end at rest: s = h (t / t1)^3 there (zero acceleration at
+        # rest, the cubic Hermite piece with these end speeds), which lasts 3 h / sdot
+        dt[0], dt[-1] = 3.0 * step / max(self.sdot[1], _TINY), 3.0 * step / max(self.sdot[-2], _TINY)
+        t = np.r_[0.0, np.cumsum(dt)]
+        whole = max(math.ceil(t[-1] / self.period_s - 1e-9), 1) * self.period_s
+        stretch = whole / t[-1]
+        t = t * stretch
+        t[-1] = whole
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "_spline", CubicHermiteSpline(t, self.s, self.sdot / stretch))
+
+    @property
+    def length_mm(self) -> float:
+        """L, mm."""
+        return float(self.s[-1])
+
+    @property
+    def duration_s(self) -> float:
+        """Whole number of periods, s."""
+        return float(self.t[-1])
+
+    def arc_length(self, t: np.ndarray) -> np.ndarray:
+        """s (mm) at times ``t`` (s, clamped to [0, duration])."""
+        return self._spline(np.clip(np.asarray(t, dtype=np.float64), 0.0, self.duration_s))
+
+    def times_at(self, s: np.ndarray, period_s: float) -> np.ndarray:
+        """Times (s) at which the law reaches arc lengths ``s`` (mm, non-decreasing); linear in
+        the grid (``period_s`` is accepted for the interface of
+        :meth:`~planning.trajectory.timing.TimeLaw.times_at`)."""
+        del period_s
+        return np.interp(s, self.s, self.t)
