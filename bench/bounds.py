@@ -117,6 +117,7 @@ from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import plan_segment
 from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETURN, Trajectory
 from planning.trajectory.timing import rest_to_rest_law
+from planning.trajectory.topp import interval_times, max_velocity_curve, topp_profile
 from planning.workplane import WorkPlane
 
 PathFn = Callable[[np.ndarray, int], np.ndarray]
@@ -302,64 +303,6 @@ def reversal_time(up: LegTop, down: LegTop, step_s: float = _REV_STEP_S) -> floa
 
 # ----------------------------------------------------------------------------------------------
 # Drawing: TOPP under joint velocity / acceleration and the tangential acceleration
-
-
-def max_velocity_curve(d1: np.ndarray, d2: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
-                       v_req: float, a_tan: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Largest x = sdot^2 (mm^2/s^2) at each grid point for which some sddot is feasible, and the
-    coefficients alpha, beta (N, dofs) of the acceleration bounds
-    -alpha - beta x <= sddot <= alpha - beta x (joint k; with |sddot| <= a_tan)."""
-    g = np.abs(d1) + _TINY
-    alpha = a_max / g
-    beta = np.where(d1 >= 0, 1.0, -1.0) * d2 / g
-    # -alpha_j - beta_j x <= alpha_k - beta_k x  <=>  (beta_k - beta_j) x <= alpha_j + alpha_k
-    diff = beta[:, None, :] - beta[:, :, None]
-    num = alpha[:, :, None] + alpha[:, None, :]
-    pair = np.where(diff > 0, num / np.where(diff > 0, diff, 1.0), np.inf).min(axis=(1, 2))
-    # -a_tan <= alpha_k - beta_k x  and  -alpha_k - beta_k x <= a_tan
-    ab = np.abs(beta)
-    tan = np.where(ab > 0, (alpha + a_tan) / np.where(ab > 0, ab, 1.0), np.inf).min(axis=1)
-    vel = np.min((v_max / g) ** 2, axis=1)
-    return np.minimum(np.minimum(pair, tan), np.minimum(vel, v_req * v_req)), alpha, beta
-
-
-def topp_profile(d1: np.ndarray, d2: np.ndarray, step: float, v_max: np.ndarray, a_max: np.ndarray,
-                 v_req: float, a_tan: float) -> np.ndarray:
-    """Pointwise largest feasible sdot (mm/s) on a uniform grid of step ``step`` (mm) with path
-    derivatives d1 = q', d2 = q'' (N, dofs) there, rest at both ends (forward / backward passes)."""
-    x, alpha, beta = max_velocity_curve(d1, d2, v_max, a_max, v_req, a_tan)
-    n = len(x)
-    x[0] = x[-1] = 0.0
-    two_h = 2.0 * step
-    al, be, xs = alpha.tolist(), beta.tolist(), x.tolist()
-    # forward: largest acceleration at the current state (clipped at 0: a relaxation)
-    for i in range(n - 1):
-        xi = xs[i]
-        hi = a_tan
-        for a_k, b_k in zip(al[i], be[i]):
-            c = a_k - b_k * xi
-            if c < hi:
-                hi = c
-        nxt = xi + two_h * hi if hi > 0.0 else xi
-        if nxt < xs[i + 1]:
-            xs[i + 1] = nxt
-    # backward: largest deceleration (lo = -min(a_tan, alpha + beta x)), clipped likewise
-    for i in range(n - 1, 0, -1):
-        xi = xs[i]
-        dec = a_tan
-        for a_k, b_k in zip(al[i], be[i]):
-            c = a_k + b_k * xi
-            if c < dec:
-                dec = c
-        prv = xi + two_h * dec if dec > 0.0 else xi
-        if prv < xs[i - 1]:
-            xs[i - 1] = prv
-    return np.sqrt(np.maximum(np.array(xs), 0.0))
-
-
-def interval_times(sdot: np.ndarray, step: float) -> np.ndarray:
-    """(N - 1,) time over each grid interval at the profile ``sdot`` (mm/s), s."""
-    return 2.0 * step / np.maximum(sdot[1:] + sdot[:-1], _TINY)
 
 
 @dataclass(frozen=True)

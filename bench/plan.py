@@ -48,12 +48,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.bounds import constrained_bound, contour_paths, literal_bound  # noqa: E402
+from bench.reference import REF_GRID_MM, drawing_reference  # noqa: E402
 from planning.contours import contours_from_picture  # noqa: E402
 from planning.kinematics import Kinematics, load_robot  # noqa: E402
 from planning.ordering import OrderingProblem, solve  # noqa: E402
 from planning.placement import Placement  # noqa: E402
 from planning.trajectory import TrajectoryParams, build_trajectory, clear_memo  # noqa: E402
 from planning.trajectory.assemble import drawn_contours  # noqa: E402
+from planning.trajectory.params import DRAW_LAW_TOPP, DRAW_LAW_WINDOWS  # noqa: E402
 from planning.trajectory.samples import Trajectory  # noqa: E402
 from planning.validation import validate  # noqa: E402
 from planning.workplane import WorkPlane  # noqa: E402
@@ -78,16 +80,17 @@ def lower_bound(traj: Trajectory, drawn: list[np.ndarray], closed: list[bool], p
 STAGES = ("contours", "ordering", "trajectory", "validation")
 
 
-def plan_once(args: argparse.Namespace) -> tuple[dict[str, float], dict[str, Any]]:
-    """One whole plan, picture -> validated trajectory: wall-clock seconds per stage (and
-    ``total``), and what was made (contours, report, model, kin, plane, tour, params, traj, rep)."""
+def plan_once(args: argparse.Namespace, robot: str, law: str) -> tuple[dict[str, float], dict[str, Any]]:
+    """One whole plan of ``robot`` with drawing time law ``law``, picture -> validated
+    trajectory: wall-clock seconds per stage (and ``total``), and what was made (contours,
+    report, model, kin, plane, tour, params, traj, rep)."""
     timings: dict[str, float] = {}
     clear_memo()  # a repeated plan must not reuse the previous one's memoised segments
     t0 = time.perf_counter()
     contours, report = contours_from_picture(args.picture, Placement(width_mm=args.width_mm))
     timings["contours"] = time.perf_counter() - t0
 
-    model = load_robot(args.robot)
+    model = load_robot(robot)
     kin = Kinematics(model)
     plane = model.default_work_plane
     start = plane.to_plane(kin.fk(model.home_q[None])[:, :3, 3])[0, :2]
@@ -95,7 +98,7 @@ def plan_once(args: argparse.Namespace) -> tuple[dict[str, float], dict[str, Any
     tour = solve(OrderingProblem(contours, start, True), args.method, seed=args.seed)
     timings["ordering"] = time.perf_counter() - t0
 
-    params = TrajectoryParams(draw_speed_mm_s=args.speed)
+    params = TrajectoryParams(draw_speed_mm_s=args.speed, draw_law=law)
     t0 = time.perf_counter()
     traj = build_trajectory(contours, tour, kin, plane, params, model.home_q)
     timings["trajectory"] = time.perf_counter() - t0
@@ -109,29 +112,52 @@ def plan_once(args: argparse.Namespace) -> tuple[dict[str, float], dict[str, Any
     return timings, made
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
+def repeated(args: argparse.Namespace, robot: str, law: str) -> tuple[dict[str, float], dict[str, float], dict[str, Any], int]:
     """``args.repeat`` whole plans in this process: the first is cold (imports and first calls
     warming up, as in a fresh ``tracecell plan``), the median of the others is warm (as in the
     daemon's long-lived planner process; the planner's memos are cleared before each plan, so a
     repeat does not reuse the previous plan's segments); the plans are identical
-    (deterministic), so the figures of the last one are reported."""
-    runs = [plan_once(args) for _ in range(max(args.repeat, 1))]
-    timings = dict(runs[0][0])
+    (deterministic), so what the last one made is returned (cold timings, warm timings, made,
+    number of plans)."""
+    runs = [plan_once(args, robot, law) for _ in range(max(args.repeat, 1))]
     warm = [t for t, _ in runs[1:]] or [runs[0][0]]
     timings_warm = {k: float(np.median([t[k] for t in warm])) for k in runs[0][0]}
-    made = runs[-1][1]
+    return dict(runs[0][0]), timings_warm, runs[-1][1], len(runs)
+
+
+def baseline(args: argparse.Namespace, robot: str, reference_s: float) -> dict[str, Any]:
+    """Today's figures in the same run: the same plan with the earlier drawing law
+    (``draw_law = "windows"``), its times and plan timings, s."""
+    timings, timings_warm, made, _ = repeated(args, robot, DRAW_LAW_WINDOWS)
+    traj, rep = made["traj"], made["rep"]
+    return {"draw_law": DRAW_LAW_WINDOWS, "cycle_time_s": traj.cycle_time_s, "draw_time_s": traj.draw_time_s,
+            "transit_time_s": traj.transit_time_s, "draw_over_reference": traj.draw_time_s / reference_s,
+            "timings_s": timings, "timings_warm_s": timings_warm, "validation_passed": rep.passed,
+            "max_deviation_mm": rep.max_deviation_mm}
+
+
+def run(args: argparse.Namespace, robot: str) -> dict[str, Any]:
+    """The benchmark of one robot (module docstring): the plan with the default drawing law,
+    its bounds and toppra reference, and today's law as the baseline in the same run."""
+    timings, timings_warm, made, repeats = repeated(args, robot, DRAW_LAW_TOPP)
     contours, report, model, kin, plane, tour, params, traj, rep = (
         made[k] for k in ("contours", "report", "model", "kin", "plane", "tour", "params", "traj", "rep"))
 
     drawn = drawn_contours(contours, tour)
+    closed = [contours[i].closed for i in tour.order]
     t0 = time.perf_counter()
-    bound = lower_bound(traj, drawn, [contours[i].closed for i in tour.order], params, kin, plane)
+    bound = lower_bound(traj, drawn, closed, params, kin, plane)
     timings["bounds"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    reference = drawing_reference(traj, contour_paths(drawn, closed, params), kin, plane, params, args.ref_grid)
+    timings["reference"] = time.perf_counter() - t0
     con = bound["constrained"]
     result = {
-        "picture": str(args.picture), "robot": args.robot, "method": args.method,
+        "picture": str(args.picture), "robot": robot, "method": args.method, "draw_law": params.draw_law,
+        "speed_mm_s": params.draw_speed_mm_s,
         "contours": len(contours), "points": report.total_points, "samples": int(traj.t.size),
-        "timings_s": timings, "timings_warm_s": timings_warm, "repeat": len(runs),
+        "timings_s": timings, "timings_warm_s": timings_warm, "repeat": repeats,
+        "reference_s": reference, "draw_over_reference": traj.draw_time_s / reference["draw_s"],
         "cycle_time_s": traj.cycle_time_s, "draw_time_s": traj.draw_time_s, "transit_time_s": traj.transit_time_s,
         "lower_bound_s": bound, "cycle_over_bound_pct": 100 * (traj.cycle_time_s / bound["total_s"] - 1),
         "cycle_over_bound": {
@@ -144,14 +170,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "smoothness": [r.to_dict() for r in traj.smoothness],
         "smoothness_spline_samples": [r.to_dict() for r in traj.smoothness_spline_samples],
     }
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "plan.json").write_text(json.dumps(result, indent=2))
+    if not args.no_baseline:
+        result["baseline"] = baseline(args, robot, reference["draw_s"])
     if args.plots:
         from planning.plots.trajectory import plot_joint_motion, plot_tool_path
 
-        plot_joint_motion(traj, out / "plan_joints.png")
-        plot_tool_path(traj, kin, plane, out / "plan_tool_path.png")
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        plot_joint_motion(traj, out / f"plan_{robot}_joints.png")
+        plot_tool_path(traj, kin, plane, out / f"plan_{robot}_tool_path.png")
     return result
 
 
@@ -166,6 +193,7 @@ def print_table(r: dict[str, Any]) -> None:
     c = b["constrained"]
     ratio = r["cycle_over_bound"]
     print(f"bounds       {t['bounds']:8.3f}  (not in total)")
+    print(f"reference    {t['reference']:8.3f}  (not in total)")
     print(f"cycle time   {r['cycle_time_s']:8.2f} s  (draw {r['draw_time_s']:.2f}, moves {r['transit_time_s']:.2f}); "
           f"{r['samples']} samples; {r['slowed_contours']} contours slowed")
     print("lower bounds (s)     plan   literal  constrained   plan/literal  plan/constrained")
@@ -184,6 +212,7 @@ def print_table(r: dict[str, Any]) -> None:
           f">= {m['leg_time_s'][0]:.4f}..{m['leg_time_s'][1]:.4f} s")
     print(f"cycle is {r['cycle_over_bound_pct']:.1f} % above the literal bound, "
           f"{100 * (ratio['constrained']['cycle'] - 1):.1f} % above the constrained one")
+    print_comparison(r)
     v = r["validation"]
     print(f"validation   passed={v['passed']} failures={v['failure_counts']} max deviation {v['max_deviation_mm']:.4f} mm, "
           f"min manipulability {v['min_manipulability']:.4f}")
@@ -201,10 +230,31 @@ def print_table(r: dict[str, Any]) -> None:
                   f"({s['jerk_improvement_pct']:.1f})")
 
 
+def print_comparison(r: dict[str, Any]) -> None:
+    """Drawing against toppra's jerk-free time-optimal timing of the same paths, moves against
+    their constrained bound, cycle and plan time: this plan next to today's law (same run)."""
+    ref = r["reference_s"]
+    moves_ref = r["lower_bound_s"]["constrained"]["moves_s"]
+    cols = [(f"{r['draw_law']} (this plan)", r["draw_time_s"], r["transit_time_s"], r["cycle_time_s"],
+             r["timings_warm_s"], r["validation"]["passed"])]
+    if "baseline" in r:
+        b = r["baseline"]
+        cols.append((f"{b['draw_law']} (today)", b["draw_time_s"], b["transit_time_s"], b["cycle_time_s"],
+                     b["timings_warm_s"], b["validation_passed"]))
+    print(f"{r['robot']}: reference = toppra, joint v/a + {r['speed_mm_s']:g} mm/s tool speed, no jerk, "
+          f"grid {ref['grid_mm']:g} mm: drawing {ref['draw_s']:.2f} s; moves reference = the constrained bound "
+          f"{moves_ref:.2f} s")
+    print("  law                      draw (s)  draw/toppra  moves (s)  moves/bound  cycle (s)  "
+          "trajectory warm (s)  plan warm (s)  valid")
+    for name, draw, moves, cycle, warm, ok in cols:
+        print(f"  {name:<24} {draw:8.2f}  {draw / ref['draw_s']:11.3f}  {moves:9.2f}  {moves / moves_ref:11.3f}  "
+              f"{cycle:9.2f}  {warm['trajectory']:19.3f}  {warm['total']:13.3f}  {ok}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--picture", default=str(ROOT / "config" / "samples" / "logo.png"))
-    ap.add_argument("--robot", default="paper-arm")
+    ap.add_argument("--robot", default="paper-arm,jaka-zu7", help="robot preset(s), comma separated")
     ap.add_argument("--method", default="aco")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--speed", type=float, default=50.0, help="drawing speed, mm/s")
@@ -212,8 +262,17 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
     ap.add_argument("--plots", action="store_true", help="write PNG plots (needs matplotlib)")
     ap.add_argument("--repeat", type=int, default=5, help="whole plans timed (1 cold + the rest warm)")
+    ap.add_argument("--ref-grid", type=float, default=REF_GRID_MM, help="toppra reference grid, mm")
+    ap.add_argument("--no-baseline", action="store_true", help="skip today's law (draw_law = windows)")
     logging.basicConfig(level=logging.WARNING)
-    print_table(run(ap.parse_args()))
+    args = ap.parse_args()
+    results = []
+    for robot in args.robot.split(","):
+        results.append(run(args, robot.strip()))
+        print_table(results[-1])
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "plan.json").write_text(json.dumps({"robots": results}, indent=2))
 
 
 if __name__ == "__main__":

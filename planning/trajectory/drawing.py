@@ -30,7 +30,9 @@ from planning.trajectory.joint_smoothing import clamped_quintic
 from planning.trajectory.params import DRAW_LAW_TOPP, TrajectoryParams
 from planning.trajectory.speed_limits import path_derivatives, path_speed_limit, tangential_limits, window_maxima
 from planning.trajectory.timing import TimeLaw, capped_law, rest_to_rest_law, sample_times, window_caps
-from planning.trajectory.topp import PathLaw, max_velocity_curve, rest_envelope, smooth_in_time, topp_passes
+from planning.trajectory.topp import (
+    PathLaw, envelope_zone, max_velocity_curve, rest_envelope, smooth_in_time, topp_passes,
+)
 from planning.workplane import WorkPlane
 
 _END_REFINE = 3
@@ -89,7 +91,8 @@ class ToppGrid:
             speed), mm^2/s^2.
         alpha, beta: (N, 6) acceleration bound coefficients (:func:`.topp.max_velocity_curve`).
         window: (N,) index of the fit window each grid point falls in.
-        end_jerk_mm_s3: path jerk of the rest envelope at both ends, mm/s^3.
+        envelope: (N,) the rest envelope at both ends (:func:`.topp.rest_envelope`; it also caps
+            ``x_max``), mm/s.
     """
 
     s: np.ndarray
@@ -97,7 +100,7 @@ class ToppGrid:
     alpha: np.ndarray
     beta: np.ndarray
     window: np.ndarray
-    end_jerk_mm_s3: float
+    envelope: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -209,14 +212,15 @@ class ContourDrawer:
         x_max, alpha, beta = max_velocity_curve(d1, d2, lim.v_max, p.topp_accel_share * lim.a_max,
                                                 p.draw_speed_mm_s, p.draw_accel_mm_s2)
         d3 = path_derivatives(s, free, p.period_s * p.draw_speed_mm_s)[2]
-        x_jerk = np.min(np.cbrt(p.curve_margin * lim.j_max / d3), axis=1) ** 2
-        x_max = np.minimum(x_max, x_jerk)
+        x_jerk = np.min(np.cbrt(p.topp_jerk_share * lim.j_max / d3), axis=1) ** 2
+        end_jerk = min(p.draw_jerk_mm_s3, float(np.min(0.5 * lim.j_max / (np.abs(d1).max(axis=0) + 1e-12))))
+        envelope = rest_envelope(s, length_mm, end_jerk)
+        x_max = np.minimum(np.minimum(x_max, x_jerk), envelope**2)
         edges = np.linspace(0.0, length_mm, max(int(np.ceil(length_mm / p.fit_window_mm)), 1) + 1)
         window = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(edges) - 2)
         caps = np.zeros(len(edges) - 1)
         np.maximum.at(caps, window, np.sqrt(x_max))
-        end_jerk = min(p.draw_jerk_mm_s3, float(np.min(0.5 * lim.j_max / (np.abs(d1).max(axis=0) + 1e-12))))
-        return edges, caps, ToppGrid(s, x_max, alpha, beta, window, end_jerk)
+        return edges, caps, ToppGrid(s, x_max, alpha, beta, window, envelope)
 
     def raw_motion(self, prepared: PreparedContour, sampled: SampledContour) -> tuple[np.ndarray, np.ndarray]:
         """Table 4's "raw" joint motion: IK of the contour's own points (as extracted, in drawing
@@ -251,28 +255,19 @@ class ContourDrawer:
         return rest_to_rest_law(prepared.path.length_mm, p.draw_speed_mm_s, p.draw_accel_mm_s2,
                                 p.draw_jerk_mm_s3, p.period_s).duration_s
 
-    def sample(self, prepared: PreparedContour, scale: np.ndarray) -> SampledContour:
+    def sample(self, prepared: PreparedContour, scale: np.ndarray, accel_scale: np.ndarray | None = None) -> SampledContour:
         """Samples q(s(t_k)) every period, each window's speed cap and tangential limits
-        multiplied by ``scale`` (W,) (1 = as prepared)."""
+        multiplied by ``scale`` (W,) (1 = as prepared); the ``topp`` law scales each window's
+        joint acceleration budget by ``accel_scale`` (W,) too (default ``scale``)."""
         p = self.params
         length = prepared.path.length_mm
         caps = prepared.caps * scale
         if prepared.grid is not None:
-            law = self._topp_law(prepared.grid, scale)
+            law = self._topp_law(prepared.grid, scale, scale if accel_scale is None else accel_scale)
             s = np.clip(law.arc_length(sample_times(law.duration_s, p.period_s)), 0.0, length)
             s = np.maximum.accumulate(s)
             s[-1] = length
             return SampledContour(law, caps, s, prepared.joint_path(s))
-
-    def _topp_law(self, grid: ToppGrid, scale: np.ndarray) -> PathLaw:
-        """The ``topp`` law (:mod:`.topp`) with each fit window's x_max scaled by ``scale`` (W,)^2."""
-        p = self.params
-        step = float(grid.s[1] - grid.s[0])
-        x_max = grid.x_max * scale[grid.window] ** 2
-        sdot = topp_passes(x_max, grid.alpha, grid.beta, step, p.draw_accel_mm_s2)
-        smooth = smooth_in_time(sdot, step, p.topp_smoothing_periods * p.period_s)
-        ends = np.minimum(rest_envelope(grid.s, grid.s[-1], grid.end_jerk_mm_s3), sdot)
-        return PathLaw(grid.s, np.maximum(smooth, ends), p.period_s)
         accel, jerk = tangential_limits(prepared.g1, prepared.g2, caps, self.limits, p.curve_margin,
                                         p.draw_accel_mm_s2, p.draw_jerk_mm_s3)
         accel, jerk = accel * scale, jerk * scale
@@ -280,3 +275,18 @@ class ContourDrawer:
         s = np.clip(law.arc_length(sample_times(law.duration_s, p.period_s)), 0.0, length)
         s[-1] = length
         return SampledContour(law, caps, s, prepared.joint_path(s))
+
+    def _topp_law(self, grid: ToppGrid, scale: np.ndarray, accel_scale: np.ndarray) -> PathLaw:
+        """The ``topp`` law (:mod:`.topp`) with each fit window's x_max scaled by ``scale`` (W,)^2
+        and its joint acceleration budget by min(``scale``, ``accel_scale``)."""
+        p = self.params
+        step = float(grid.s[1] - grid.s[0])
+        f, fa = scale[grid.window], np.minimum(scale, accel_scale)[grid.window]
+        # a window's joint acceleration budget scales with fa (a jerk from an acceleration
+        # reversal scales with the acceleration, not the speed); x_max min(f^2, fa) stays
+        # feasible under it (every acceleration bound on x is linear in alpha)
+        sdot = topp_passes(grid.x_max * np.minimum(f**2, fa), grid.alpha * fa[:, None], grid.beta, step,
+                           p.draw_accel_mm_s2)
+        keep = envelope_zone(sdot, grid.envelope)
+        smooth = smooth_in_time(sdot, step, p.topp_smoothing_periods * p.period_s, keep)
+        return PathLaw(grid.s, smooth, p.period_s)

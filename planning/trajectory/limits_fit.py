@@ -5,7 +5,9 @@ predict (the tangential and cross terms, the 8 ms sampling) is caught here. Each
 samples the contour, takes the finite-difference ratios |v|/v_max, |a|/a_max, |j|/j_max per
 sample (the validator's definition; rest states padded at both ends), finds the windows the offending samples (and their
 difference stencils) fall in, with one neighbour on each side, and scales those windows' speed caps and tangential limits by
-``limit_margin * min(1 / r_v, 1 / sqrt(r_a), 1 / cbrt(r_j))`` (at least by the margin), until
+``limit_margin * min(1 / r_v, 1 / sqrt(r_a), 1 / cbrt(r_j))`` (at least by the margin), and,
+for the ``topp`` law, their joint acceleration budget by ``limit_margin * min(1 / r_a, 1 / r_j)``
+(a jerk there comes mostly from a change of acceleration, linear in that budget), until
 nothing exceeds. Each new law shifts the sampling phase along the whole contour, so on a long
 contour every fit can reveal a few new samples a per cent over a limit elsewhere; from the
 second half of ``max_fit_iterations`` on, the margin is therefore applied once more per
@@ -62,11 +64,12 @@ def fit_contour(
             below ``min_speed_factor`` of the requested speed.
     """
     scale = np.ones(len(prepared.caps))
+    accel_scale = np.ones(len(prepared.caps))
     floor = params.min_speed_factor
     edges = prepared.edges
     half = params.max_fit_iterations // 2
     for iteration in range(params.max_fit_iterations):
-        sampled = drawer.sample(prepared, scale)
+        sampled = drawer.sample(prepared, scale, accel_scale)
         # rest before and after: the stencils across the contour's ends (into the moves) count
         padded = np.vstack([np.repeat(sampled.q[:1], _REST_PAD, axis=0), sampled.q,
                             np.repeat(sampled.q[-1:], _REST_PAD, axis=0)])
@@ -81,21 +84,25 @@ def fit_contour(
             return FittedContour(sampled, sampled.caps, min(factor, 1.0), usage)
         r = ratio[over_padded]
         margin = params.limit_margin ** (1 + max(iteration - half, 0))
-        step = margin * np.minimum.reduce([1.0 / np.maximum(r[:, 0], 1.0),
-                                                        np.maximum(r[:, 1], 1.0) ** -0.5,
-                                                        np.maximum(r[:, 2], 1.0) ** (-1.0 / 3.0)])
+        r_v, r_a, r_j = (np.maximum(r[:, k], 1.0) for k in range(3))
+        step = margin * np.minimum.reduce([1.0 / r_v, r_a ** -0.5, r_j ** (-1.0 / 3.0)])
+        # the topp law's acceleration budget: its accelerations, and the jerk of a change of
+        # acceleration over a smoothing window, scale linearly with it
+        a_step = step if prepared.grid is None else margin * np.minimum(1.0 / r_a, 1.0 / r_j)
         # every window touched by the offending sample's stencil (samples k .. k + 3), and one
         # neighbour each side: a speed change that ends at a window edge starts in the neighbour
         s_lo = sampled.s[over]
         s_hi = sampled.s[np.minimum(over + 3, len(sampled.s) - 1)]
         w_lo = np.clip(np.searchsorted(edges, s_lo, side="right") - 2, 0, len(scale) - 1)
         w_hi = np.clip(np.searchsorted(edges, s_hi, side="right"), 0, len(scale) - 1)
-        cut = np.ones(len(scale))
-        for lo, hi, f in zip(w_lo, w_hi, step):
+        cut, a_cut = np.ones(len(scale)), np.ones(len(scale))
+        for lo, hi, f, fa in zip(w_lo, w_hi, step, a_step):
             cut[lo: hi + 1] = np.minimum(cut[lo: hi + 1], f)
-        if np.all(scale[cut < 1.0] <= floor):
+            a_cut[lo: hi + 1] = np.minimum(a_cut[lo: hi + 1], fa)
+        if np.all(np.minimum(scale, accel_scale)[np.minimum(cut, a_cut) < 1.0] <= floor):
             break
         scale = np.maximum(scale * cut, floor)
+        accel_scale = np.maximum(accel_scale * a_cut, floor)
     raise TrajectoryError(
         f"{label} still exceeds the joint limits after slowing down (worst v, a, j usage "
         f"{np.round(ratio.max(axis=0), 2).tolist()}); draw slower, simplify the contour or move the work plane"

@@ -54,6 +54,8 @@ class TrajectoryParams:
         topp_grid_mm: arc-length step of the ``topp`` law's grid, mm.
         topp_accel_share: fraction of each joint's acceleration limit the ``topp`` passes may
             use (the rest absorbs the jerk-limited pass and the 8 ms sampling), 0 < share <= 1.
+        topp_jerk_share: fraction of each joint's jerk limit the ``topp`` law's speed cap gives
+            the path curvature term |q'''| sdot^3 (the rest is for speed changes), 0 < share <= 1.
         topp_smoothing_periods: duration of the ``topp`` law's jerk-limited pass windows, in
             servo periods (> 0; longer: gentler acceleration ramps, slower corners).
         fit_window_mm: length of the windows the ``topp`` law's limit fit slows down, mm.
@@ -98,8 +100,9 @@ class TrajectoryParams:
     window_mm: float = 1.0
     draw_law: str = DRAW_LAW_TOPP
     topp_grid_mm: float = 0.1
-    topp_accel_share: float = 0.9
-    topp_smoothing_periods: float = 3.0
+    topp_accel_share: float = 0.8
+    topp_jerk_share: float = 0.7
+    topp_smoothing_periods: float = 1.0
     fit_window_mm: float = 0.25
     limit_margin: float = 0.98
     min_speed_factor: float = 0.005
@@ -139,8 +142,8 @@ class TrajectoryParams:
             raise TrajectoryError("limit_margin and min_speed_factor must lie in (0, 1], curve_margin in (0, 1)")
         if self.draw_law not in (DRAW_LAW_TOPP, DRAW_LAW_WINDOWS):
             raise TrajectoryError(f"draw_law must be {DRAW_LAW_TOPP!r} or {DRAW_LAW_WINDOWS!r}, got {self.draw_law!r}")
-        if not 0 < self.topp_accel_share <= 1:
-            raise TrajectoryError(f"topp_accel_share must lie in (0, 1], got {self.topp_accel_share!r}")
+        if not (0 < self.topp_accel_share <= 1 and 0 < self.topp_jerk_share <= 1):
+            raise TrajectoryError("topp_accel_share and topp_jerk_share must lie in (0, 1]")
         if self.workers not in (1, 2):
             raise TrajectoryError(f"workers must be 1 or 2, got {self.workers!r}")
         if self.max_fit_iterations < 1 or not self.blend_factors:

@@ -7,7 +7,7 @@ s is arc length along the contour's Cartesian spline, q(s) its joint path):
    u = sddot, joint velocity and acceleration give qdot = q' sdot, qddot = q' u + q'' x, so
    |q_k' u + q_k'' x| <= a_k is linear in (u, x) (TOPP-RA's form); the job's tangential
    acceleration |u| <= a_tan and the tool speed x <= v^2 are added, and the joint jerk's
-   curvature term at constant speed |q_k'''| sdot^3 <= m j_k (m = ``curve_margin``) caps x
+   curvature term at constant speed |q_k'''| sdot^3 <= m j_k (m = ``topp_jerk_share``) caps x
    point by point. :func:`max_velocity_curve` gives the largest x for which some u is feasible
    (closed form, every pairwise condition is linear in x).
 2. **Forward / backward passes** (:func:`topp_passes`): the largest x reachable from rest with
@@ -15,17 +15,19 @@ s is arc length along the contour's Cartesian spline, q(s) its joint path):
    largest feasible deceleration; the pointwise minimum is the jerk-free time-optimal profile
    (the classic numerical-integration TOPP, which TOPP-RA's reachability sets reproduce).
 3. **Jerk-limited pass** (:func:`smooth_in_time`): the profile has bang-bang path
-   accelerations (infinite jerk). It is eroded (running minimum) and then averaged twice over
+   accelerations (infinite jerk). It is eroded (running minimum) and then averaged over
    windows of a fixed DURATION (``topp_smoothing_periods`` servo periods) centred on each grid
-   point, measured in the profile's own time: an average of eroded values over symmetric
-   windows never exceeds the original at the window's centre, so the smoothed profile stays
-   below the time-optimal one (hence inside its constraints) while its path acceleration
-   becomes continuous and ramps over about one window (the joint jerk the validator sees is
+   point, measured in the profile's own time: an average of eroded values over the same
+   symmetric windows never exceeds the original at the window's centre, so the smoothed profile
+   stays below the time-optimal one (hence inside its constraints) while its path acceleration,
+   the difference of the eroded profile across the window over its width, becomes continuous
+   and ramps over about one window (the joint jerk the validator sees is
    a change of acceleration over a few periods). Windows in time, not in arc length, keep the
    ramps as short at a slow corner as on a straight.
 4. **Rest ends**: a profile from rest whose acceleration also starts at zero needs
-   sdot ~ s^(2/3) (s = j t^3 / 6); the smoothed profile is raised to
-   min(TOPP, that jerk envelope) at both ends (:func:`rest_envelope`).
+   sdot ~ s^(2/3) (s = j t^3 / 6): that jerk envelope (:func:`rest_envelope`) caps x at both
+   ends before the passes, and where the time-optimal profile rides on it
+   (:func:`envelope_zone`) it is kept out of the erosion of step 3.
 
 :class:`PathLaw` turns the profile into s(t) (cubic Hermite in t through the grid, each
 interval's time from the trapezoid rule 2 h / (sdot_i + sdot_i+1), the two end intervals the
@@ -41,8 +43,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
+from scipy.ndimage import minimum_filter1d, uniform_filter1d
 
 _TINY = 1e-12
+_SMOOTH_STEP_S = 5e-4
+"""Time step on which the jerk-limited pass filters the profile, s."""
 
 
 def max_velocity_curve(d1: np.ndarray, d2: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
@@ -117,47 +122,36 @@ def interval_times(sdot: np.ndarray, step: float) -> np.ndarray:
     return 2.0 * step / np.maximum(sdot[1:] + sdot[:-1], _TINY)
 
 
-def _range_min(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """min(values[lo_i .. hi_i]) for each i (inclusive, lo <= hi), by a sparse table."""
-    table = [values]
-    length = 1
-    while 2 * length <= len(values):
-        prev = table[-1]
-        table.append(np.minimum(prev[:-length], prev[length:]))
-        length *= 2
-    span = hi - lo + 1
-    level = np.floor(np.log2(span)).astype(np.intp)
-    out = np.empty(len(lo))
-    for k in np.unique(level):
-        sel = level == k
-        row = table[k]
-        out[sel] = np.minimum(row[lo[sel]], row[hi[sel] - (1 << k) + 1])
-    return out
-
-
-def _range_mean(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """mean(values[lo_i .. hi_i]) for each i (inclusive)."""
-    c = np.r_[0.0, np.cumsum(values)]
-    return (c[hi + 1] - c[lo]) / (hi - lo + 1)
-
-
-def smooth_in_time(sdot: np.ndarray, step: float, width_s: float) -> np.ndarray:
+def smooth_in_time(sdot: np.ndarray, step: float, width_s: float, keep: np.ndarray | None = None) -> np.ndarray:
     """The jerk-limited pass (module docstring, 3): ``sdot`` (N,) mm/s on a uniform grid (step
-    mm) eroded over windows of 2 ``width_s`` and then averaged twice over windows of
-    ``width_s`` (s, in the profile's own time, centred on each point). The result is <= sdot
-    everywhere and 0 wherever sdot is 0 within width_s of it."""
+    mm) eroded (running minimum) and then averaged over windows of ``width_s`` (s) in the
+    profile's own time, never above sdot.
+
+    The profile is resampled every ``_SMOOTH_STEP_S`` of its own time (t(s) from the trapezoid
+    rule), filtered there with fixed windows, and each filtered value is put back at the arc
+    length it was taken at: the windows are exact durations, so the filtered acceleration
+    changes evenly. ``keep`` (N,) bool marks points whose sdot is already jerk-limited (the rest
+    envelope at the ends): they are left out of the erosion (else the rest at t = 0 would erode
+    the whole first window to 0, from which no motion starts) and enter the average as they are."""
+    s = np.arange(len(sdot)) * step
     t = np.r_[0.0, np.cumsum(interval_times(sdot, step))]
+    tau = np.linspace(0.0, t[-1], max(int(math.ceil(t[-1] / _SMOOTH_STEP_S)), 2) + 1)
+    s_tau, v_tau = np.interp(tau, t, s), np.interp(tau, t, sdot)
+    width = max(int(round(width_s / (tau[1] - tau[0]))), 1)
+    kept = np.zeros(len(tau), dtype=bool) if keep is None else np.interp(tau, t, keep.astype(np.float64)) > 0.5
+    eroded = minimum_filter1d(np.where(kept, np.inf, v_tau), width, mode="nearest")
+    eroded = np.where(kept | ~np.isfinite(eroded), v_tau, eroded)
+    smooth = uniform_filter1d(eroded, width, mode="nearest")
+    return np.minimum(np.interp(s, s_tau, smooth), sdot)
 
-    def window(half: float) -> tuple[np.ndarray, np.ndarray]:
-        lo = np.searchsorted(t, t - half, side="left")
-        hi = np.searchsorted(t, t + half, side="right") - 1
-        return lo, np.maximum(hi, lo)
 
-    out = _range_min(sdot, *window(width_s))
-    lo, hi = window(0.5 * width_s)
-    for _ in range(2):
-        out = _range_mean(out, lo, hi)
-    return np.minimum(out, sdot)
+def envelope_zone(sdot: np.ndarray, envelope: np.ndarray) -> np.ndarray:
+    """(N,) bool: the runs from each end over which ``sdot`` rides on the rest ``envelope``
+    (both mm/s; within 1e-6 relative)."""
+    on = sdot >= envelope * (1.0 - 1e-6)
+    head = np.cumprod(on).astype(bool)
+    tail = np.cumprod(on[::-1]).astype(bool)[::-1]
+    return head | tail
 
 
 def rest_envelope(s: np.ndarray, length_mm: float, jerk_mm_s3: float) -> np.ndarray:

@@ -1,0 +1,162 @@
+"""The ``topp`` drawing time law: the time-optimal profile against toppra and closed forms, the
+jerk-limited pass, the law's rest ends, and whole contours on the real presets checked sample by
+sample against the joint limits (finite differences computed here) and the corners' deviation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench.reference import toppra_time
+from planning.kinematics import Kinematics, load_robot
+from planning.trajectory.drawing import ContourDrawer
+from planning.trajectory.limits_fit import fit_contour
+from planning.trajectory.params import DRAW_LAW_WINDOWS, TrajectoryParams
+from planning.trajectory.topp import PathLaw, interval_times, smooth_in_time, topp_profile
+
+DT = 0.008
+
+
+def curved_path(s: np.ndarray, k: int = 0) -> np.ndarray:
+    """A 3-joint path q(s) (rad, s mm) with changing curvature, and its k-th derivative."""
+    w = np.array([0.11, 0.07, 0.19])
+    amp = np.array([0.4, 0.7, 0.15])
+    ph = np.array([0.0, 1.0, 2.0])
+    out = amp * w**k * np.sin(w * s[:, None] + ph + k * np.pi / 2)
+    if k == 0:
+        out = out + 0.002 * s[:, None]
+    elif k == 1:
+        out = out + 0.002
+    return out
+
+
+def test_topp_profile_matches_toppra_on_a_curved_joint_path() -> None:
+    s = np.linspace(0.0, 60.0, 1201)
+    v, a = np.array([0.8, 1.0, 0.9]), np.array([3.0, 2.0, 4.0])
+    ours = float(interval_times(topp_profile(curved_path(s, 1), curved_path(s, 2), s[1], v, a, 50.0, 1e9), s[1]).sum())
+    theirs = toppra_time(s, curved_path(s), v, a, 50.0)
+    assert ours == pytest.approx(theirs, rel=0.01)
+    assert ours > 60.0 / 50.0  # the joints bind somewhere: slower than the speed cap alone
+
+
+def test_speed_cap_and_tangential_acceleration_alone_give_the_closed_form() -> None:
+    length, speed, a_tan = 30.0, 40.0, 1500.0
+    s = np.linspace(0.0, length, 30001)
+    d1 = np.tile([1e-4, 0.0], (len(s), 1))  # a nearly still straight joint line: no joint binds
+    sdot = topp_profile(d1, np.zeros_like(d1), s[1], np.ones(2), np.ones(2), speed, a_tan)
+    expected = length / speed + speed / a_tan  # cruise plus the two constant-acceleration ramps
+    assert float(interval_times(sdot, s[1]).sum()) == pytest.approx(expected, rel=1e-3)
+
+
+def test_jerk_limited_pass_stays_below_and_makes_the_acceleration_continuous() -> None:
+    step = 0.01
+    s = np.arange(0.0, 20.0 + step / 2, step)
+    a = 800.0  # a bang-bang triangle: accelerate to the middle, then brake at once
+    sdot = np.sqrt(2.0 * a * np.minimum(s, s[-1] - s))
+    keep = np.zeros(len(s), dtype=bool)
+    keep[[0, -1]] = True
+    smooth = smooth_in_time(sdot, step, 3 * DT, keep)
+    assert np.all(smooth <= sdot + 1e-12)
+    assert smooth[0] == 0.0 and smooth[-1] == 0.0
+    t = np.r_[0.0, np.cumsum(interval_times(smooth, step))]
+    accel = np.diff(smooth) / np.diff(t)
+    raw_accel = np.diff(sdot) / np.diff(np.r_[0.0, np.cumsum(interval_times(sdot, step))])
+    mid = slice(len(s) // 4, 3 * len(s) // 4)
+    assert np.abs(np.diff(raw_accel[mid])).max() > a  # the triangle's apex: a jump of 2 a
+    # the smoothed acceleration changes gradually: no step above a tenth of that jump
+    assert np.abs(np.diff(accel[mid])).max() < 0.2 * a
+
+
+def test_path_law_is_rest_to_rest_on_whole_periods() -> None:
+    step = 0.1
+    s = np.arange(0.0, 12.0 + step / 2, step)
+    sdot = np.minimum(30.0, 60.0 * np.cbrt(np.minimum(s, s[-1] - s)) ** 2)
+    law = PathLaw(s, sdot, DT)
+    n = round(law.duration_s / DT)
+    assert law.duration_s == pytest.approx(n * DT, abs=1e-12)
+    t = np.arange(n + 1) * DT
+    pos = law.arc_length(t)
+    assert pos[0] == 0.0 and pos[-1] == pytest.approx(s[-1], abs=1e-12)
+    assert np.all(np.diff(pos) >= -1e-12)
+    speed = np.diff(pos) / DT
+    assert speed.max() <= 30.0 * (1 + 1e-6)
+    assert speed[0] < 0.2 * 30.0 and speed[-1] < 0.2 * 30.0  # starts and ends at rest
+    assert law.times_at(np.array([0.0, s[-1]]), DT) == pytest.approx([0.0, law.duration_s])
+
+
+def square(cx: float, cy: float, half: float, n: int = 40) -> np.ndarray:
+    """A closed square (four right-angle corners) as points, mm, first point repeated last."""
+    u = np.linspace(-half, half, n, endpoint=False)
+    pts = np.vstack([np.column_stack([u, -np.full(n, half)]), np.column_stack([np.full(n, half), u]),
+                     np.column_stack([-u, np.full(n, half)]), np.column_stack([-np.full(n, half), -u])])
+    pts = pts + [cx, cy]
+    return np.vstack([pts, pts[:1]])
+
+
+def zigzag(cx: float, cy: float) -> np.ndarray:
+    """An open zig-zag with sharp (about 30 degree) turns, mm."""
+    x = cx + np.linspace(-20.0, 20.0, 9)
+    y = cy + np.where(np.arange(9) % 2 == 0, -4.0, 4.0)
+    return np.column_stack([x, y])
+
+
+def fd_usage(q: np.ndarray, limits) -> np.ndarray:
+    """(3,) worst |v|/v_max, |a|/a_max, |j|/j_max of uniform samples with rest before and after,
+    by plain differences (independent of the planner's helper)."""
+    padded = np.vstack([q[:1], q[:1], q[:1], q, q[-1:], q[-1:], q[-1:]])
+    out = []
+    for n, lim in zip((1, 2, 3), (limits.v_max, limits.a_max, limits.j_max)):
+        d = padded.copy()
+        for _ in range(n):
+            d = (d[1:] - d[:-1]) / DT
+        out.append(float((np.abs(d) / lim).max()))
+    return np.array(out)
+
+
+def distance_to_polyline(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """(N,) distance of points p (N, 2) to the polyline (M, 2), mm."""
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    t = np.clip(np.einsum("nmk,mk->nm", p[:, None] - a[None], ab) / np.maximum((ab**2).sum(1), 1e-12), 0, 1)
+    closest = a[None] + t[..., None] * ab[None]
+    return np.linalg.norm(p[:, None] - closest, axis=2).min(axis=1)
+
+
+@pytest.mark.parametrize("robot", ["paper-arm", "jaka-zu7"])
+@pytest.mark.parametrize("shape", ["square", "zigzag"])
+def test_contour_law_meets_limits_at_every_sample_and_holds_its_corners(robot: str, shape: str) -> None:
+    model = load_robot(robot)
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    points = square(-10.0, 5.0, 12.0) if shape == "square" else zigzag(5.0, -10.0)
+    closed = shape == "square"
+    fitted = {}
+    for law in ("topp", DRAW_LAW_WINDOWS):
+        params = TrajectoryParams(draw_law=law)
+        drawer = ContourDrawer(kin, plane, model.limits, params)
+        prepared = drawer.prepare(points, closed, model.home_q)
+        fitted[law] = fit_contour(drawer, prepared, model.limits, params, shape)
+    q = fitted["topp"].sampled.q
+    usage = fd_usage(q, model.limits)
+    assert np.all(usage <= 1.0 + 1e-9), usage
+    assert usage.max() > 0.9  # the law uses the limits it is given (it is not slow by margin)
+    xy = plane.to_plane(kin.fk(q)[:, :3, 3])
+    assert np.abs(xy[:, 2] - TrajectoryParams().draw_height_mm).max() < 1e-6
+    deviation = distance_to_polyline(xy[:, :2], points)
+    assert deviation.max() <= 0.1
+    at = np.r_[1:len(points) - 1] if not closed else np.r_[0, 40, 80, 120]
+    corners = points[at]
+    near = np.linalg.norm(xy[:, None, :2] - corners[None], axis=2).min(axis=1) < 1.0
+    assert near.sum() > 3 * len(corners)  # the law slows into every corner: samples crowd there
+    assert deviation[near].max() <= 0.1
+    # each corner is rounded no more than the budget allows: a path within d of both edges of a
+    # corner of interior angle theta passes within d / sin(theta / 2) of its vertex
+    prev = points[at - 1] if not closed else points[(at - 1) % (len(points) - 1)]
+    nxt = points[at + 1]
+    u, w = prev - corners, nxt - corners
+    theta = np.arccos(np.einsum("ij,ij->i", u, w) / np.linalg.norm(u, axis=1) / np.linalg.norm(w, axis=1))
+    dense = np.vstack([np.linspace(a, b, 10, endpoint=False) for a, b in zip(xy[:-1, :2], xy[1:, :2])])
+    reach = np.array([distance_to_polyline(c[None], np.vstack([dense, xy[-1:, :2]]))[0] for c in corners])
+    assert np.all(reach <= 0.1 / np.sin(theta / 2) + 1e-6), (reach, theta)
+    # and it is faster than the earlier window law on the same path
+    assert fitted["topp"].sampled.duration_s < fitted[DRAW_LAW_WINDOWS].sampled.duration_s
