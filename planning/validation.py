@@ -17,8 +17,11 @@ the value and the limit):
   blends cut a sharp corner by up to the deviation budget over the sine of half its angle,
   hence the looser default (:data:`DEFAULT_COVERAGE_TOL_MM`).
 - ``transit_height``: on every move (approach, transits, return, boundary states included) the
-  tool stays at or above the clearance except on the lift and lower legs, and never goes below
-  the contact height (:mod:`planning.trajectory.clearance`).
+  tool keeps the move rule of :mod:`planning.trajectory.clearance`: it leaves a contour exit and
+  meets an entry straight along the plane normal for ``leg_height_mm``, stays above that
+  height in between, is at or above the clearance anywhere farther than
+  ``clearance_radius_mm`` in the plane from the move's start and end points, and never goes
+  below the contact height.
 - ``manipulability``: the arm's manipulability stays >= ``manipulability_min`` on every sample
   (distance from singularities).
 
@@ -36,10 +39,10 @@ import numpy as np
 
 from planning.contour import Contour
 from planning.kinematics import JointLimits, Kinematics
-from planning.trajectory.clearance import clearance_violations
+from planning.trajectory.clearance import job_rule, move_violations
 from planning.trajectory.differences import uniform_differences
 from planning.trajectory.params import TrajectoryParams
-from planning.trajectory.samples import KIND_DRAW, Trajectory
+from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETURN, Trajectory
 from planning.workplane import WorkPlane
 
 DEFAULT_MANIPULABILITY_MIN = 1e-3
@@ -198,6 +201,7 @@ def validate(
     drawn = {int(c): contours[int(c)].drawn_from(int(e), bool(r)) for c, e, r in zip(tour.order, tour.entries, tour.reversed)}
     max_dev = 0.0
     gaps = [0.0]
+    rule = job_rule(params)
     for seg in traj.segments:
         idx = np.arange(seg.start - 1 if seg.start > 0 else 0, seg.end + 1)  # include the state it starts from
         if seg.kind == KIND_DRAW:
@@ -208,9 +212,8 @@ def validate(
             out.add("deviation", idx[bad], dev[bad], deviation_tol_mm)
             gaps.append(_coverage(out, poly, local[idx], idx, coverage_tol_mm))
         else:
-            height = local[idx, 2]
-            bad = clearance_violations(height, params.clearance_mm, params.draw_height_mm, params.height_tol_mm)
-            out.add("transit_height", idx[bad], height[bad], params.clearance_mm)
+            bad = move_violations(local[idx], rule, seg.kind != KIND_APPROACH, seg.kind != KIND_RETURN)
+            out.add("transit_height", idx[bad], local[idx[bad], 2], params.clearance_mm)
 
     manip = kinematics.manipulability(q)
     bad = np.flatnonzero(manip < manipulability_min)

@@ -75,6 +75,12 @@ class TrajectoryParams:
             the joint-space travel takes over without stopping; the fastest that keeps the tool
             above the clearance wins, then each leg's own is searched among its neighbours
             (0 = stop at the lifted points; see :mod:`.transitions`).
+        leg_height_mm: a move leaves a contour exit and meets an entry straight along the plane
+            normal for this height above the contact height (at most up to the clearance), mm
+            (:mod:`.clearance`).
+        clearance_radius_mm: farther than this in the plane from a move's start and end points
+            the tool is at or above ``clearance_mm``; closer, it only has to stay above the leg
+            height, mm (:mod:`.clearance`).
         clearance_step_mm: if no blend keeps a travel above the clearance, the lifted points are
             raised by this much and the transit is planned again, mm.
         max_extra_lift_mm: most extra lift added that way before the plan is rejected, mm.
@@ -111,6 +117,8 @@ class TrajectoryParams:
     lift_accel_mm_s2: float = 10000.0
     lift_jerk_mm_s3: float = 500000.0
     blend_factors: tuple[float, ...] = (1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0)
+    leg_height_mm: float = 1.0
+    clearance_radius_mm: float = 2.0
     clearance_step_mm: float = 5.0
     max_extra_lift_mm: float = 60.0
     height_tol_mm: float = 1e-3
@@ -121,14 +129,14 @@ class TrajectoryParams:
             "period_s", "draw_speed_mm_s", "draw_accel_mm_s2", "draw_jerk_mm_s3",
             "knot_spacing_mm", "ik_spacing_mm", "window_mm", "topp_grid_mm", "topp_smoothing_periods",
             "fit_window_mm", "clearance_step_mm", "lift_speed_mm_s",
-            "lift_accel_mm_s2", "lift_jerk_mm_s3",
+            "lift_accel_mm_s2", "lift_jerk_mm_s3", "leg_height_mm",
             "height_tol_mm",
         )
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise TrajectoryError(f"{name} must be a finite number > 0, got {value!r}")
-        for name in ("smoothing_mm", "max_extra_lift_mm", "draw_height_mm", "corner_scale_mm",
+        for name in ("smoothing_mm", "max_extra_lift_mm", "clearance_radius_mm", "draw_height_mm", "corner_scale_mm",
                      "corner_angle_deg", "deviation_budget_mm"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:

@@ -31,7 +31,8 @@ class SegmentInfo:
         speed_mm_s: drawing cruise speed used (draw only), mm/s.
         speed_factor: used / requested drawing speed (1.0 = not slowed; draw only).
         blend: pass-through fraction chosen (moves only).
-        extra_lift_mm: lift above the clearance added to keep the travel above it (moves only), mm.
+        extra_lift_mm: lift above the clearance added to keep the travel above it (moves only;
+            negative for a hop that stays below the clearance near its ends), mm.
     """
 
     kind: str

@@ -47,7 +47,7 @@ from scipy.interpolate import make_interp_spline
 
 from planning.errors import TrajectoryError, UnreachableError
 from planning.kinematics import JointLimits, Kinematics
-from planning.trajectory.clearance import clearance_violations
+from planning.trajectory.clearance import job_rule, move_violations
 from planning.trajectory.differences import sample_ratios
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import Segment, plan_segment
@@ -103,7 +103,9 @@ class Transit:
         tops: (lift, lower) top states chosen (:data:`Top`; (0, 0) for a missing leg).
         margins: (lift, lower) share of the joint limits the legs were planned at
             (``_LEG_MARGIN`` unless the limit fit lowered it).
-        extra_lift_mm: lift added above the clearance to keep the travel above it, mm.
+        extra_lift_mm: lift added above the clearance to keep the travel above it, mm; negative
+            for a hop between close points (legs of ``leg_height_mm`` only: the leg top minus
+            the clearance).
     """
 
     q: np.ndarray
@@ -287,6 +289,7 @@ class TransitPlanner:
         self.params = params
         self._lines: dict[tuple[float, float, float], LegLine] = {}
         self._tops: list[Top] = [(b, _TOP_DECELERATION if b > 0 else 0.0) for b in params.blend_factors]
+        self._rule = job_rule(params)
 
     def ik_above(self, xy: np.ndarray, heights: np.ndarray, q_seed: np.ndarray) -> np.ndarray:
         """(N, 6) IK (rad) of the tool ``heights`` (N,) mm above plane point ``xy`` (mm)."""
@@ -342,8 +345,8 @@ class TransitPlanner:
                       if c is not None and c.periods < below]
         for cand in sorted(candidates, key=lambda c: c.periods):  # fastest first; FK only until one is clear
             q = cand.samples()
-            height = self.plane.to_plane(self.kin.fk(np.vstack([q_from, q]))[:, :3, 3])[:, 2]
-            if not clearance_violations(height, p.clearance_mm, p.draw_height_mm, p.height_tol_mm).size:
+            local = self.plane.to_plane(self.kin.fk(np.vstack([q_from, q]))[:, :3, 3])
+            if not move_violations(local, self._rule, lines[0] is not None, lines[1] is not None).size:
                 return cand, q
         return None
 
@@ -409,6 +412,15 @@ class TransitPlanner:
         p = self.params
         q_from = np.asarray(q_from, dtype=np.float64)
         q_to = np.asarray(q_to, dtype=np.float64)
+        # a hop whose ends are within twice the clearance radius of each other may stay inside
+        # the two discs: legs of the leg height only, tried first
+        low = self._rule.draw_height_mm + self._rule.leg_height_mm
+        if (xy_from is not None and xy_to is not None and low < p.clearance_mm - 1e-9
+                and np.linalg.norm(np.asarray(xy_to) - np.asarray(xy_from)) <= 2.0 * self._rule.radius_mm):
+            lines = (self.line(xy_from, q_from, low), self.line(xy_to, q_to, low))
+            move = self._fit(q_from, q_to, lines, low - p.clearance_mm)
+            if move is not None:
+                return move
         extra = 0.0
         while extra <= p.max_extra_lift_mm + 1e-9:
             top = p.clearance_mm + extra
