@@ -82,6 +82,6 @@ def move_violations(local: np.ndarray, rule: MoveRule, from_surface: bool, to_su
     middle[first: last + 1] = True
     if from_surface or to_surface:
         bad |= middle & (h < top - rule.tol_mm)
-    away = np.minimum(d_start, d_end) > rule.radius_mm
+    away = np.minimum(d_start, d_end) > rule.radius_mm + rule.tol_mm
     bad |= middle & away & (h < rule.clearance_mm - rule.tol_mm)
     return np.flatnonzero(bad)

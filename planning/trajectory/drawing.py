@@ -285,8 +285,9 @@ class ContourDrawer:
         # a window's joint acceleration budget scales with fa (a jerk from an acceleration
         # reversal scales with the acceleration, not the speed); x_max min(f^2, fa) stays
         # feasible under it (every acceleration bound on x is linear in alpha)
-        sdot = topp_passes(grid.x_max * np.minimum(f**2, fa), grid.alpha * fa[:, None], grid.beta, step,
-                           p.draw_accel_mm_s2)
-        keep = envelope_zone(sdot, grid.envelope)
-        smooth = smooth_in_time(sdot, step, p.topp_smoothing_periods * p.period_s, keep)
+        x_scale = np.minimum(f**2, fa)
+        sdot = topp_passes(grid.x_max * x_scale, grid.alpha * fa[:, None], grid.beta, step, p.draw_accel_mm_s2)
+        keep = envelope_zone(sdot, grid.envelope * np.sqrt(x_scale))
+        width = max(p.period_s, p.topp_ramp_share * float(np.max(self.limits.a_max / self.limits.j_max)))
+        smooth = smooth_in_time(sdot, step, width, keep)
         return PathLaw(grid.s, smooth, p.period_s)

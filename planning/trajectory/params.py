@@ -56,8 +56,9 @@ class TrajectoryParams:
             use (the rest absorbs the jerk-limited pass and the 8 ms sampling), 0 < share <= 1.
         topp_jerk_share: fraction of each joint's jerk limit the ``topp`` law's speed cap gives
             the path curvature term |q'''| sdot^3 (the rest is for speed changes), 0 < share <= 1.
-        topp_smoothing_periods: duration of the ``topp`` law's jerk-limited pass windows, in
-            servo periods (> 0; longer: gentler acceleration ramps, slower corners).
+        topp_ramp_share: the ``topp`` law's jerk-limited pass filters over windows of this
+            fraction of the slowest joint's acceleration ramp time a_max / j_max (at least one
+            servo period), s/s; longer: gentler acceleration ramps, slower corners; 0 < share.
         fit_window_mm: length of the windows the ``topp`` law's limit fit slows down, mm.
         limit_margin: a contour is slowed until every joint's finite-difference v, a and j stay
             within this fraction of its limit (leaves room for rounding), 0 < margin <= 1.
@@ -108,7 +109,7 @@ class TrajectoryParams:
     topp_grid_mm: float = 0.1
     topp_accel_share: float = 0.8
     topp_jerk_share: float = 0.7
-    topp_smoothing_periods: float = 1.0
+    topp_ramp_share: float = 0.5
     fit_window_mm: float = 0.25
     limit_margin: float = 0.98
     min_speed_factor: float = 0.005
@@ -127,7 +128,7 @@ class TrajectoryParams:
     def __post_init__(self) -> None:
         positive = (
             "period_s", "draw_speed_mm_s", "draw_accel_mm_s2", "draw_jerk_mm_s3",
-            "knot_spacing_mm", "ik_spacing_mm", "window_mm", "topp_grid_mm", "topp_smoothing_periods",
+            "knot_spacing_mm", "ik_spacing_mm", "window_mm", "topp_grid_mm", "topp_ramp_share",
             "fit_window_mm", "clearance_step_mm", "lift_speed_mm_s",
             "lift_accel_mm_s2", "lift_jerk_mm_s3", "leg_height_mm",
             "height_tol_mm",

@@ -16,7 +16,8 @@ s is arc length along the contour's Cartesian spline, q(s) its joint path):
    (the classic numerical-integration TOPP, which TOPP-RA's reachability sets reproduce).
 3. **Jerk-limited pass** (:func:`smooth_in_time`): the profile has bang-bang path
    accelerations (infinite jerk). It is eroded (running minimum) and then averaged over
-   windows of a fixed DURATION (``topp_smoothing_periods`` servo periods) centred on each grid
+   windows of a fixed DURATION (``topp_ramp_share`` x the slowest joint's a_max / j_max, at
+   least a servo period) centred on each grid
    point, measured in the profile's own time: an average of eroded values over the same
    symmetric windows never exceeds the original at the window's centre, so the smoothed profile
    stays below the time-optimal one (hence inside its constraints) while its path acceleration,

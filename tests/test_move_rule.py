@@ -1,0 +1,118 @@
+"""The move rule (planning/trajectory/clearance.py): straight legs of the leg height, above it in
+between, at or above the clearance away from the move's ends; the planner's hops and the
+validator's enforcement."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from planning.trajectory import TrajectoryParams, build_trajectory
+from planning.trajectory.clearance import job_rule, move_violations
+from planning.trajectory.transitions import TransitPlanner
+from planning.validation import validate
+from test_trajectory_build import circle
+from test_trajectory_support import GantryKinematics, flat_plane, in_order
+
+PARAMS = TrajectoryParams()
+RULE = job_rule(PARAMS)
+
+
+def hop(a: tuple[float, float], b: tuple[float, float], peak_mm: float, n: int = 200) -> np.ndarray:
+    """(N, 3) a move that rises straight 1 mm at a, arcs to b with its top at ``peak_mm``, and
+    comes straight down at b (plane frame, mm)."""
+    a3, b3 = np.array([*a, 0.0]), np.array([*b, 0.0])
+    up = np.linspace(0.0, 1.0, 20)
+    lift = a3 + np.outer(up, [0.0, 0.0, 1.0])
+    u = np.linspace(0.0, 1.0, n)
+    over = a3 + np.outer(u, b3 - a3)
+    over[:, 2] = 1.0 + (peak_mm - 1.0) * np.sin(np.pi * u)
+    lower = b3 + np.outer(up[::-1], [0.0, 0.0, 1.0])
+    return np.vstack([lift, over[1:-1], lower])
+
+
+def test_a_short_hop_inside_the_discs_keeps_the_rule() -> None:
+    path = hop((0.0, 0.0), (3.0, 0.0), 1.5)  # every point within 2 mm of one end
+    assert move_violations(path, RULE, True, True).size == 0
+
+
+def test_a_long_move_that_stays_low_breaks_the_rule_exactly_away_from_its_ends() -> None:
+    path = hop((0.0, 0.0), (10.0, 0.0), 3.0)
+    bad = move_violations(path, RULE, True, True)
+    d = np.minimum(np.linalg.norm(path[:, :2], axis=1), np.linalg.norm(path[:, :2] - [10.0, 0.0], axis=1))
+    expected = np.flatnonzero((d > RULE.radius_mm) & (path[:, 2] < RULE.clearance_mm - RULE.tol_mm))
+    assert bad.size > 0
+    np.testing.assert_array_equal(bad, expected)
+    # lifted to the clearance over the same ground, it keeps the rule
+    assert move_violations(hop((0.0, 0.0), (10.0, 0.0), 30.0), RULE, True, True).size == 0
+
+
+def test_a_leg_that_drifts_sideways_below_the_leg_height_breaks_the_rule() -> None:
+    path = hop((0.0, 0.0), (3.0, 0.0), 1.5)
+    path[5:15, 0] += 0.05  # dragged 0.05 mm over the work while still below 1 mm
+    np.testing.assert_array_equal(move_violations(path, RULE, True, True), np.arange(5, 15))
+
+
+def test_coming_back_down_between_the_legs_or_below_the_contact_breaks_the_rule() -> None:
+    path = hop((0.0, 0.0), (3.0, 0.0), 1.5)
+    mid = len(path) // 2
+    path[mid, 2] = 0.5  # inside the disc, but below the leg height
+    assert mid in move_violations(path, RULE, True, True)
+    path = hop((0.0, 0.0), (3.0, 0.0), 1.5)
+    path[0, 2] = -0.01
+    assert 0 in move_violations(path, RULE, True, True)
+
+
+def test_a_move_that_never_reaches_the_leg_height_fails_everywhere() -> None:
+    path = hop((0.0, 0.0), (1.0, 0.0), 1.5)
+    path[:, 2] = np.minimum(path[:, 2], 0.9)
+    assert move_violations(path, RULE, True, True).size == len(path)
+
+
+@pytest.fixture(scope="module")
+def job():
+    kin = GantryKinematics(v=2.0, a=20.0, j=400.0)
+    plane = flat_plane()
+    contours = [circle(-20, 0, 10), circle(20, 10, 8)]
+    traj = build_trajectory(contours, in_order(2), kin, plane, PARAMS, kin.model.home_q)
+    return kin, plane, contours, traj
+
+
+def test_validator_fails_a_move_that_dips_below_the_clearance_away_from_its_ends(job) -> None:
+    kin, plane, contours, traj = job
+    assert validate(traj, kin, kin.model.limits, contours, in_order(2), plane, PARAMS).passed
+    seg = next(s for s in traj.segments if s.kind == "transit")
+    idx = np.arange(seg.start - 1, seg.end + 1)
+    local = plane.to_plane(kin.fk(traj.q[idx])[:, :3, 3])
+    d = np.minimum(np.linalg.norm(local[:, :2] - local[0, :2], axis=1),
+                   np.linalg.norm(local[:, :2] - local[-1, :2], axis=1))
+    away = np.flatnonzero(d > PARAMS.clearance_radius_mm + 1.0)
+    mid = away[len(away) // 2]
+    n = min(20, len(away) // 3)
+    q = traj.q.copy()
+    target = idx[mid - n: mid + n]
+    # the gantry's joint 3 is the height: sag the tool 4.5 mm (to 0.5 mm above the work)
+    sag = np.sin(np.pi * np.arange(2 * n) / (2 * n)) ** 2
+    q[target] = [kin.ik(plane.tool_poses(local[[i], :2], max(local[i, 2] - 4.5 * w, 0.5))[0]).q[0]
+                 for i, w in zip(range(mid - n, mid + n), sag)]
+    rep = validate(dataclasses.replace(traj, q=q), kin, kin.model.limits, contours, in_order(2), plane, PARAMS)
+    low = [f for f in rep.failures if f.check == "transit_height"]
+    assert low and all(target[0] <= f.index <= target[-1] for f in low)
+
+
+def test_planner_hops_between_close_points_below_the_clearance_and_faster() -> None:
+    kin = GantryKinematics(v=2.0, a=20.0, j=400.0)
+    plane = flat_plane()
+    a, b = np.array([0.0, 0.0]), np.array([3.0, 1.0])
+    qa, qb = (kin.ik(plane.tool_poses(p[None], 0.0)[0]).q[0] for p in (a, b))
+    hop_move = TransitPlanner(kin, plane, kin.model.limits, PARAMS).plan(qa, qb, a, b)
+    legs_to_clearance = dataclasses.replace(PARAMS, clearance_radius_mm=0.0)
+    full = TransitPlanner(kin, plane, kin.model.limits, legs_to_clearance).plan(qa, qb, a, b)
+    local = plane.to_plane(kin.fk(np.vstack([qa, hop_move.q]))[:, :3, 3])
+    assert local[:, 2].max() < PARAMS.clearance_mm  # it did not climb to the clearance
+    assert move_violations(local, RULE, True, True).size == 0
+    assert hop_move.duration_s < full.duration_s
+    full_local = plane.to_plane(kin.fk(np.vstack([qa, full.q]))[:, :3, 3])
+    assert full_local[:, 2].max() >= PARAMS.clearance_mm - 1e-3
