@@ -1,18 +1,26 @@
 """Cycle-time lower bounds for the whole-plan benchmark (:mod:`bench.plan`); units mm, rad, s.
 
-Two bounds, both independent of the planner's choices (only the job, the robot, the contours'
+Scope, stated exactly: each bound holds for THIS tour (the plan's order, entries and directions),
+THIS arm configuration (the plan's joint states at the ends of each part) and THIS Cartesian
+spline of each contour, under the planner's own tangential limits (the job's draw_accel_mm_s2 /
+draw_jerk_mm_s3) and its move rule; it is NOT a lower bound for any plan of the picture (another
+tour, configuration or curve within the deviation budget can be faster).
+
+Two bounds, both independent of the planner's time laws (only the job, the robot, the contours'
 Cartesian splines and the joint states at the ends of each part are read from the plan):
 
 ``literal`` (:func:`literal_bound`), the issue's own: each contour's rest-to-rest ruckig law over
 its spline length at the requested speed and the job's tangential acceleration / jerk, plus each
 move's time-optimal rest-to-rest joint-space ruckig duration exit -> next entry (no lift).
 
-``constrained`` (:func:`constrained_bound`): also a lower bound on ANY plan that obeys the issue's
-rules, but tighter, because it uses two rules the literal one ignores (the straight legs, with the
-vertical reversal they force between them, and the joint limits along the drawing).
+``constrained`` (:func:`constrained_bound`): tighter, because it uses two rules the literal one
+ignores (the straight legs, with the vertical reversal they force between them, and the joint
+limits along the drawing).
 
 Moves. Every transit lifts the tool straight along the plane normal from the contact height to
-the clearance and lowers it straight onto the next entry. There is an instant tau at which the
+the leg top (the move rule of planning/trajectory/clearance.py: ``leg_height_mm`` above the
+contact height; "the clearance" below means that leg top, the height every move must reach)
+and lowers it straight onto the next entry. There is an instant tau at which the
 tool is at the top of the lift leg (first reaching the clearance over the exit) and a later one
 at the top of the lower leg; so the move lasts at least ``T_lift + T_lower``, where T_lift is the
 least time to cover the leg from rest at the contact height (see below) with any final state, and
@@ -113,6 +121,7 @@ from scipy.interpolate import make_interp_spline
 from planning.kinematics import JointLimits, Kinematics
 from planning.kinematics.dh import chain_frames
 from planning.trajectory.cartesian import ContourPath
+from planning.trajectory.clearance import job_rule
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import plan_segment
 from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETURN, Trajectory
@@ -388,7 +397,8 @@ def constrained_bound(traj: Trajectory, paths: list[ContourPath], kin: Kinematic
     """The constrained bound (module docstring), s, with its components."""
     t0 = time.perf_counter()
     limits = kin.model.limits
-    h0, h1 = params.draw_height_mm, params.clearance_mm
+    rule = job_rule(params)
+    h0, h1 = params.draw_height_mm, params.draw_height_mm + rule.leg_height_mm
     draws = [s for s in traj.segments if s.kind == KIND_DRAW]
     if len(draws) != len(paths):
         raise ValueError(f"{len(draws)} drawing parts but {len(paths)} contours")

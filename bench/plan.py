@@ -14,7 +14,9 @@ independently of the planner's choices:
   - moves: for each transit (and the approach from home and the return), the time-optimal
     rest-to-rest joint-space ruckig duration between its end states (exit -> next entry, at the
     contact height: no lift) under the joint limits.
-``constrained`` (still a lower bound on any plan obeying the issue's rules, but tighter):
+Both bounds hold for this tour, this configuration and this spline under the planner's own
+tangential limits (and its move rule), not for any plan (see bench/bounds.py).
+``constrained`` (tighter):
   - drawing: per contour, the larger of the literal law and a time-optimal path
     parameterisation along the contour's joint path under the joint velocity / acceleration
     limits, the tangential acceleration and the requested speed (jerk ignored, except the
@@ -22,7 +24,7 @@ independently of the planner's choices:
   - moves: per move, the larger of the literal duration and the legs + reversal bound: the
     minimum over the top speeds v1, v2 of T_up(v1) + (vertical reversal) + T_down(v2), T_up(v)
     the least time to go straight along the normal from rest at the contact height to the
-    clearance above the exit arriving at upward speed v (T_down: onto the entry), the reversal
+    leg top (leg_height_mm) above the exit arriving at upward speed v (T_down: onto the entry), the reversal
     the least time for the tool's vertical velocity to change by v1 + v2 under a bound on its
     vertical acceleration from the joint limits (Jacobian at the lifted points, curvature terms
     included; see bench/bounds.py). Approach and return (one leg, no reversal) keep T_lower /
@@ -212,6 +214,8 @@ def print_table(r: dict[str, Any]) -> None:
           f">= {m['leg_time_s'][0]:.4f}..{m['leg_time_s'][1]:.4f} s")
     print(f"cycle is {r['cycle_over_bound_pct']:.1f} % above the literal bound, "
           f"{100 * (ratio['constrained']['cycle'] - 1):.1f} % above the constrained one")
+    print("  (both bounds hold for this tour, this configuration and this spline under the planner's own "
+          "tangential limits and move rule, not for any plan)")
     print_comparison(r)
     v = r["validation"]
     print(f"validation   passed={v['passed']} failures={v['failure_counts']} max deviation {v['max_deviation_mm']:.4f} mm, "

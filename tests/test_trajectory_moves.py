@@ -132,7 +132,8 @@ def test_approach_from_home_and_return_to_home() -> None:
 def test_legs_run_at_the_joint_limits_and_arrive_decelerating() -> None:
     # the gantry's legs are straight in joint space: no limit fit is needed, the vertical axis
     # is driven to its jerk limit, and the lift arrives at the top still rising, slowing down
-    kin, plane, params, planner = setup()
+    # (radius 0: this 1 mm hop would otherwise stay below the clearance, tests/test_move_rule.py)
+    kin, plane, params, planner = setup(clearance_radius_mm=0.0)
     a, b = (0.0, 0.0), (1.0, 0.0)
     qa, qb, move, q = plan_between(kin, plane, planner, a, b)
     assert move.margins == (transitions._LEG_MARGIN, transitions._LEG_MARGIN)
@@ -181,8 +182,9 @@ def test_curved_leg_lines_keep_the_joint_limits(bend: float) -> None:
 
 def test_mirrored_tops_are_planned() -> None:
     # both legs on the gantry have the same joint gain: equal top states would hand ruckig a
-    # vertical axis that ends in the mirror image of its start, which it cannot plan
-    kin, plane, params, planner = setup()
+    # vertical axis that ends in the mirror image of its start, which it cannot plan (radius 0:
+    # legs to the clearance, as this 2 mm hop would otherwise stay below it)
+    kin, plane, params, planner = setup(clearance_radius_mm=0.0)
     a, b = (0.0, 0.0), (2.0, 0.0)
     qa, qb = q_at(kin, plane, a), q_at(kin, plane, b)
     up = planner.line(np.array(a), qa, params.clearance_mm).leg(0.4, transitions._TOP_DECELERATION, 1.0)
