@@ -22,6 +22,8 @@ def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str) -> PlanRe
         draw_speed_mm_s=spec.drawing_speed_mm_s or defaults.drawing_speed_mm_s,
         clearance_mm=defaults.clearance_mm if spec.clearance_mm is None else spec.clearance_mm,
         draw_height_mm=defaults.draw_height_mm,
+        leg_height_mm=defaults.leg_height_mm,
+        clearance_radius_mm=defaults.clearance_radius_mm,
     )
     common = dict(
         robot=robot,

@@ -67,6 +67,8 @@ class PlanningSection(_Section):
     seed: int = Field(default=0, ge=0)
     drawing_speed_mm_s: float = Field(default=50.0, gt=0)
     clearance_mm: float = Field(default=5.0, ge=0)
+    leg_height_mm: float = Field(default=1.0, gt=0, description="straight leg off / onto the surface, mm")
+    clearance_radius_mm: float = Field(default=2.0, ge=0, description="no clearance needed this close to a move's ends, mm")
     draw_height_mm: float = 0.0
     return_to_start: bool = True
     period_s: float = Field(default=0.008, gt=0)
