@@ -126,7 +126,7 @@ from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import plan_segment
 from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETURN, Trajectory
 from planning.trajectory.timing import rest_to_rest_law
-from planning.trajectory.topp import interval_times, max_velocity_curve, topp_profile
+from planning.trajectory.topp import interval_times, topp_profile
 from planning.workplane import WorkPlane
 
 PathFn = Callable[[np.ndarray, int], np.ndarray]

@@ -142,8 +142,8 @@ def run(args: argparse.Namespace, robot: str) -> dict[str, Any]:
     """The benchmark of one robot (module docstring): the plan with the default drawing law,
     its bounds and toppra reference, and today's law as the baseline in the same run."""
     timings, timings_warm, made, repeats = repeated(args, robot, DRAW_LAW_TOPP)
-    contours, report, model, kin, plane, tour, params, traj, rep = (
-        made[k] for k in ("contours", "report", "model", "kin", "plane", "tour", "params", "traj", "rep"))
+    contours, report, kin, plane, tour, params, traj, rep = (
+        made[k] for k in ("contours", "report", "kin", "plane", "tour", "params", "traj", "rep"))
 
     drawn = drawn_contours(contours, tour)
     closed = [contours[i].closed for i in tour.order]

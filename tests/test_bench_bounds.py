@@ -9,7 +9,7 @@ import pytest
 from scipy.interpolate import make_interp_spline
 
 from bench.bounds import (LegBound, constrained_bound, contour_paths, draw_time, interval_times, leg_time,
-                          leg_time_at_speed, leg_top, literal_bound, max_velocity_curve, rest_start_time,
+                          leg_time_at_speed, leg_top, literal_bound, rest_start_time,
                           reversal_time, topp_profile)
 from planning.contour import Contour
 from planning.kinematics import JointLimits, Kinematics, load_robot
@@ -17,6 +17,7 @@ from planning.trajectory import build_trajectory
 from planning.trajectory.assemble import drawn_contours
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import plan_segment
+from planning.trajectory.topp import max_velocity_curve
 from planning.trajectory.timing import rest_to_rest_law
 from test_trajectory_support import in_order
 

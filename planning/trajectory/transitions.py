@@ -1,4 +1,4 @@
-"""Moves between contours: lift along the normal, travel at clearance, lower onto the next entry.
+"""Moves between contours: lift along the normal, travel, lower onto the next entry.
 
 Also the approach from home (travel, lower) and the return to home (lift, travel).
 
@@ -19,12 +19,16 @@ Also the approach from home (travel, lower) and the return to home (lift, travel
 - Candidates: each leg's top state is (blend, deceleration): v_top = ``blend`` x the highest
   speed the leg can reach within its length, a_top = ``_TOP_DECELERATION`` x its acceleration
   limit (0 when v_top = 0: the tool must not start falling at the top), for each blend factor.
-  A candidate is accepted only if FK of its samples keeps the tool at or above the clearance
-  outside the legs and never below the contact height (:mod:`.clearance`). The fastest clear
+  A candidate is accepted only if FK of its samples keeps the move rule of :mod:`.clearance`
+  (straight legs of ``leg_height_mm``, at or above the clearance farther than
+  ``clearance_radius_mm`` from both ends, never below the contact height). The fastest clear
   one with the same top state at both legs is taken, then each leg's top state alone is
   searched among the ``_NEIGHBOURS`` nearest blend factors (the two ends of a move differ). If
   no candidate is clear, the tops are raised by ``clearance_step_mm`` and all are tried again,
-  up to ``max_extra_lift_mm``; a dip is never accepted.
+  up to ``max_extra_lift_mm``; a dip is never accepted. A hop between points at most
+  2 ``clearance_radius_mm`` apart (every point between them can lie within a radius of one
+  end) is first tried with legs of ``leg_height_mm`` only, so it need not climb to the
+  clearance.
 - Limit fit: legs start at ``_LEG_MARGIN`` of the joint limits. The leg path's curvature terms
   (q'' hdot^2, 3 q'' hdot hddot, ...) and the 8 ms sampling are not in that bound, so the
   chosen candidate's finite-difference v, a, j (the validator's definition, with the rest states
@@ -339,8 +343,7 @@ class TransitPlanner:
         pairs: list[tuple[Top, Top]], margins: tuple[float, float], below: float,
     ) -> tuple[_Candidate, np.ndarray] | None:
         """The fastest candidate with (lift, lower) tops among ``pairs``, shorter than ``below``
-        periods, whose samples (returned, rad) keep the clearance rule; None if none does."""
-        p = self.params
+        periods, whose samples (returned, rad) keep the move rule; None if none does."""
         candidates = [c for c in (self._candidate(q_from, q_to, lines, tops, margins) for tops in pairs)
                       if c is not None and c.periods < below]
         for cand in sorted(candidates, key=lambda c: c.periods):  # fastest first; FK only until one is clear
