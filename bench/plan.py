@@ -1,7 +1,14 @@
 """Whole-plan benchmark: the sample logo on the paper arm, picture -> validated trajectory.
 
-    python bench/plan.py [--picture config/samples/logo.png] [--robot paper-arm]
+    python bench/plan.py [--picture config/samples/logo.png] [--robot paper-arm,jaka-zu7]
         [--method aco] [--speed 50] [--out bench/results] [--plots] [--repeat 5]
+        [--ref-grid 0.05] [--no-baseline]
+
+Per robot: the plan with the default drawing law (``topp``), next to today's figures from the
+same run (the same plan with the earlier ``windows`` law: drawing, moves, cycle, trajectory
+stage wall and CPU time, the CPU time counting the forked half too); drawing is compared with
+toppra's jerk-free time-optimal timing of the same paths (:mod:`bench.reference`: joint velocity
+and acceleration limits and the tool speed), moves with the constrained bound below.
 
 Times each stage (contours, ordering, trajectory, validation; wall clock, one process; the first
 plan cold, the median of the --repeat - 1 others warm, as in the daemon's long-lived planner), and
@@ -29,8 +36,9 @@ tangential limits (and its move rule), not for any plan (see bench/bounds.py).
     vertical acceleration from the joint limits (Jacobian at the lifted points, curvature terms
     included; see bench/bounds.py). Approach and return (one leg, no reversal) keep T_lower /
     T_lift; the legs alone (T_lift + T_lower, any top speed) are reported too.
-Prints a table (both bounds, their components and cycle / bound ratios) and writes ``plan.json``
-(``lower_bound_s``: the literal ``draw_s``, ``moves_s``, ``total_s`` and ``constrained``, whose
+Prints a table per robot (both bounds, their components and cycle / bound ratios, the toppra
+comparison) and writes ``plan.json`` (``{"robots": [...]}``, per robot ``reference_s``,
+``draw_over_reference``, ``baseline``, ``lower_bound_s``: the literal ``draw_s``, ``moves_s``, ``total_s`` and ``constrained``, whose
 ``moves`` has ``legs_s``, ``legs_reversal_s``, ``reversal_s`` and ``per_move`` the per-move terms; and the
 PNG plots with --plots) to --out.
 """
@@ -40,6 +48,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -82,6 +91,13 @@ def lower_bound(traj: Trajectory, drawn: list[np.ndarray], closed: list[bool], p
 STAGES = ("contours", "ordering", "trajectory", "validation")
 
 
+def cpu_seconds() -> float:
+    """CPU time of this process and its reaped children (the trajectory stage's forked half), s:
+    unlike wall time, it does not grow when other processes load the machine."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def plan_once(args: argparse.Namespace, robot: str, law: str) -> tuple[dict[str, float], dict[str, Any]]:
     """One whole plan of ``robot`` with drawing time law ``law``, picture -> validated
     trajectory: wall-clock seconds per stage (and ``total``), and what was made (contours,
@@ -101,9 +117,10 @@ def plan_once(args: argparse.Namespace, robot: str, law: str) -> tuple[dict[str,
     timings["ordering"] = time.perf_counter() - t0
 
     params = TrajectoryParams(draw_speed_mm_s=args.speed, draw_law=law)
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), cpu_seconds()
     traj = build_trajectory(contours, tour, kin, plane, params, model.home_q)
     timings["trajectory"] = time.perf_counter() - t0
+    timings["trajectory_cpu"] = cpu_seconds() - cpu0
 
     t0 = time.perf_counter()
     rep = validate(traj, kin, model.limits, contours, tour, plane, params)
@@ -249,10 +266,10 @@ def print_comparison(r: dict[str, Any]) -> None:
           f"grid {ref['grid_mm']:g} mm: drawing {ref['draw_s']:.2f} s; moves reference = the constrained bound "
           f"{moves_ref:.2f} s")
     print("  law                      draw (s)  draw/toppra  moves (s)  moves/bound  cycle (s)  "
-          "trajectory warm (s)  plan warm (s)  valid")
+          "trajectory warm (s)  trajectory CPU (s)  plan warm (s)  valid")
     for name, draw, moves, cycle, warm, ok in cols:
         print(f"  {name:<24} {draw:8.2f}  {draw / ref['draw_s']:11.3f}  {moves:9.2f}  {moves / moves_ref:11.3f}  "
-              f"{cycle:9.2f}  {warm['trajectory']:19.3f}  {warm['total']:13.3f}  {ok}")
+              f"{cycle:9.2f}  {warm['trajectory']:19.3f}  {warm['trajectory_cpu']:18.3f}  {warm['total']:13.3f}  {ok}")
 
 
 def main() -> None:

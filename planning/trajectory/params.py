@@ -106,7 +106,7 @@ class TrajectoryParams:
     curve_margin: float = 0.5
     window_mm: float = 1.0
     draw_law: str = DRAW_LAW_TOPP
-    topp_grid_mm: float = 0.1
+    topp_grid_mm: float = 0.2
     topp_accel_share: float = 0.8
     topp_jerk_share: float = 0.7
     topp_ramp_share: float = 0.5
