@@ -11,8 +11,8 @@ for the ``topp`` law, their joint acceleration budget by ``limit_margin * min(1 
 nothing exceeds. Each new law shifts the sampling phase along the whole contour, so on a long
 contour every fit can reveal a few new samples a per cent over a limit elsewhere; from the
 second half of ``max_fit_iterations`` on, the margin is therefore applied once more per
-iteration (``limit_margin ** 2``, ``** 3``, ...), so that the fit converges within its
-budget. Only this contour changes; the caller reports its speed factor (nominal
+iteration (``limit_margin ** 2``, ``** 3``, ...), and for the ``topp`` law every window is
+slowed by that margin as well, so that the fit converges within its budget. Only this contour changes; the caller reports its speed factor (nominal
 rest-to-rest duration at the requested speed / actual duration).
 """
 
@@ -99,6 +99,10 @@ def fit_contour(
         for lo, hi, f, fa in zip(w_lo, w_hi, step, a_step):
             cut[lo: hi + 1] = np.minimum(cut[lo: hi + 1], f)
             a_cut[lo: hi + 1] = np.minimum(a_cut[lo: hi + 1], fa)
+        if prepared.grid is not None and iteration >= half:
+            # the topp law's samples shift phase along the whole contour with every new law, so
+            # a last few per cent can move from window to window: the whole contour slows too
+            cut, a_cut = np.minimum(cut, margin), np.minimum(a_cut, margin)
         if np.all(np.minimum(scale, accel_scale)[np.minimum(cut, a_cut) < 1.0] <= floor):
             break
         scale = np.maximum(scale * cut, floor)
