@@ -6,10 +6,14 @@
   contour in the configuration carried on from the previous contour; the same IK call also
   solves the contour's own points (Table 4's raw motion), walked backwards after the samples.
 - Joint path: the clamped quintic q(s) through them (:mod:`.joint_smoothing`).
-- Time law s(t) (:mod:`.timing`): the requested speed, capped window by window where the
-  speed-limit curve of :mod:`.speed_limits` (corners) asks for less, with per-window tangential
-  limits; :mod:`.limits_fit` scales windows down further where needed. Samples q(s(t_k)) every
-  period. Only the law is recomputed when the scales change.
+- Time law s(t), one of two (``TrajectoryParams.draw_law``):
+  ``topp`` (default, :mod:`.topp`): the time-optimal profile under the joint velocity and
+  acceleration limits, the tool speed, the job's tangential acceleration and the joint jerk's
+  curvature term, on a grid of arc length, then a jerk-limited pass; ``windows`` (the earlier
+  law, :mod:`.timing`): the requested speed, capped window by window where the speed-limit
+  curve of :mod:`.speed_limits` (corners) asks for less, with per-window tangential limits.
+  Either way :mod:`.limits_fit` scales windows' speed caps down where the samples need it.
+  Samples q(s(t_k)) every period. Only the law is recomputed when the scales change.
 """
 
 from __future__ import annotations
@@ -23,9 +27,12 @@ from planning.errors import UnreachableError
 from planning.kinematics import JointLimits, Kinematics
 from planning.trajectory.cartesian import ContourPath
 from planning.trajectory.joint_smoothing import clamped_quintic
-from planning.trajectory.params import TrajectoryParams
+from planning.trajectory.params import DRAW_LAW_TOPP, TrajectoryParams
 from planning.trajectory.speed_limits import path_derivatives, path_speed_limit, tangential_limits, window_maxima
 from planning.trajectory.timing import TimeLaw, capped_law, rest_to_rest_law, sample_times, window_caps
+from planning.trajectory.topp import (
+    PathLaw, envelope_zone, max_velocity_curve, rest_envelope, smooth_in_time, topp_passes,
+)
 from planning.workplane import WorkPlane
 
 _END_REFINE = 3
@@ -56,7 +63,9 @@ class PreparedContour:
         edges, caps: the law's windows (W + 1,) mm and their speed caps (W,) mm/s from the
             speed-limit curve.
         g1, g2: (W, 6) per-window max |q'| and |q''| (rad/mm, rad/mm^2), which bound the
-            tangential acceleration and jerk of each window (:mod:`.speed_limits`).
+            tangential acceleration and jerk of each window (:mod:`.speed_limits`; ``windows``
+            law only, else empty).
+        grid: the ``topp`` law's constraints (None for ``windows``).
     """
 
     path: ContourPath
@@ -69,6 +78,29 @@ class PreparedContour:
     caps: np.ndarray
     g1: np.ndarray
     g2: np.ndarray
+    grid: ToppGrid | None = None
+
+
+@dataclass(frozen=True)
+class ToppGrid:
+    """Constraints of the ``topp`` law on its uniform arc-length grid (:mod:`.topp`).
+
+    Attributes:
+        s: (N,) grid, 0 .. L, mm.
+        x_max: (N,) largest sdot^2 there (joint velocity, acceleration, curvature jerk, tool
+            speed), mm^2/s^2.
+        alpha, beta: (N, 6) acceleration bound coefficients (:func:`.topp.max_velocity_curve`).
+        window: (N,) index of the fit window each grid point falls in.
+        envelope: (N,) the rest envelope at both ends (:func:`.topp.rest_envelope`; it also caps
+            ``x_max``), mm/s.
+    """
+
+    s: np.ndarray
+    x_max: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    window: np.ndarray
+    envelope: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -76,13 +108,13 @@ class SampledContour:
     """One contour drawn under one set of window caps.
 
     Attributes:
-        law: the time law.
+        law: the time law (:class:`.timing.TimeLaw` or :class:`.topp.PathLaw`).
         caps: (W,) window speed caps used, mm/s.
         s: (M,) arc length at each final sample, mm.
         q: (M, 6) final samples every period from t = 0 (rest) to the end (rest), rad.
     """
 
-    law: TimeLaw
+    law: TimeLaw | PathLaw
     caps: np.ndarray
     s: np.ndarray
     q: np.ndarray
@@ -160,11 +192,35 @@ class ContourDrawer:
         # The clamped ends (q' = q'' = 0 in s) are a parameterisation artefact that the law's
         # rest start hides (s ~ t^3 there): the constraints come from the same samples'
         # unclamped (not-a-knot) quintic; limits_fit checks what the clamped path really does.
-        derivs = path_derivatives(s_raw, make_interp_spline(s_raw, q_raw, k=5), p.period_s * p.draw_speed_mm_s)
+        free = make_interp_spline(s_raw, q_raw, k=5)
+        if p.draw_law == DRAW_LAW_TOPP:
+            edges, caps, grid = self._topp_grid(path.length_mm, free)
+            empty = np.zeros((len(caps), q_raw.shape[1]))
+            return PreparedContour(path, s_raw, q_raw, joint_path, s_points, q_points, edges, caps, empty, empty, grid)
+        derivs = path_derivatives(s_raw, free, p.period_s * p.draw_speed_mm_s)
         v_limit = path_speed_limit(derivs, self.limits, p.curve_margin)
         edges, caps = window_caps(s_raw, v_limit, path.length_mm, p.window_mm, p.draw_speed_mm_s)
         g1, g2 = (window_maxima(s_raw, d, edges) for d in derivs[:2])
         return PreparedContour(path, s_raw, q_raw, joint_path, s_points, q_points, edges, caps, g1, g2)
+
+    def _topp_grid(self, length_mm: float, free: BSpline) -> tuple[np.ndarray, np.ndarray, ToppGrid]:
+        """Fit windows (W + 1,) mm, their caps (W,) mm/s (largest sqrt(x_max) inside) and the
+        ``topp`` law's grid constraints along the unclamped joint path ``free`` (q(s), rad)."""
+        p, lim = self.params, self.limits
+        s = np.linspace(0.0, length_mm, max(int(np.ceil(length_mm / p.topp_grid_mm)), 8) + 1)
+        d1, d2 = free(s, 1), free(s, 2)
+        x_max, alpha, beta = max_velocity_curve(d1, d2, lim.v_max, p.topp_accel_share * lim.a_max,
+                                                p.draw_speed_mm_s, p.draw_accel_mm_s2)
+        d3 = path_derivatives(s, free, p.period_s * p.draw_speed_mm_s)[2]
+        x_jerk = np.min(np.cbrt(p.topp_jerk_share * lim.j_max / d3), axis=1) ** 2
+        end_jerk = min(p.draw_jerk_mm_s3, float(np.min(0.5 * lim.j_max / (np.abs(d1).max(axis=0) + 1e-12))))
+        envelope = rest_envelope(s, length_mm, end_jerk)
+        x_max = np.minimum(np.minimum(x_max, x_jerk), envelope**2)
+        edges = np.linspace(0.0, length_mm, max(int(np.ceil(length_mm / p.fit_window_mm)), 1) + 1)
+        window = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(edges) - 2)
+        caps = np.zeros(len(edges) - 1)
+        np.maximum.at(caps, window, np.sqrt(x_max))
+        return edges, caps, ToppGrid(s, x_max, alpha, beta, window, envelope)
 
     def raw_motion(self, prepared: PreparedContour, sampled: SampledContour) -> tuple[np.ndarray, np.ndarray]:
         """Table 4's "raw" joint motion: IK of the contour's own points (as extracted, in drawing
@@ -199,12 +255,19 @@ class ContourDrawer:
         return rest_to_rest_law(prepared.path.length_mm, p.draw_speed_mm_s, p.draw_accel_mm_s2,
                                 p.draw_jerk_mm_s3, p.period_s).duration_s
 
-    def sample(self, prepared: PreparedContour, scale: np.ndarray) -> SampledContour:
+    def sample(self, prepared: PreparedContour, scale: np.ndarray, accel_scale: np.ndarray | None = None) -> SampledContour:
         """Samples q(s(t_k)) every period, each window's speed cap and tangential limits
-        multiplied by ``scale`` (W,) (1 = as prepared)."""
+        multiplied by ``scale`` (W,) (1 = as prepared); the ``topp`` law scales each window's
+        joint acceleration budget by ``accel_scale`` (W,) too (default ``scale``)."""
         p = self.params
         length = prepared.path.length_mm
         caps = prepared.caps * scale
+        if prepared.grid is not None:
+            law = self._topp_law(prepared.grid, scale, scale if accel_scale is None else accel_scale)
+            s = np.clip(law.arc_length(sample_times(law.duration_s, p.period_s)), 0.0, length)
+            s = np.maximum.accumulate(s)
+            s[-1] = length
+            return SampledContour(law, caps, s, prepared.joint_path(s))
         accel, jerk = tangential_limits(prepared.g1, prepared.g2, caps, self.limits, p.curve_margin,
                                         p.draw_accel_mm_s2, p.draw_jerk_mm_s3)
         accel, jerk = accel * scale, jerk * scale
@@ -212,3 +275,19 @@ class ContourDrawer:
         s = np.clip(law.arc_length(sample_times(law.duration_s, p.period_s)), 0.0, length)
         s[-1] = length
         return SampledContour(law, caps, s, prepared.joint_path(s))
+
+    def _topp_law(self, grid: ToppGrid, scale: np.ndarray, accel_scale: np.ndarray) -> PathLaw:
+        """The ``topp`` law (:mod:`.topp`) with each fit window's x_max scaled by ``scale`` (W,)^2
+        and its joint acceleration budget by min(``scale``, ``accel_scale``)."""
+        p = self.params
+        step = float(grid.s[1] - grid.s[0])
+        f, fa = scale[grid.window], np.minimum(scale, accel_scale)[grid.window]
+        # a window's joint acceleration budget scales with fa (a jerk from an acceleration
+        # reversal scales with the acceleration, not the speed); x_max min(f^2, fa) stays
+        # feasible under it (every acceleration bound on x is linear in alpha)
+        x_scale = np.minimum(f**2, fa)
+        sdot = topp_passes(grid.x_max * x_scale, grid.alpha * fa[:, None], grid.beta, step, p.draw_accel_mm_s2)
+        keep = envelope_zone(sdot, grid.envelope * np.sqrt(x_scale))
+        width = max(p.period_s, p.topp_ramp_share * float(np.max(self.limits.a_max / self.limits.j_max)))
+        smooth = smooth_in_time(sdot, step, width, keep)
+        return PathLaw(grid.s, smooth, p.period_s)

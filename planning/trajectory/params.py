@@ -18,6 +18,13 @@ from planning.options_model import SettingsModel
 
 _Fraction = Annotated[float, Field(ge=0, le=1)]
 
+DRAW_LAW_TOPP = "topp"
+"""Drawing time law: time-optimal path parameterisation under the joint limits, then a
+jerk-limited pass (:mod:`.topp`)."""
+DRAW_LAW_WINDOWS = "windows"
+"""Drawing time law of earlier releases: the requested speed capped window by window from the
+speed-limit curve (:mod:`.speed_limits`, :mod:`.timing`); kept as the benchmark's baseline."""
+
 
 class TrajectoryParams(SettingsModel):
     """Everything the trajectory stage can be told; defaults suit a pen on the paper arm.
@@ -55,7 +62,17 @@ class TrajectoryParams(SettingsModel):
         curve_margin: fraction of each joint's acceleration and jerk limit the corner speed
             limit (:mod:`.speed_limits`) may spend on path curvature; the rest bounds the
             tangential acceleration and jerk of the drawing law, 0 < margin < 1.
-        window_mm: length of the drawing law's speed-cap windows (:mod:`.timing`), mm.
+        window_mm: length of the ``windows`` law's speed-cap windows (:mod:`.timing`), mm.
+        draw_law: ``"topp"`` (default; :mod:`.topp`) or ``"windows"`` (the earlier law).
+        topp_grid_mm: arc-length step of the ``topp`` law's grid, mm.
+        topp_accel_share: fraction of each joint's acceleration limit the ``topp`` passes may
+            use (the rest absorbs the jerk-limited pass and the 8 ms sampling), 0 < share <= 1.
+        topp_jerk_share: fraction of each joint's jerk limit the ``topp`` law's speed cap gives
+            the path curvature term |q'''| sdot^3 (the rest is for speed changes), 0 < share <= 1.
+        topp_ramp_share: the ``topp`` law's jerk-limited pass filters over windows of this
+            fraction of the slowest joint's acceleration ramp time a_max / j_max (at least one
+            servo period), s/s; longer: gentler acceleration ramps, slower corners; 0 < share.
+        fit_window_mm: length of the windows the ``topp`` law's limit fit slows down, mm.
         limit_margin: a contour is slowed until every joint's finite-difference v, a and j stay
             within this fraction of its limit (leaves room for rounding), 0 < margin <= 1.
         min_speed_factor: slowest fraction of the requested speed a window of a contour may be
@@ -72,6 +89,12 @@ class TrajectoryParams(SettingsModel):
             the joint-space travel takes over without stopping; the fastest that keeps the tool
             above the clearance wins, then each leg's own is searched among its neighbours
             (0 = stop at the lifted points; see :mod:`.transitions`).
+        leg_height_mm: a move leaves a contour exit and meets an entry straight along the plane
+            normal for this height above the contact height (at most up to the clearance), mm
+            (:mod:`.clearance`).
+        clearance_radius_mm: farther than this in the plane from a move's start and end points
+            the tool is at or above ``clearance_mm``; closer, it only has to stay above the leg
+            height, mm (:mod:`.clearance`).
         clearance_step_mm: if no blend keeps a travel above the clearance, the lifted points are
             raised by this much and the transit is planned again, mm.
         max_extra_lift_mm: most extra lift added that way before the plan is rejected, mm.
@@ -97,6 +120,12 @@ class TrajectoryParams(SettingsModel):
     ik_spacing_mm: float = Field(default=0.3, gt=0, description="largest spacing of the IK samples, mm")
     curve_margin: float = Field(default=0.5, gt=0, lt=1, description="share of joint a/j limits for path curvature")
     window_mm: float = Field(default=1.0, gt=0, description="length of the drawing law's speed-cap windows, mm")
+    draw_law: Literal["topp", "windows"] = Field(default=DRAW_LAW_TOPP, description="drawing time law")
+    topp_grid_mm: float = Field(default=0.2, gt=0, description="grid of the topp law's path profile, mm")
+    topp_accel_share: float = Field(default=0.8, gt=0, le=1, description="share of the joint acceleration the topp profile uses")
+    topp_jerk_share: float = Field(default=0.7, gt=0, le=1, description="share of the joint jerk the topp profile uses")
+    topp_ramp_share: float = Field(default=0.5, gt=0, description="jerk pass filter length, as a share of a/j")
+    fit_window_mm: float = Field(default=0.25, gt=0, description="window of the limit fit's local slow-down, mm")
     limit_margin: float = Field(default=0.98, gt=0, le=1, description="fraction of each joint limit a contour may use")
     min_speed_factor: float = Field(default=0.005, gt=0, le=1, description="slowest fraction of the requested speed")
     max_fit_iterations: int = Field(default=20, ge=1, description="most slow-down iterations per contour")
@@ -106,6 +135,10 @@ class TrajectoryParams(SettingsModel):
     blend_factors: tuple[_Fraction, ...] = Field(
         default=(1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0), min_length=1,
         description="fractions of the top lift/lower speed tried as the blend speed, each in [0, 1]",
+    )
+    leg_height_mm: float = Field(default=1.0, gt=0, description="straight leg off / onto the surface, mm")
+    clearance_radius_mm: float = Field(
+        default=2.0, ge=0, description="no clearance needed this close (in the plane) to a move's ends, mm"
     )
     clearance_step_mm: float = Field(default=5.0, gt=0, description="extra lift per retry, mm")
     max_extra_lift_mm: float = Field(default=60.0, ge=0, description="most extra lift, mm")

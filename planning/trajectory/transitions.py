@@ -1,4 +1,4 @@
-"""Moves between contours: lift along the normal, travel at clearance, lower onto the next entry.
+"""Moves between contours: lift along the normal, travel, lower onto the next entry.
 
 Also the approach from home (travel, lower) and the return to home (lift, travel).
 
@@ -19,12 +19,16 @@ Also the approach from home (travel, lower) and the return to home (lift, travel
 - Candidates: each leg's top state is (blend, deceleration): v_top = ``blend`` x the highest
   speed the leg can reach within its length, a_top = ``_TOP_DECELERATION`` x its acceleration
   limit (0 when v_top = 0: the tool must not start falling at the top), for each blend factor.
-  A candidate is accepted only if FK of its samples keeps the tool at or above the clearance
-  outside the legs and never below the contact height (:mod:`.clearance`). The fastest clear
+  A candidate is accepted only if FK of its samples keeps the move rule of :mod:`.clearance`
+  (straight legs of ``leg_height_mm``, at or above the clearance farther than
+  ``clearance_radius_mm`` from both ends, never below the contact height). The fastest clear
   one with the same top state at both legs is taken, then each leg's top state alone is
   searched among the ``_NEIGHBOURS`` nearest blend factors (the two ends of a move differ). If
   no candidate is clear, the tops are raised by ``clearance_step_mm`` and all are tried again,
-  up to ``max_extra_lift_mm``; a dip is never accepted.
+  up to ``max_extra_lift_mm``; a dip is never accepted. A hop between points at most
+  2 ``clearance_radius_mm`` apart (every point between them can lie within a radius of one
+  end) is first tried with legs of ``leg_height_mm`` only, so it need not climb to the
+  clearance.
 - Limit fit: legs start at ``_LEG_MARGIN`` of the joint limits. The leg path's curvature terms
   (q'' hdot^2, 3 q'' hdot hddot, ...) and the 8 ms sampling are not in that bound, so the
   chosen candidate's finite-difference v, a, j (the validator's definition, with the rest states
@@ -47,7 +51,7 @@ from scipy.interpolate import make_interp_spline
 
 from planning.errors import TrajectoryError, UnreachableError
 from planning.kinematics import JointLimits, Kinematics
-from planning.trajectory.clearance import clearance_violations
+from planning.trajectory.clearance import job_rule, move_violations
 from planning.trajectory.differences import sample_ratios
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import Segment, plan_segment
@@ -103,7 +107,9 @@ class Transit:
         tops: (lift, lower) top states chosen (:data:`Top`; (0, 0) for a missing leg).
         margins: (lift, lower) share of the joint limits the legs were planned at
             (``_LEG_MARGIN`` unless the limit fit lowered it).
-        extra_lift_mm: lift added above the clearance to keep the travel above it, mm.
+        extra_lift_mm: lift added above the clearance to keep the travel above it, mm; negative
+            for a hop between close points (legs of ``leg_height_mm`` only: the leg top minus
+            the clearance).
     """
 
     q: np.ndarray
@@ -288,6 +294,7 @@ class TransitPlanner:
         self.params = params
         self._lines: dict[tuple[float, float, float], LegLine] = {}
         self._tops: list[Top] = [(b, _TOP_DECELERATION if b > 0 else 0.0) for b in params.blend_factors]
+        self._rule = job_rule(params)
 
     def leg_poses(self, xy: np.ndarray, heights: np.ndarray) -> np.ndarray:
         """(N, 4, 4) tool poses (mm) ``heights`` (N,) mm above plane point ``xy`` (mm) along a
@@ -343,14 +350,13 @@ class TransitPlanner:
         pairs: list[tuple[Top, Top]], margins: tuple[float, float], below: float,
     ) -> tuple[_Candidate, np.ndarray] | None:
         """The fastest candidate with (lift, lower) tops among ``pairs``, shorter than ``below``
-        periods, whose samples (returned, rad) keep the clearance rule; None if none does."""
-        p = self.params
+        periods, whose samples (returned, rad) keep the move rule; None if none does."""
         candidates = [c for c in (self._candidate(q_from, q_to, lines, tops, margins) for tops in pairs)
                       if c is not None and c.periods < below]
         for cand in sorted(candidates, key=lambda c: c.periods):  # fastest first; FK only until one is clear
             q = cand.samples()
-            height = self.plane.to_plane(self.kin.fk(np.vstack([q_from, q]))[:, :3, 3])[:, 2]
-            if not clearance_violations(height, p.clearance_mm, p.draw_height_mm, p.height_tol_mm).size:
+            local = self.plane.to_plane(self.kin.fk(np.vstack([q_from, q]))[:, :3, 3])
+            if not move_violations(local, self._rule, lines[0] is not None, lines[1] is not None).size:
                 return cand, q
         return None
 
@@ -419,6 +425,15 @@ class TransitPlanner:
         p = self.params
         q_from = np.asarray(q_from, dtype=np.float64)
         q_to = np.asarray(q_to, dtype=np.float64)
+        # a hop whose ends are within twice the clearance radius of each other may stay inside
+        # the two discs: legs of the leg height only, tried first
+        low = self._rule.draw_height_mm + self._rule.leg_height_mm
+        if (xy_from is not None and xy_to is not None and low < p.clearance_mm - 1e-9
+                and np.linalg.norm(np.asarray(xy_to) - np.asarray(xy_from)) <= 2.0 * self._rule.radius_mm):
+            lines = (self.line(xy_from, q_from, low), self.line(xy_to, q_to, low))
+            move = self._fit(q_from, q_to, lines, low - p.clearance_mm)
+            if move is not None:
+                return move
         extra = 0.0
         while extra <= p.max_extra_lift_mm + 1e-9:
             top = p.clearance_mm + extra
