@@ -1,0 +1,300 @@
+"""Work-plane and tool calibration: the fits against known geometry, and ``tracecell calibrate``
+driven through a pipe against a simulated arm moved to known poses over the real protocol."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from cell.cmd_fake_robot import load_limits
+from config import config_path
+from drivers.framing import JsonStreamDecoder
+from drivers.sim import SimulatedArm
+from planning.calibration import CalibrationError, fit_plane, fit_tool
+from planning.kinematics import Kinematics, load_robot
+from planning.workplane import WorkPlane
+
+#: A tilted plane within the Zu 7's reach: 12 deg about base x then 25 deg about its normal.
+PLANE = WorkPlane(
+    np.array([430.0, 40.0, 35.0]),
+    Rotation.from_euler("xz", [12.0, 25.0], degrees=True).as_matrix(),
+)
+PLANE_XY = np.array([[0.0, 0.0], [60.0, 0.0], [15.0, 55.0], [-40.0, 30.0], [20.0, -45.0]])
+TOOL_OFFSET = np.array([4.0, -3.0, 95.0])  # flange frame, mm
+TIP = np.array([440.0, 60.0, 80.0])  # base frame, mm
+TILTS_DEG = [(0, 0), (25, 0), (-25, 0), (0, 25), (0, -25), (18, 18)]
+
+
+def flange_poses(offset: np.ndarray, tip: np.ndarray, tilts_deg: list[tuple[float, float]]) -> np.ndarray:
+    """Flange poses (N, 4, 4) putting the tip ``offset`` (flange frame) on ``tip`` (base frame),
+    the tool pointing down and tilted about base x and y by ``tilts_deg``."""
+    down = np.diag([1.0, -1.0, -1.0])
+    poses = np.tile(np.eye(4), (len(tilts_deg), 1, 1))
+    for pose, (ax, ay) in zip(poses, tilts_deg):
+        pose[:3, :3] = Rotation.from_euler("xy", [ax, ay], degrees=True).as_matrix() @ down
+        pose[:3, 3] = tip - pose[:3, :3] @ offset
+    return poses
+
+
+# -- the fits ----------------------------------------------------------------------------------
+
+
+def test_plane_fit_recovers_a_known_plane_and_orients_it_by_the_tool() -> None:
+    points = PLANE.to_base(PLANE_XY)
+    fit = fit_plane(points, tool_z=-PLANE.normal)
+    np.testing.assert_allclose(fit.plane.origin_mm, PLANE.origin_mm, atol=1e-9)
+    np.testing.assert_allclose(fit.plane.rotation, PLANE.rotation, atol=1e-12)
+    assert fit.max_residual_mm < 1e-9
+    flipped = fit_plane(points, tool_z=PLANE.normal)  # the tool came from the other side
+    np.testing.assert_allclose(flipped.plane.normal, -PLANE.normal, atol=1e-12)
+
+
+def test_plane_fit_residual_is_the_distance_of_a_point_lifted_off_the_plane() -> None:
+    heights = np.array([0.0, 0.0, 0.0, 0.3, 0.0])
+    fit = fit_plane(PLANE.to_base(PLANE_XY, heights), tool_z=-PLANE.normal)
+    # an independent reference: scipy's least_squares over the plane's normal (two angles) and
+    # offset, minimising the orthogonal distances from the start of the true plane
+    points = PLANE.to_base(PLANE_XY, heights)
+
+    def distances(x: np.ndarray) -> np.ndarray:
+        n = np.array([np.sin(x[0]) * np.cos(x[1]), np.sin(x[0]) * np.sin(x[1]), np.cos(x[0])])
+        return points @ n - x[2]
+
+    n0 = PLANE.normal
+    start = [np.arccos(n0[2]), np.arctan2(n0[1], n0[0]), PLANE.origin_mm @ n0]
+    reference = least_squares(distances, start, xtol=1e-15, ftol=1e-15, gtol=1e-15).fun
+    np.testing.assert_allclose(np.sort(np.abs(fit.distances_mm)), np.sort(np.abs(reference)), atol=1e-8)
+    assert fit.max_residual_mm == pytest.approx(np.abs(reference).max(), abs=1e-8)
+    with pytest.raises(CalibrationError) as refused:
+        fit_plane(PLANE.to_base(PLANE_XY, heights * 10), tool_z=-PLANE.normal, max_residual_mm=0.5)
+    assert refused.value.code == "residual_too_high" and "point 4" in str(refused.value)
+
+
+@pytest.mark.parametrize("xy", [
+    [[0.0, 0.0], [60.0, 0.0], [120.0, 0.0]],
+    [[0.0, 0.0], [60.0, 0.0], [30.0, 0.5], [-20.0, -0.4]],
+])
+def test_plane_fit_refuses_collinear_points(xy: list[list[float]]) -> None:
+    with pytest.raises(CalibrationError) as refused:
+        fit_plane(PLANE.to_base(np.array(xy)), tool_z=-PLANE.normal)
+    assert refused.value.code == "collinear_points"
+
+
+def test_plane_fit_refuses_too_few_and_non_finite_points() -> None:
+    with pytest.raises(CalibrationError, match="3 points or more") as refused:
+        fit_plane(PLANE.to_base(PLANE_XY[:2]), tool_z=-PLANE.normal)
+    assert refused.value.code == "too_few_points"
+    bad = PLANE.to_base(PLANE_XY)
+    bad[2, 1] = np.nan
+    with pytest.raises(CalibrationError) as refused:
+        fit_plane(bad, tool_z=-PLANE.normal)
+    assert refused.value.code == "invalid_points"
+
+
+def test_tool_fit_recovers_a_known_offset_and_point() -> None:
+    fit = fit_tool(flange_poses(TOOL_OFFSET, TIP, TILTS_DEG))
+    np.testing.assert_allclose(fit.offset_mm, TOOL_OFFSET, atol=1e-9)
+    np.testing.assert_allclose(fit.tip_mm, TIP, atol=1e-9)
+    assert fit.max_residual_mm < 1e-9
+
+
+def test_tool_fit_refuses_similar_orientations_and_a_moved_tip() -> None:
+    with pytest.raises(CalibrationError) as refused:
+        fit_tool(flange_poses(TOOL_OFFSET, TIP, [(0, 0), (2, 0), (0, 2), (1, 1)]))
+    assert refused.value.code == "similar_orientations"
+    with pytest.raises(CalibrationError) as refused:  # tilts about one axis only: offset along it unknown
+        fit_tool(flange_poses(TOOL_OFFSET, TIP, [(0, 0), (25, 0), (-25, 0), (12, 0)]))
+    assert refused.value.code == "similar_orientations"
+    poses = flange_poses(TOOL_OFFSET, TIP, TILTS_DEG)
+    poses[3, :3, 3] += [1.5, 0.0, 0.0]  # the tip slipped 1.5 mm for the fourth touch
+    with pytest.raises(CalibrationError) as refused:
+        fit_tool(poses)
+    assert refused.value.code == "residual_too_high"
+
+
+# -- the command against a simulated arm -------------------------------------------------------
+
+
+class Jog:
+    """Moves the simulated arm like a pendant would: ``joint_move`` over the command port."""
+
+    def __init__(self, arm: SimulatedArm) -> None:
+        self.arm = arm
+        self.sock = socket.create_connection(("127.0.0.1", arm.command_port), timeout=5.0)
+        self.decoder = JsonStreamDecoder()
+        self.replies: list[dict] = []
+        for cmd in ("power_on", "enable_robot"):
+            self.call(cmd)
+
+    def call(self, cmd: str, **args: object) -> dict:
+        self.sock.sendall(json.dumps({"cmdName": cmd, **args}).encode())
+        while not self.replies:
+            chunk = self.sock.recv(65536)
+            if not chunk:
+                raise ConnectionError("the simulated arm closed the connection")
+            self.replies += self.decoder.feed(chunk)
+        reply = self.replies.pop(0)
+        assert reply["errorCode"] == "0", reply
+        return reply
+
+    def move(self, q_rad: np.ndarray) -> None:
+        """Move to ``q_rad`` and wait until the arm is there."""
+        self.call("joint_move", relFlag=0, jointPosition=np.degrees(q_rad).tolist(), speed=180.0, accel=720)
+        deadline = time.monotonic() + 10.0
+        while not (self.arm.status_packet()["inpos"] and np.allclose(self.arm.joints_rad, q_rad, atol=1e-9)):
+            assert time.monotonic() < deadline, "the arm did not reach the pose"
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+@pytest.fixture
+def sim() -> Iterator[tuple[SimulatedArm, Jog]]:
+    model = load_robot("jaka-zu7")
+    arm = SimulatedArm(load_limits("jaka-zu7"), initial_joints_rad=model.home_q, status_period_s=0.01, power_on_delay_s=0.0)
+    arm.start()
+    jog = Jog(arm)
+    yield arm, jog
+    jog.close()
+    arm.close()
+
+
+def cell_files(tmp: Path, arm: SimulatedArm, tool_offset_mm: list[float] | None, robot_preset: bool = False) -> tuple[Path, Path]:
+    """A cell.toml for the simulated arm and the robot file it names (a copy of the Zu 7 with
+    ``tool_offset_mm``); ``robot_preset``: the cell names the preset instead."""
+    robot = tmp / "zu7.toml"
+    text = config_path("robots", "jaka-zu7.toml").read_text()
+    if tool_offset_mm is not None:
+        text = text.replace("offset_mm = [0.0, 0.0, 0.0]", f"offset_mm = {tool_offset_mm}")
+    robot.write_text(text)
+    cell = tmp / "cell.toml"
+    cell.write_text(
+        f'[cell]\nid = "calib"\nrobot = "{"jaka-zu7" if robot_preset else robot}"\n\n'
+        f'[driver]\nkind = "jaka"\nhost = "127.0.0.1"\ncommand_port = {arm.command_port}\n'
+        f"status_port = {arm.status_port}\n"
+    )
+    return cell, robot
+
+
+def run_calibrate(target: str, cell: Path, jog: Jog, joints: np.ndarray, *extra: str) -> tuple[int, str]:
+    """Run ``tracecell calibrate TARGET``; at each prompt move the arm to the next joints and
+    press Enter (a line on its stdin). Returns the exit code and everything it printed."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cell.cli", "calibrate", target, "--config", str(cell),
+         "--points", str(len(joints)), *extra],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    assert proc.stdin is not None and proc.stdout is not None
+    printed: list[str] = []
+    try:
+        for q in joints:
+            while "press Enter" not in (line := proc.stdout.readline()):
+                assert line, f"calibrate ended early: {''.join(printed)}{proc.stderr.read() if proc.stderr else ''}"
+                printed.append(line)
+            printed.append(line)
+            jog.move(q)
+            proc.stdin.write("\n")
+            proc.stdin.flush()
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return proc.returncode, "".join(printed) + out + err
+
+
+def plane_joints(model_tool_mm: list[float], heights_mm: np.ndarray | float = 0.0, xy: np.ndarray = PLANE_XY) -> np.ndarray:
+    """IK of the Zu 7 (with that tool offset) with the tool on ``PLANE`` at ``xy``."""
+    model = load_robot("jaka-zu7")
+    tool = np.eye(4)
+    tool[:3, 3] = model_tool_mm
+    kin = Kinematics(dataclasses.replace(model, tool_offset_mm=tool))
+    result = kin.ik_path(PLANE.tool_poses(xy, heights_mm), max_step_rad=None)
+    assert result.all_ok
+    return result.q
+
+
+def test_calibrate_plane_recovers_a_known_plane_from_the_simulated_arm(tmp_path: Path, sim) -> None:
+    arm, jog = sim
+    tool = [0.0, 0.0, 80.0]
+    cell, robot = cell_files(tmp_path, arm, tool)
+    before = robot.read_text()
+    code, printed = run_calibrate("plane", cell, jog, plane_joints(tool))
+    assert code == 0, printed
+    written = load_robot(robot).default_work_plane
+    assert np.abs(written.origin_mm - PLANE.origin_mm).max() < 0.05
+    # every point of a 200 mm square on the written plane within 0.05 mm of the true one
+    corners = np.array([[-100.0, -100.0], [100.0, -100.0], [100.0, 100.0], [-100.0, 100.0]])
+    assert np.abs(written.to_base(corners) - PLANE.to_base(corners)).max() < 0.05
+    backups = list(tmp_path.glob("zu7.toml.*.bak"))
+    assert len(backups) == 1 and backups[0].read_text() == before
+    assert "flatness residual max" in printed and "written to" in printed
+
+
+def test_calibrate_plane_on_a_preset_cell_writes_a_copy_and_points_the_cell_at_it(tmp_path: Path, sim) -> None:
+    arm, jog = sim
+    cell, _ = cell_files(tmp_path, arm, None, robot_preset=True)
+    code, printed = run_calibrate("plane", cell, jog, plane_joints([0.0, 0.0, 0.0], xy=PLANE_XY[:3]))
+    assert code == 0, printed
+    copy = tmp_path / "robot-calib.toml"
+    assert f'robot = "{copy}"' in cell.read_text()
+    assert len(list(tmp_path.glob("cell.toml.*.bak"))) == 1
+    assert np.abs(load_robot(copy).default_work_plane.origin_mm - PLANE.origin_mm).max() < 0.05
+    assert load_robot("jaka-zu7").default_work_plane.origin_mm.tolist() == [400.0, 0.0, 0.0]
+
+
+@pytest.mark.parametrize(("xy", "heights", "code"), [
+    (np.array([[0.0, 0.0], [60.0, 0.0], [120.0, 0.0]]), 0.0, "collinear_points"),
+    (PLANE_XY[:4], np.array([0.0, 0.0, 0.0, 2.0]), "residual_too_high"),
+])
+def test_calibrate_plane_refuses_bad_points_and_writes_nothing(tmp_path: Path, sim, xy, heights, code) -> None:
+    arm, jog = sim
+    cell, robot = cell_files(tmp_path, arm, [0.0, 0.0, 0.0])
+    before = robot.read_text()
+    exit_code, printed = run_calibrate("plane", cell, jog, plane_joints([0.0, 0.0, 0.0], heights, xy))
+    assert exit_code == 3, printed
+    assert f"refused: {code}:" in printed
+    assert robot.read_text() == before and not list(tmp_path.glob("*.bak"))
+
+
+def test_calibrate_tool_recovers_a_known_offset_from_the_simulated_arm(tmp_path: Path, sim) -> None:
+    arm, jog = sim
+    cell, robot = cell_files(tmp_path, arm, [0.0, 0.0, 0.0])
+    model = load_robot(robot)
+    flange = Kinematics(model)  # tool offset 0: the TCP is the flange
+    poses = flange_poses(TOOL_OFFSET, TIP, TILTS_DEG[:5])
+    joints = []
+    for pose in poses:
+        result = flange.ik(pose)
+        assert result.all_ok
+        joints.append(result.q[0])
+    code, printed = run_calibrate("tool", cell, jog, np.array(joints))
+    assert code == 0, printed
+    written = load_robot(robot).tool_offset_mm
+    assert np.abs(written[:3, 3] - TOOL_OFFSET).max() < 0.05
+    np.testing.assert_allclose(written[:3, :3], np.eye(3), atol=1e-12)
+    assert "tool fitted: residual max" in printed
+
+
+def test_calibrate_aborts_when_the_input_ends_early(tmp_path: Path, sim) -> None:
+    arm, _ = sim
+    cell, robot = cell_files(tmp_path, arm, [0.0, 0.0, 0.0])
+    proc = subprocess.run(
+        [sys.executable, "-m", "cell.cli", "calibrate", "plane", "--config", str(cell)],
+        input="\n", capture_output=True, text=True, timeout=60,
+    )
+    assert proc.returncode == 1
+    assert "aborted after 1 of 3 points" in proc.stderr
+    assert not list(tmp_path.glob("*.bak"))
