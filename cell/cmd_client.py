@@ -46,6 +46,8 @@ def job_from_args(args: argparse.Namespace) -> dict[str, Any]:
     else:
         picture = picture_document(path.read_bytes(), drawing_fields(args))
     job: dict[str, Any] = {"picture": picture, "priority": args.priority, "dry_run": args.dry_run}
+    if args.preview:
+        job["preview"] = True
     placement = {k: v for k, v in (("width_mm", args.width_mm), ("origin_mm", args.origin_mm), ("scale", args.scale))
                  if v is not None}
     if placement:
@@ -172,6 +174,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--origin-mm", type=float, nargs=2, metavar=("X", "Y"), help="picture centre on the plane, mm")
     p.add_argument("--speed", type=float, help="drawing speed, mm/s")
     p.add_argument("--clearance", type=float, help="travel height above the plane, mm")
+    p.add_argument("--preview", action="store_true",
+                   help="run the whole job in the air, lifted by the clearance height along the plane normal")
     p.add_argument("--method", choices=sorted(METHODS), help="ordering method")
     p.add_argument("--seed", type=int, help="ordering seed")
     p.add_argument("--priority", type=int, default=0, help="higher runs first")

@@ -49,6 +49,8 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="paper-arm", help="robot preset or robot TOML path (default: paper-arm)")
     parser.add_argument("--speed", type=float, default=TrajectoryParams.draw_speed_mm_s, help="drawing speed, mm/s")
     parser.add_argument("--clearance-mm", type=float, default=TrajectoryParams.clearance_mm, help="travel height above the plane, mm")
+    parser.add_argument("--preview", action="store_true",
+                        help="plan the whole job in the air: lifted by the clearance height along the plane normal")
     add_drawing_options(parser)
     parser.add_argument("--plots", action="store_true",
                         help="also write joints.png, tool_path.png, order.png, convergence.png (needs matplotlib; ~1.5 s)")
@@ -73,6 +75,7 @@ def request_from_args(picture: str, args: argparse.Namespace) -> PlanRequest:
         seed=args.seed,
         return_to_start=not args.no_return,
         robot=args.robot,
+        preview=args.preview,
         trajectory=TrajectoryParams(draw_speed_mm_s=args.speed, clearance_mm=args.clearance_mm),
     )
     if Path(picture).suffix.lower() == ".json":

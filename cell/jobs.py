@@ -190,6 +190,9 @@ class JobSpec(BaseModel):
     start_mm: Point | None = Field(default=None, description="tool start (x, y) on the plane, mm")
     return_to_start: bool | None = Field(default=None, description="travel back to the start at the end")
     dry_run: bool = Field(default=False, description="plan and validate only, never move the arm")
+    preview: bool = Field(
+        default=False, description="run the whole plan in the air, lifted by the clearance height along the plane normal"
+    )
     priority: int = Field(default=0, ge=-1000, le=1000, description="higher runs first; FIFO within a priority")
 
     @field_validator("method")

@@ -29,6 +29,7 @@ def plan_request(spec: JobSpec, defaults: PlanningSection, robot: str) -> PlanRe
         method=spec.method or defaults.method,
         seed=defaults.seed if spec.seed is None else spec.seed,
         start_mm=spec.start_mm,
+        preview=spec.preview,
         return_to_start=defaults.return_to_start if spec.return_to_start is None else spec.return_to_start,
         extraction=ExtractionOptions(
             max_pixels=defaults.max_pixels, max_contours=defaults.max_contours, max_points=defaults.max_points

@@ -69,6 +69,8 @@ class PlanRequest:
         robot: a robot preset (``config/robots/``) or a robot TOML path.
         work_plane: where the picture's plane lies in the robot base frame; None = the robot's
             default work plane.
+        preview: plan the whole job in the air: on the work plane lifted by the clearance height
+            along its normal (the same motion shifted, every stage and the validation on it).
         trajectory: drawing speed, heights, Cartesian limits and the other trajectory settings.
     """
 
@@ -84,6 +86,7 @@ class PlanRequest:
     random_shuffles: int = 20
     robot: str = "paper-arm"
     work_plane: WorkPlane | None = None
+    preview: bool = False
     trajectory: TrajectoryParams = field(default_factory=TrajectoryParams)
 
 
@@ -140,6 +143,7 @@ class PlanResult:
             "robot": robot,
             "tool_offset_mm": robot.pop("tool_offset_mm"),
             "work_plane": self.work_plane.to_dict(),
+            "preview_lift_mm": params.clearance_mm if self.request.preview else None,
             "draw_height_mm": params.draw_height_mm,
             "clearance_mm": params.clearance_mm,
             "period_s": self.trajectory.period_s,
@@ -205,6 +209,8 @@ def plan(request: PlanRequest) -> PlanResult:
         robot = load_robot(request.robot)
         kinematics = Kinematics(robot)
         work_plane = request.work_plane or robot.default_work_plane
+        if request.preview:
+            work_plane = work_plane.lifted(request.trajectory.clearance_mm)
 
     t0 = time.perf_counter()
     with where("contours"):

@@ -84,6 +84,10 @@ class WorkPlane:
         """(3,) unit normal in the base frame (the direction the tool lifts)."""
         return self.rotation[:, 2]
 
+    def lifted(self, height_mm: float) -> WorkPlane:
+        """The same plane moved ``height_mm`` (mm) along its normal (a preview in the air)."""
+        return WorkPlane(self.origin_mm + self.normal * height_mm, self.rotation)
+
     def to_base(self, xy: np.ndarray, height_mm: float | np.ndarray = 0.0) -> np.ndarray:
         """Plane points to the base frame.
 
