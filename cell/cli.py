@@ -33,6 +33,7 @@ COMMANDS: dict[str, Command] = {
     "submit": Command("cell.cmd_client", "submit a picture (PNG/JPEG, SVG, DXF, or JSON contours in mm) to the cell"),
     "jobs": Command("cell.cmd_client", "list the cell's recent jobs"),
     "cancel": Command("cell.cmd_client", "cancel a job (the arm stops in a controlled way)"),
+    "speed": Command("cell.cmd_client", "set the running job's speed override (10-100 percent of its planned speed)"),
     "schema": Command("cell.cmd_client", "print the job's JSON Schema"),
     "router": Command("cell.cmd_router", "run a Zenoh router (e.g. config/zenoh-router-secure.json5)"),
     "watch": Command("cell.cmd_watch", "live terminal dashboard of the cell"),

@@ -102,6 +102,10 @@ class CellClient:
         """Cancel a job."""
         return self.query(self.keys.job_cancel(job_id))
 
+    def speed(self, job_id: str, percent: float) -> dict[str, Any]:
+        """Set the running job's speed to ``percent`` (10-100) of its planned speed."""
+        return self.query(self.keys.job_speed(job_id), json.dumps({"percent": percent}))
+
     def info(self, job_id: str) -> dict[str, Any]:
         """A job's record: state, request, events, plan summary (no contours, no trajectory
         summary: see :meth:`plan`), execution."""

@@ -1,4 +1,4 @@
-"""Client sub-commands: ``submit PICTURE [--wait]``, ``jobs``, ``cancel ID``, ``schema``.
+"""Client sub-commands: ``submit PICTURE [--wait]``, ``jobs``, ``cancel ID``, ``speed ID PERCENT``, ``schema``.
 
 They reach the daemon over Zenoh at the endpoints of the cell config (``--config``) or
 ``--connect``. Exit codes: 0 success (a job done, or queued without ``--wait``), 1 the job ended
@@ -66,7 +66,9 @@ def progress_line(doc: dict[str, Any]) -> str:
         return f"{doc.get('state', '?')}"
     done = int(round(progress["fraction"] * _BAR))
     contour = f" contour {progress['contour']}" if progress.get("contour") is not None else f" {progress['segment']}"
-    return f"[{'#' * done}{'.' * (_BAR - done)}] {progress['fraction']:4.0%}{contour}, ETA {progress['eta_s']:5.1f} s"
+    speed = progress.get("speed", 1.0)
+    slowed = f", speed {speed:.0%}" if speed < 1.0 else ""
+    return f"[{'#' * done}{'.' * (_BAR - done)}] {progress['fraction']:4.0%}{contour}, ETA {progress['eta_s']:5.1f} s{slowed}"
 
 
 class ProgressPrinter:
@@ -152,6 +154,14 @@ def run_schema(_args: argparse.Namespace) -> int:
     return 0
 
 
+def run_speed(args: argparse.Namespace) -> int:
+    """``speed ID PERCENT``."""
+    with open_client(args) as client:
+        reply = client.speed(args.id, args.percent)
+    print(json.dumps(reply))
+    return 2 if "error" in reply else 0
+
+
 def guarded(run: Any) -> Any:
     """``run`` with configuration and daemon-unreachable errors turned into exit code 2."""
     def wrapped(args: argparse.Namespace) -> int:
@@ -165,7 +175,7 @@ def guarded(run: Any) -> Any:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``submit``, ``jobs``, ``cancel`` and ``schema``."""
+    """Add ``submit``, ``jobs``, ``cancel``, ``speed`` and ``schema``."""
     p = add_command(subparsers, "submit")
     p.add_argument("picture")
     p.add_argument("--wait", action="store_true", help="follow the job to its end with a progress bar")
@@ -197,6 +207,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--timeout", type=float, default=120.0)
     add_connection_options(p)
     p.set_defaults(func=guarded(run_cancel))
+
+    p = add_command(subparsers, "speed")
+    p.add_argument("id")
+    p.add_argument("percent", type=float, help="percent of the planned speed, 10-100 (the arm ramps to it)")
+    add_connection_options(p)
+    p.set_defaults(func=guarded(run_speed))
 
     p = add_command(subparsers, "schema")
     p.set_defaults(func=run_schema)

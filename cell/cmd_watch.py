@@ -2,19 +2,27 @@
 
 Subscribes to the heartbeat, the robot joints, every job's status and plan metrics; shows the
 daemon (which instance holds the cell, and when the holder changed) and robot state, the
-queue, the current job's progress and the latest metrics.
+queue, the current job's progress and the latest metrics. On a terminal, keys change the
+running job's speed override (``jobs/<id>/speed``, operators only): ``-`` / ``+`` by 10 %,
+``1`` ... ``9`` to 10 ... 90 %, ``0`` back to 100 %.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import select
 import sys
+import termios
 import threading
 import time
+import tty
+from collections.abc import Iterator
 from typing import Any
 
 from cell.cli import add_command
+from cell.client import CellClient, CellClientError
 from cell.cmd_client import guarded, add_connection_options, open_client, progress_line
 from cell.instance import Instance
 
@@ -36,6 +44,7 @@ class Dashboard:
         self.holder: Instance | None = None
         self.previous_holder: Instance | None = None
         self.holder_changed_at = 0.0
+        self.note = ""
 
     def _saw(self, doc: dict[str, Any]) -> None:
         """Note the publishing instance (lock held); a new one is a change of holder."""
@@ -98,7 +107,10 @@ class Dashboard:
         ]
         current = next((j for j in jobs if j["id"] == hb.get("current_job")), None)
         if current is not None:
-            lines += [f"current job {current['id']}: {progress_line(current)}", ""]
+            lines += [f"current job {current['id']}: {progress_line(current)}",
+                      "speed: - / + by 10 %, 1-9: 10-90 %, 0: 100 %", ""]
+        if self.note:
+            lines += [self.note, ""]
         if metrics:
             m = metrics.get("metrics", {})
             lines.append(
@@ -114,6 +126,49 @@ class Dashboard:
         return "\n".join(lines)
 
 
+def speed_for_key(key: str, current: float) -> float | None:
+    """The speed (percent) key ``key`` asks for when the job runs at ``current`` percent, or None."""
+    if key == "-":
+        return max(10.0, current - 10.0)
+    if key == "+":
+        return min(100.0, current + 10.0)
+    if key.isdigit():
+        return 100.0 if key == "0" else 10.0 * int(key)
+    return None
+
+
+def on_key(board: Dashboard, client: CellClient, key: str) -> None:
+    """Apply a speed key to the current job; the reply becomes the dashboard's note."""
+    with board.lock:
+        job_id = board.heartbeat.get("current_job")
+        progress = (board.jobs.get(job_id) or {}).get("progress") or {}
+    percent = speed_for_key(key, 100.0 * progress.get("speed", 1.0))
+    if job_id is None or percent is None:
+        return
+    try:
+        reply = client.speed(job_id, percent)
+    except CellClientError as exc:
+        reply = {"error": "no_reply", "details": str(exc)}
+    note = f"speed {percent:.0f} % asked" if "error" not in reply else f"speed refused: {reply['error']}: {reply.get('details')}"
+    with board.lock:
+        board.note = note
+
+
+@contextlib.contextmanager
+def keys_read() -> Iterator[bool]:
+    """Single keys from a terminal on stdin (cbreak mode, restored after); yields False when
+    stdin is not a terminal."""
+    if not sys.stdin.isatty():
+        yield False
+        return
+    saved = termios.tcgetattr(sys.stdin)
+    tty.setcbreak(sys.stdin)
+    try:
+        yield True
+    finally:
+        termios.tcsetattr(sys.stdin, termios.TCSADRAIN, saved)
+
+
 def run(args: argparse.Namespace) -> int:
     """Redraw until Ctrl-C."""
     board = Dashboard()
@@ -125,20 +180,29 @@ def run(args: argparse.Namespace) -> int:
         client.subscribe(keys.job_metrics("*"), board.on_metrics)
         started = time.monotonic()
         try:
-            while True:
-                if args.once and not board.heartbeat_seen:
-                    if time.monotonic() - started > _ONCE_TIMEOUT_S:
-                        print("no heartbeat from the cell", file=sys.stderr)
-                        return 2
-                    time.sleep(0.05)
-                    continue
-                sys.stdout.write(("" if args.once else _CLEAR) + board.render() + "\n")
-                sys.stdout.flush()
-                if args.once:
-                    return 0
-                time.sleep(_REDRAW_S)
+            with keys_read() as interactive:
+                return _loop(args, board, client, started, interactive and not args.once)
         except KeyboardInterrupt:
             return 0
+
+
+def _loop(args: argparse.Namespace, board: Dashboard, client: CellClient, started: float, interactive: bool) -> int:
+    """Draw (once, or every ``_REDRAW_S`` s taking speed keys) until done."""
+    while True:
+        if args.once and not board.heartbeat_seen:
+            if time.monotonic() - started > _ONCE_TIMEOUT_S:
+                print("no heartbeat from the cell", file=sys.stderr)
+                return 2
+            time.sleep(0.05)
+            continue
+        sys.stdout.write(("" if args.once else _CLEAR) + board.render() + "\n")
+        sys.stdout.flush()
+        if args.once:
+            return 0
+        if interactive and select.select([sys.stdin], [], [], _REDRAW_S)[0]:
+            on_key(board, client, sys.stdin.read(1))
+        elif not interactive:
+            time.sleep(_REDRAW_S)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -37,6 +37,7 @@ from cell.planner_worker import PlannerWorker
 from cell.retention import RetentionWorker
 from cell.scheduler import Scheduler
 from cell.settings import CellSettings, SettingsError, load_settings
+from cell.speed import speed_override
 from cell.store import JobRecord, JobStore, plan_summary
 from cell.zenoh_api import CellApi, Handlers, daemon_config, encode
 from drivers.jaka import JakaConfig
@@ -152,7 +153,10 @@ class Daemon:
         executor = Executor(self.stream_driver, limits, lambda: self.settings.driver, board, lambda: self.scheduler.wake())
         self.executor = executor
         self.scheduler = Scheduler(board, planner, executor, lambda: self.settings)
-        handlers = Handlers(self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list, self._plan)
+        handlers = Handlers(
+            self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list, self._plan,
+            speed=lambda job_id, payload, params: speed_override(self.store, executor.set_speed, job_id, payload, params),
+        )
         self.api.serve(handlers, self._on_displaced)
         for record in recovered:
             board.announce(record)

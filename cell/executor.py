@@ -65,17 +65,21 @@ def _draw_contour(label: str) -> int | None:
 
 
 def progress_doc(plan: PlannedJob, progress: StreamProgress) -> dict[str, Any]:
-    """Progress of a stream: fraction sent, current segment and contour, ETA (s)."""
+    """Progress of a stream: fraction of the plan done, current segment and contour, speed
+    fraction (asked for and in effect) and ETA (s: the plan's remaining time at the asked speed)."""
     n = len(plan.setpoints)
-    i = min(max(progress.sent_index, 0), n - 1)
+    at = progress.sent_index if progress.plan_position is None else progress.plan_position
+    i = min(max(int(at), 0), n - 1)
     label = str(plan.labels[i])
     return {
-        "fraction": (progress.sent_index + 1) / n,
-        "setpoint": progress.sent_index + 1,
+        "fraction": (at + 1) / n,
+        "setpoint": i + 1,
         "setpoints": n,
         "segment": label,
         "contour": _draw_contour(label),
-        "eta_s": (n - 1 - progress.sent_index) * plan.period_s,
+        "eta_s": (n - 1 - at) * plan.period_s / progress.target_speed,
+        "speed": progress.target_speed,
+        "speed_now": progress.speed,
         "late_cycles": progress.late_cycles,
         "decelerating": progress.decelerating,
     }
@@ -171,6 +175,15 @@ class Executor:
             slot.cancel.set()
         self._wake.set()
         return True
+
+    def set_speed(self, job_id: str, fraction: float) -> bool:
+        """Speed override of running job ``job_id`` (``fraction`` of its planned speed, 0.1-1);
+        False if it is not the job streaming its plan right now."""
+        with self._lock:
+            slot = self._slot
+            if slot is None or slot.plan.job_id != job_id or not self._streaming:
+                return False
+        return self.driver.set_speed(fraction)
 
     def close(self) -> None:
         """Stop the thread (a running job is stopped as interrupted first), disconnect the arm."""

@@ -59,6 +59,8 @@ class ErrorCode(str, enum.Enum):
     STORAGE_ERROR = "storage_error"
     UNKNOWN_JOB = "unknown_job"
     NOT_CANCELLABLE = "not_cancellable"
+    NOT_RUNNING = "not_running"
+    INVALID_SPEED = "invalid_speed"
     PLANNER_CRASHED = "planner_crashed"
     PLANNING_TIMEOUT = "planning_timeout"
     INTERNAL_ERROR = "internal_error"

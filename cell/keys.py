@@ -93,6 +93,10 @@ class CellKeys:
         """Queryable: cancel the job."""
         return self.job(job_id, "cancel")
 
+    def job_speed(self, job_id: str) -> str:
+        """Queryable: the running job's speed override."""
+        return self.job(job_id, "speed")
+
     def job_info(self, job_id: str) -> str:
         """Queryable: the job's record (request, events, plan summary, execution)."""
         return self.job(job_id, "info")

@@ -89,6 +89,8 @@ class Handlers:
     list_jobs: Callable[[dict[str, str]], dict[str, Any]]
     #: the JSON text of a job's full plan reply, built from stored text (no parsing)
     plan: Callable[[str], str]
+    #: the speed override: job id, payload, parameters
+    speed: Callable[[str, bytes, dict[str, str]], dict[str, Any]]
 
 
 class CellApi:
@@ -146,6 +148,8 @@ class CellApi:
             s.declare_queryable(k.job_cancel("*"), self._queryable(lambda q: h.cancel(k.job_id_of(str(q.key_expr))))),
             s.declare_queryable(k.job_info("*"), self._queryable(lambda q: h.info(k.job_id_of(str(q.key_expr))))),
             s.declare_queryable(k.job_plan("*"), self._queryable(lambda q: h.plan(k.job_id_of(str(q.key_expr))))),
+            s.declare_queryable(k.job_speed("*"), self._queryable(
+                lambda q: h.speed(k.job_id_of(str(q.key_expr)), decode(q.payload), dict(q.parameters)))),
             s.declare_subscriber(k.enqueue, self._on_enqueue),
         ]
         self._heartbeat = s.declare_publisher(k.status)

@@ -134,12 +134,19 @@ class StreamProgress:
     :param accepted_index: index of the last input setpoint the robot accepted (-1: none).
     :param late_cycles: late sends so far.
     :param decelerating: a stop profile is being streamed.
+    :param plan_position: position in the input setpoints reached (index, fractional) when a speed
+        override resamples them (then ``sent_index`` counts the setpoints sent); None: ``sent_index``.
+    :param speed: the speed fraction in effect (1.0: as planned).
+    :param target_speed: the speed fraction asked for (``speed`` ramps to it).
     """
 
     sent_index: int
     accepted_index: int
     late_cycles: int
     decelerating: bool
+    plan_position: float | None = None
+    speed: float = 1.0
+    target_speed: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -215,6 +222,11 @@ class Driver(ABC):
     @abstractmethod
     def disconnect(self) -> None:
         """Stop, leave servo mode where possible, close every connection and thread."""
+
+    def set_speed(self, fraction: float) -> bool:
+        """Ask the running stream to go at ``fraction`` (0.1-1) of its planned speed; False when
+        no stream runs or the driver has no speed override (this default)."""
+        return False
 
     @property
     @abstractmethod

@@ -12,7 +12,9 @@ load while the send thread waits for it.
 
 Threads: the *command reader* reads the command pipe (a :class:`~drivers.stream_messages.Cancel`
 or :class:`~drivers.stream_messages.Stop` sets the stream's cancel token at once, even while the
-main thread streams); the *main* thread runs each command in turn (a stream runs in
+main thread streams; a :class:`~drivers.stream_messages.SetSpeed` asks the stream's
+:class:`~drivers.time_scale.TimeScaler` for a new speed: every stream's setpoints are pulled from
+one, which gives the plan's own samples unchanged at full speed); the *main* thread runs each command in turn (a stream runs in
 :meth:`JakaDriver.stream`, whose send loop is on its own real-time thread and only ever hands
 progress to this one through an in-memory queue); the *state reporter* forwards each status
 packet, at least every :data:`~drivers.stream_messages.BEAT_S` (the liveness beat).
@@ -42,8 +44,10 @@ import sys
 import threading
 import time
 
+from drivers.base import StreamProgress
 from drivers.jaka import JakaDriver
 from drivers.realtime import lock_memory, set_thread_realtime
+from drivers.time_scale import TimeScaler
 from drivers.stream_messages import (
     ATOMIC_FRAME_BYTES,
     BEAT_S,
@@ -59,6 +63,7 @@ from drivers.stream_messages import (
     Prepare,
     ProgressReport,
     Reply,
+    SetSpeed,
     StateReport,
     Stop,
     StreamOrder,
@@ -153,6 +158,7 @@ class StreamHost:
         self._parent_pid = parent_pid
         self._queue: queue.SimpleQueue[Command | None] = queue.SimpleQueue()
         self._cancels: dict[int, threading.Event] = {}
+        self._scalers: dict[int, TimeScaler] = {}
         self._cancels_lock = threading.Lock()
         self._closing = threading.Event()
 
@@ -196,6 +202,12 @@ class StreamHost:
                 if event is not None:
                     event.set()
                 continue
+            elif isinstance(message, SetSpeed):
+                with self._cancels_lock:
+                    scaler = self._scalers.get(message.seq)
+                if scaler is not None:
+                    log.info("stream %d: speed %.0f%% asked", message.seq, 100 * scaler.request(message.fraction))
+                continue
             elif isinstance(message, (Stop, Exit)):
                 self._cancel_all()
             self._queue.put(message)  # type: ignore[arg-type]
@@ -227,15 +239,20 @@ class StreamHost:
         self._reports.deliver(Reply(command.seq, error))
 
     def _stream(self, order: StreamOrder) -> None:
+        scaler = TimeScaler(order.setpoints, self._driver.limits, order.period_s)
         with self._cancels_lock:
             cancel = self._cancels[order.seq]
+            self._scalers[order.seq] = scaler
         token = _StreamToken(cancel, self._parent_pid)
 
-        def post(progress: object) -> None:
-            self._reports.offer(ProgressReport(order.seq, progress))  # type: ignore[arg-type]
+        def post(progress: StreamProgress) -> None:
+            timed = dataclasses.replace(
+                progress, plan_position=scaler.position, speed=scaler.rate, target_speed=scaler.target
+            )
+            self._reports.offer(ProgressReport(order.seq, timed))
 
         try:
-            result = self._driver.stream(order.setpoints, order.period_s, on_progress=post, cancel=token)
+            result = self._driver.stream(scaler, order.period_s, on_progress=post, cancel=token)
             report: Outcome | Reply = Outcome(
                 order.seq, dataclasses.replace(result, error=None),
                 None if result.error is None else WireError.of(result.error),
@@ -246,6 +263,7 @@ class StreamHost:
         finally:
             with self._cancels_lock:
                 self._cancels.pop(order.seq, None)
+                self._scalers.pop(order.seq, None)
         if os.getppid() != self._parent_pid:
             log.warning("the daemon died during stream %d: the arm was brought to rest", order.seq)
         self._reports.deliver(report)

@@ -6,7 +6,7 @@ process (:mod:`drivers.stream_host`):
 - the command pipe, daemon -> stream process (blocking): :class:`Configure` (first, once), then
   :class:`Connect`, :class:`Prepare`, :class:`StreamOrder` (carries the whole setpoint array,
   so every setpoint is in the stream process before the first is sent), :class:`Cancel`,
-  :class:`Stop`, :class:`Disconnect`, :class:`Exit`;
+  :class:`SetSpeed` (the live speed override), :class:`Stop`, :class:`Disconnect`, :class:`Exit`;
 - the report pipe, stream process -> daemon (non-blocking on the writer's side): :class:`Hello`,
   :class:`StateReport` (the arm's latest state, at least every :data:`BEAT_S`: also the stream
   process's liveness beat), :class:`ProgressReport`, :class:`Reply` (to Connect, Prepare, Stop,
@@ -89,6 +89,14 @@ class Cancel(_Numbered):
 
 
 @dataclass(frozen=True)
+class SetSpeed(_Numbered):
+    """Change the speed of stream ``seq`` to ``fraction`` of the planned speed (no reply: the
+    stream's progress reports the speed; see :mod:`drivers.time_scale`)."""
+
+    fraction: float
+
+
+@dataclass(frozen=True)
 class Stop(_Numbered):
     """Controlled stop of any running stream, then leave servo mode (reply: :class:`Reply`)."""
 
@@ -103,7 +111,7 @@ class Exit(_Numbered):
     """Disconnect and end the stream process (no reply: the process exits)."""
 
 
-Command = Connect | Prepare | StreamOrder | Cancel | Stop | Disconnect | Exit
+Command = Connect | Prepare | StreamOrder | Cancel | SetSpeed | Stop | Disconnect | Exit
 
 
 # -- stream process -> daemon ----------------------------------------------------------------

@@ -67,6 +67,7 @@ from drivers.stream_messages import (
     Prepare,
     ProgressReport,
     Reply,
+    SetSpeed,
     StateReport,
     Stop,
     StreamOrder,
@@ -271,6 +272,19 @@ class ProcessDriver(Driver):
                 return self._lost(exc, last)
             finally:
                 self._streaming = None
+
+    def set_speed(self, fraction: float) -> bool:
+        """Ask the running stream for ``fraction`` (0.1-1) of its planned speed (the stream
+        process ramps to it, see :mod:`drivers.time_scale`); False if no stream runs."""
+        seq, child = self._streaming, self._child
+        if seq is None or child is None or child.gone.is_set():
+            return False
+        try:
+            self._send_to(child, SetSpeed(seq, float(fraction)))
+        except StreamProcessError as exc:
+            log.warning("cannot change the speed: %s", exc)
+            return False
+        return True
 
     def stop(self) -> None:
         """Controlled stop of a running stream (waits for it), then leave servo mode."""

@@ -75,17 +75,21 @@ def no_reply(client: SecureClient, key: str, payload: str | None = None) -> floa
     return time.monotonic() - started
 
 
-def test_operator_job_runs_and_a_viewer_can_neither_submit_nor_cancel(cell: Cell) -> None:
+def test_operator_job_runs_and_a_viewer_can_neither_submit_nor_cancel_nor_set_the_speed(cell: Cell) -> None:
     doc = job(id="op-square")
     with cell.client("operator", timeout_s=10) as op, cell.client("viewer") as viewer:
         assert op.submit(doc) == {"id": "op-square", "state": "queued"}
         wait_state(op, "op-square", {"running"}, timeout_s=60)
         refused_s = [
             no_reply(viewer, KEYS.job_cancel("op-square")),
+            no_reply(viewer, KEYS.job_speed("op-square"), '{"percent": 50}'),
             no_reply(viewer, KEYS.submit, '{"id": "viewer-get", "picture": {"contours": [[[0,0],[9,0],[9,9]]]}}'),
             no_reply(viewer, f"{KEYS.root}/**"),
         ]
         viewer.enqueue(job(id="viewer-put", dry_run=True))
+        # the operator may set the speed (100 %: the stream stays the plan itself, checked below)
+        speed = op.speed("op-square", 100)
+        assert speed == {"id": "op-square", "state": "running", "percent": 100.0} or speed["error"] == "not_running"
         final = op.follow("op-square", timeout_s=60)
         assert final["state"] == "done", final
         events = [e["state"] for e in op.info("op-square")["events"]]

@@ -1,0 +1,145 @@
+"""Live speed override: the time scaler against independent references, and a running job slowed
+and sped up again over Zenoh, checked on what the simulated arm recorded."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy.interpolate import make_interp_spline
+
+from cell.cmd_fake_robot import load_limits
+from drivers.time_scale import MAX_SPEED, MIN_SPEED, TimeScaler, control_points, evaluate
+from planning.kinematics import Kinematics, load_robot
+from planning.pipeline import PlanRequest, plan
+from planning.trajectory import TrajectoryParams
+from planning.trajectory.differences import limit_ratios
+from support_daemon import ROBOT, SQUARE, arm, daemons, job, planned  # noqa: F401 (fixtures)
+
+LIMITS = load_limits(ROBOT)
+#: What the wire's rounding (to 1e-6 deg, so at most half that per setpoint) can add to the
+#: recorded setpoints' velocity, acceleration and jerk ratios (first, second, third differences).
+_QUANTUM_RAD = np.radians(1e-6)
+_WIRE_SLACK = np.array([
+    _QUANTUM_RAD / 0.008 / LIMITS.servo_velocity_rad_s.min(),
+    2 * _QUANTUM_RAD / 0.008**2 / LIMITS.acceleration_rad_s2.min(),
+    4 * _QUANTUM_RAD / 0.008**3 / LIMITS.jerk_rad_s3.min(),
+])
+
+
+def ratios(q: np.ndarray, period_s: float = 0.008) -> np.ndarray:
+    """(3,) worst joint |v|/v_servo, |a|/a_max, |j|/j_max of uniform samples ``q``."""
+    lim = LIMITS
+    return limit_ratios(q, period_s, lim.servo_velocity_rad_s, lim.acceleration_rad_s2, lim.jerk_rad_s3).max(axis=1)
+
+
+@pytest.fixture(scope="module")
+def trajectory() -> np.ndarray:
+    """A plan that uses its limits (moves at full jerk): a square and a stroke at 40 mm/s."""
+    result = plan(PlanRequest(polylines=[SQUARE, {"points": [[12.0, -6.0], [20.0, 6.0]], "closed": False}],
+                              robot=ROBOT, trajectory=TrajectoryParams(draw_speed_mm_s=40.0)))
+    assert result.validation.passed
+    assert ratios(result.trajectory.q)[2] > 0.95  # the check below is not trivially met
+    return result.trajectory.q
+
+
+def test_full_speed_streams_the_plan_itself(trajectory: np.ndarray) -> None:
+    out = np.array(list(TimeScaler(trajectory, LIMITS, 0.008)))
+    assert np.array_equal(out, trajectory)
+
+
+def test_the_interpolant_is_the_cubic_spline_through_the_samples(trajectory: np.ndarray) -> None:
+    pad = 40  # held samples: the plan is at rest beyond its ends
+    padded = np.concatenate([np.repeat(trajectory[:1], pad, 0), trajectory, np.repeat(trajectory[-1:], pad, 0)])
+    reference = make_interp_spline(np.arange(len(padded)) - pad, padded, k=3)
+    s = np.random.default_rng(7).uniform(0, len(trajectory) - 1, 500)
+    np.testing.assert_allclose(evaluate(control_points(trajectory), s), reference(s), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(evaluate(control_points(trajectory), np.arange(len(trajectory))), trajectory,
+                               rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("speed", [0.9, 0.5, 0.1])
+def test_a_slower_speed_from_the_start_keeps_the_limits_and_ends_on_the_last_sample(trajectory, speed) -> None:
+    scaler = TimeScaler(trajectory, LIMITS, 0.008)
+    scaler.request(speed)
+    out = np.array(list(scaler))
+    assert np.array_equal(out[-1], trajectory[-1]) and np.array_equal(out[0], trajectory[0])
+    assert len(out) > 0.95 * len(trajectory) / speed
+    assert np.all(ratios(out) <= 1.0)
+    # asked before the start: no ramp; v, a, j scale by the speed, its square and cube, the jerk up
+    # to the cubic spline's overshoot between samples at the plan's jerk steps (~30 % at 0.1-0.3)
+    v, a, j = ratios(out)
+    assert v <= 1.02 * speed and a <= 1.1 * speed**2 and j <= 1.5 * speed**3
+
+
+def test_random_changes_mid_stream_keep_every_difference_within_the_limits(trajectory: np.ndarray) -> None:
+    rng = np.random.default_rng(16)
+    for _ in range(5):
+        scaler = TimeScaler(trajectory, LIMITS, 0.008)
+        asks = dict(zip(rng.integers(1, 900, 6).tolist(), rng.uniform(0.05, 1.2, 6).tolist()))
+        out, positions = [], []
+        for k, row in enumerate(scaler):
+            out.append(row)
+            positions.append(scaler.position)
+            if k in asks:
+                scaler.request(asks[k])
+        q = np.array(out)
+        assert np.all(ratios(q) <= 1.0), ratios(q)
+        assert np.all(np.diff(positions) > 0) and np.array_equal(q[-1], trajectory[-1])
+        assert scaler.ramps >= 1
+        # every setpoint lies on the planned trajectory (the spline through its samples)
+        np.testing.assert_allclose(q, evaluate(control_points(trajectory), np.array(positions)), rtol=0, atol=1e-8)
+
+
+def test_requests_are_clamped_to_the_override_range(trajectory: np.ndarray) -> None:
+    scaler = TimeScaler(trajectory, LIMITS, 0.008)
+    assert scaler.request(0.01) == MIN_SPEED and scaler.request(7.0) == MAX_SPEED
+
+
+def tool_on_plane(q: np.ndarray) -> np.ndarray:
+    """Tool positions (N, 2) on the robot's work plane, mm."""
+    model = load_robot(ROBOT)
+    return model.default_work_plane.to_plane(Kinematics(model).fk(q)[:, :3, 3])[:, :2]
+
+
+def test_a_running_job_slowed_and_sped_up_over_zenoh(daemons, arm) -> None:
+    d = daemons(arm)
+    doc = job(id="override-1")
+    expected = planned(doc)
+    n, period = len(expected.trajectory.q), expected.trajectory.period_s
+    statuses: list[dict[str, Any]] = []
+    replies: list[dict[str, Any]] = []
+
+    def on_status(status: dict[str, Any]) -> None:
+        statuses.append(status)
+        fraction = status.get("progress", {}).get("fraction", 0.0)
+        if fraction > 0.15 and not replies:
+            replies.append(c.speed("override-1", 40))
+        elif fraction > 0.6 and len(replies) == 1:
+            replies.append(c.speed("override-1", 100))
+
+    with d.client() as c:
+        assert c.speed("override-1", 50)["error"] == "unknown_job"
+        assert c.submit(doc)["state"] == "queued"
+        final = c.follow("override-1", on_status, timeout_s=90)
+        assert final["state"] == "done", final
+        after = c.speed("override-1", 50)
+        bad = [c.speed("override-1", p) for p in (5, 101)] + [c.query(c.keys.job_speed("override-1"), "{}")]
+    assert replies == [{"id": "override-1", "state": "running", "percent": 40.0},
+                       {"id": "override-1", "state": "running", "percent": 100.0}]
+    assert after["error"] == "not_running" and all(r["error"] == "invalid_speed" for r in bad)
+    recorded = arm.recorded_joints_rad()
+    assert len(recorded) > n + 50  # slowed for a while
+    assert np.all(ratios(recorded) <= 1.0 + _WIRE_SLACK), ratios(recorded)
+    np.testing.assert_allclose(recorded[-1], expected.trajectory.q[-1], atol=1e-7)
+    # every vertex of the square drawn: within 0.1 mm of the tool's recorded path
+    path = tool_on_plane(recorded)
+    gaps = np.min(np.linalg.norm(path[None, :, :] - np.array(SQUARE, float)[:, None, :], axis=2), axis=1)
+    assert gaps.max() < 0.1, gaps
+    # progress followed the override: at 40 % the ETA is the plan's remaining time / 0.4
+    slowed = [s["progress"] for s in statuses if s.get("progress", {}).get("speed") == 0.4]
+    assert slowed
+    for p in slowed:
+        assert p["eta_s"] == pytest.approx(n * (1 - p["fraction"]) * period / 0.4, rel=1e-9)
+    assert statuses[-1]["execution"]["sent"] == len(recorded)
