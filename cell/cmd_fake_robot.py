@@ -28,8 +28,9 @@ log = logging.getLogger(__name__)
 
 
 def load_limits(model: str) -> ArmLimits:
-    """The ``[limits]`` table of ``config/robots/<model>.toml``."""
-    path = config_path("robots", f"{model}.toml")
+    """The ``[limits]`` table of ``config/robots/<model>.toml``, or of the robot TOML file
+    ``model`` (a path ending in ``.toml``, e.g. a cell's calibrated copy of a preset)."""
+    path = Path(model) if model.endswith(".toml") else config_path("robots", f"{model}.toml")
     with path.open("rb") as f:
         table = tomllib.load(f)
     if "limits" not in table:

@@ -253,6 +253,10 @@ def test_calibrate_plane_on_a_preset_cell_writes_a_copy_and_points_the_cell_at_i
     assert len(list(tmp_path.glob("cell.toml.*.bak"))) == 1
     assert np.abs(load_robot(copy).default_work_plane.origin_mm - PLANE.origin_mm).max() < 0.05
     assert load_robot("jaka-zu7").default_work_plane.origin_mm.tolist() == [400.0, 0.0, 0.0]
+    # the daemon loads the arm's limits from the path cell.robot now names
+    copied, preset = load_limits(str(copy)), load_limits("jaka-zu7")
+    for field in dataclasses.fields(preset):
+        assert np.array_equal(getattr(copied, field.name), getattr(preset, field.name))
 
 
 @pytest.mark.parametrize(("xy", "heights", "code"), [
