@@ -24,31 +24,33 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import logging
+import queue
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 import numpy as np
 
+from cell.calibration import FitOptions, describe, fit_report, write_report
 from cell.cli import add_command
-from cell.robot_file import robot_file_for, write_tool_offset, write_work_plane
-from cell.settings import DEFAULT_CONFIG, SettingsError, load_settings
+from cell.client import CellClient, CellClientError
+from cell.cmd_client import add_connection_options, open_client
+from cell.settings import SettingsError, load_settings
 from drivers.errors import DriverError
 from drivers.jaka.status import StatusChannel
 from planning.calibration import (
+    CALIBRATION_REFUSALS,
     DEFAULT_MAX_RESIDUAL_MM,
     DEFAULT_MIN_ORIENTATION_SPREAD,
     DEFAULT_MIN_SPREAD_MM,
     CalibrationError,
-    fit_plane,
-    fit_tool,
 )
 from planning.errors import RobotModelError
 from planning.kinematics import load_robot
-from planning.kinematics.fk import ForwardKinematics
-from planning.kinematics.model import RobotModel
 
 log = logging.getLogger(__name__)
 
@@ -94,8 +96,9 @@ def prompts(kind: str, count: int) -> list[str]:
     return [f"the fixed point, orientation {i} (tilt the tool differently each time)" for i in range(1, count + 1)]
 
 
-def collect(kind: str, count: int, status: StatusChannel, inp: TextIO, out: TextIO) -> list[np.ndarray]:
-    """Joint angles (rad) of ``count`` points, one per line read from ``inp``."""
+def collect(kind: str, count: int, read: Callable[[], np.ndarray], inp: TextIO, out: TextIO) -> list[np.ndarray]:
+    """Joint angles (rad) of ``count`` points, one per line read from ``inp``, each by ``read()``
+    (raises DriverError when the arm is not seen at rest)."""
     taken: list[np.ndarray] = []
     for i, what in enumerate(prompts(kind, count), start=1):
         while True:
@@ -104,7 +107,7 @@ def collect(kind: str, count: int, status: StatusChannel, inp: TextIO, out: Text
             if not line or line.strip().lower() == "q":
                 raise Aborted(f"aborted after {len(taken)} of {count} points")
             try:
-                q = joints_at_rest(status)
+                q = read()
             except DriverError as exc:
                 print(f"point {i}: {exc}; hold the arm still and press Enter again", file=out, flush=True)
                 continue
@@ -114,31 +117,37 @@ def collect(kind: str, count: int, status: StatusChannel, inp: TextIO, out: Text
     return taken
 
 
-def calibrate_plane(model: RobotModel, joints: list[np.ndarray], args: argparse.Namespace, out: TextIO):
-    """Fit and print the plane through the TCP positions at ``joints``."""
-    tcp = ForwardKinematics(model).fk(np.array(joints))
-    for i, pose in enumerate(tcp, start=1):
-        print(f"point {i}: tool tip at {np.round(pose[:3, 3], 4).tolist()} mm (base frame)", file=out)
-    fit = fit_plane(tcp[:, :3, 3], tcp[0, :3, 2], args.max_residual_mm, args.min_spread_mm)
-    print(f"plane fitted: flatness residual max {fit.max_residual_mm:.4f} mm, RMS {fit.rms_residual_mm:.4f} mm", file=out)
-    print(f"  origin_mm {np.round(fit.plane.origin_mm, 4).tolist()}", file=out)
-    for name, column in (("x_axis", 0), ("y_axis", 1), ("normal", 2)):
-        print(f"  {name} {np.round(fit.plane.rotation[:, column], 6).tolist()}", file=out)
-    return fit
+def remote_joints(client: CellClient) -> Callable[[], np.ndarray]:
+    """A joint reader over Zenoh: the daemon's ``robot/joints`` publications (rad), at rest as
+    :func:`joints_at_rest` decides it."""
+    updates: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
+    client.subscribe(client.keys.joints, lambda _key, doc: updates.put(doc))
+
+    def read() -> np.ndarray:
+        while not updates.empty():
+            updates.get_nowait()  # only what is published after Enter counts
+        deadline = time.monotonic() + _REST_TIMEOUT_S
+        previous = None
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                q = np.asarray(updates.get(timeout=left)["joints_rad"], dtype=float)
+            except queue.Empty:
+                break
+            if previous is not None and np.max(np.abs(q - previous)) <= _REST_TOLERANCE_RAD:
+                return q
+            previous = q
+        raise DriverError(f"no two equal joint publications from the cell within {_REST_TIMEOUT_S:.0f} s")
+
+    return read
 
 
-def calibrate_tool(model: RobotModel, joints: list[np.ndarray], args: argparse.Namespace, out: TextIO):
-    """Fit and print the tool offset from the flange poses at ``joints``."""
-    flange = ForwardKinematics(dataclasses.replace(model, tool_offset_mm=np.eye(4))).fk(np.array(joints))
-    fit = fit_tool(flange, args.max_residual_mm, args.min_orientation_spread)
-    print(f"tool fitted: residual max {fit.max_residual_mm:.4f} mm, RMS {fit.rms_residual_mm:.4f} mm", file=out)
-    print(f"  offset_mm {np.round(fit.offset_mm, 4).tolist()} (flange frame)", file=out)
-    print(f"  touched point {np.round(fit.tip_mm, 4).tolist()} mm (base frame)", file=out)
-    return fit
+def options_of(args: argparse.Namespace) -> FitOptions:
+    """The refusal thresholds given on the command line."""
+    return FitOptions(args.max_residual_mm, args.min_spread_mm, args.min_orientation_spread)
 
 
-def run(args: argparse.Namespace, inp: TextIO = sys.stdin, out: TextIO = sys.stdout) -> int:
-    """``calibrate plane|tool``; returns the exit code."""
+def run_local(args: argparse.Namespace, inp: TextIO, out: TextIO) -> int:
+    """Read the arm's status stream, fit and write here."""
     try:
         config = Path(args.config).expanduser().resolve()
         settings = load_settings(config)
@@ -150,39 +159,83 @@ def run(args: argparse.Namespace, inp: TextIO = sys.stdin, out: TextIO = sys.std
     d = settings.driver
     status = StatusChannel(args.host or d.host, args.status_port or d.status_port, _CONNECT_TIMEOUT_S,
                            _IO_TIMEOUT_S, lambda: False, model.limits.q_min.shape[0])
-    count = args.points or (3 if args.target == "plane" else 4)
     try:
         status.open()
-        joints = collect(args.target, count, status, inp, out)
+        joints = collect(args.target, point_count(args), lambda: joints_at_rest(status), inp, out)
     except (DriverError, Aborted) as exc:
         print(f"tracecell calibrate: {exc}", file=sys.stderr)
         return 1
     finally:
         status.close()
     try:
-        fit = (calibrate_plane if args.target == "plane" else calibrate_tool)(model, joints, args, out)
+        report = fit_report(model, args.target, np.array(joints), options_of(args))
     except CalibrationError as exc:
         print(f"refused: {exc.code}: {exc}", file=out)
         return 3
+    print("\n".join(describe(report)), file=out)
     if args.dry_run:
         print("dry run: nothing written", file=out)
         return 0
-    if args.robot_file:
-        path, cell_backup = Path(args.robot_file).expanduser().resolve(), None
-    else:
-        path, cell_backup = robot_file_for(config, settings.cell.robot, settings.cell.id)
-    if cell_backup is not None:
-        print(f"{config}: cell.robot now {path} (backup {cell_backup})", file=out)
-    saved, _ = write_work_plane(path, fit.plane) if args.target == "plane" else write_tool_offset(path, fit.offset_mm)
-    print(f"written to {path} (backup {saved})", file=out)
+    print_written(write_report(report, config, robot_ref, settings.cell.id), out)
     return 0
+
+
+def run_remote(args: argparse.Namespace, inp: TextIO, out: TextIO) -> int:
+    """Read the joints the daemon publishes; the daemon fits and writes (``calibrate/<target>``)."""
+    try:
+        client = open_client(args)
+    except SettingsError as exc:
+        print(f"tracecell calibrate: {exc}", file=sys.stderr)
+        return 2
+    with client:
+        try:
+            joints = collect(args.target, point_count(args), remote_joints(client), inp, out)
+        except (DriverError, Aborted) as exc:
+            print(f"tracecell calibrate: {exc}", file=sys.stderr)
+            return 1
+        request = {"joints_rad": np.array(joints).tolist(), "write": not args.dry_run,
+                   **dataclasses.asdict(options_of(args))}
+        try:
+            reply = client.query(client.keys.calibrate(args.target), json.dumps(request))
+        except CellClientError as exc:
+            print(f"tracecell calibrate: {exc}", file=sys.stderr)
+            return 2
+    if "error" in reply:
+        print(f"refused: {reply['error']}: {reply.get('details')}", file=out)
+        return 3 if reply["error"] in CALIBRATION_REFUSALS else 2
+    print("\n".join(describe(reply["report"])), file=out)
+    if reply.get("written") is None:
+        print("dry run: nothing written", file=out)
+    else:
+        print_written(reply, out)
+    return 0
+
+
+def print_written(written: dict[str, Any], out: TextIO) -> None:
+    """Say which files were written and where their backups are."""
+    if written.get("cell_backup"):
+        print(f"cell.robot now {written['written']} (cell.toml backup {written['cell_backup']})", file=out)
+    print(f"written to {written['written']} (backup {written['backup']})", file=out)
+
+
+def point_count(args: argparse.Namespace) -> int:
+    """Points to touch: ``--points``, else 3 for the plane and 4 for the tool."""
+    return args.points or (3 if args.target == "plane" else 4)
+
+
+def run(args: argparse.Namespace, inp: TextIO = sys.stdin, out: TextIO = sys.stdout) -> int:
+    """``calibrate plane|tool [--remote]``; returns the exit code."""
+    return (run_remote if args.remote else run_local)(args, inp, out)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``calibrate plane`` and ``calibrate tool``."""
     parser = add_command(subparsers, "calibrate")
     parser.add_argument("target", choices=["plane", "tool"], help="what to calibrate")
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="the cell's cell.toml (driver, robot)")
+    add_connection_options(parser)
+    parser.add_argument("--remote", action="store_true",
+                        help="through the cell's daemon over Zenoh (operators): read the joints it publishes, "
+                             "the daemon fits and writes its robot file")
     parser.add_argument("--robot-file", help="robot TOML to read and write (default: the cell's cell.robot)")
     parser.add_argument("--host", help="controller address (default: driver.host)")
     parser.add_argument("--status-port", type=int, help="status port (default: driver.status_port)")

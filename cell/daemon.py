@@ -27,6 +27,7 @@ from typing import Any
 
 from cell import notify
 from cell.board import JobBoard
+from cell.calibration import RemoteCalibration
 from cell.cmd_fake_robot import load_limits
 from cell.executor import Executor
 from cell.instance import Instance
@@ -36,7 +37,7 @@ from cell.keys import CellKeys
 from cell.planner_worker import PlannerWorker
 from cell.retention import RetentionWorker
 from cell.scheduler import Scheduler
-from cell.settings import CellSettings, SettingsError, load_settings
+from cell.settings import DEFAULT_CONFIG, CellSettings, SettingsError, load_settings
 from cell.speed import speed_override
 from cell.store import JobRecord, JobStore, plan_summary
 from cell.zenoh_api import CellApi, Handlers, daemon_config, encode
@@ -156,6 +157,7 @@ class Daemon:
         handlers = Handlers(
             self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list, self._plan,
             speed=lambda job_id, payload, params: speed_override(self.store, executor.set_speed, job_id, payload, params),
+            calibrate=RemoteCalibration(Path(self.config_path or DEFAULT_CONFIG).resolve(), lambda: self.settings).handle,
         )
         self.api.serve(handlers, self._on_displaced)
         for record in recovered:

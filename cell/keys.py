@@ -105,6 +105,10 @@ class CellKeys:
         """Queryable: the job's whole plan report (contours, trajectory summary, ...)."""
         return self.job(job_id, "plan")
 
+    def calibrate(self, target: str) -> str:
+        """Queryable: fit and write the cell's work plane (``plane``) or tool (``tool``)."""
+        return f"{self.root}/calibrate/{target}"
+
     @staticmethod
     def job_id_of(key: str) -> str:
         """The ``<id>`` chunk of a ``.../jobs/<id>/<leaf>`` key."""

@@ -91,6 +91,8 @@ class Handlers:
     plan: Callable[[str], str]
     #: the speed override: job id, payload, parameters
     speed: Callable[[str, bytes, dict[str, str]], dict[str, Any]]
+    #: calibration: target (plane, tool), payload
+    calibrate: Callable[[str, bytes], dict[str, Any]]
 
 
 class CellApi:
@@ -150,6 +152,8 @@ class CellApi:
             s.declare_queryable(k.job_plan("*"), self._queryable(lambda q: h.plan(k.job_id_of(str(q.key_expr))))),
             s.declare_queryable(k.job_speed("*"), self._queryable(
                 lambda q: h.speed(k.job_id_of(str(q.key_expr)), decode(q.payload), dict(q.parameters)))),
+            s.declare_queryable(k.calibrate("*"), self._queryable(
+                lambda q: h.calibrate(str(q.key_expr).rsplit("/", 1)[-1], decode(q.payload)))),
             s.declare_subscriber(k.enqueue, self._on_enqueue),
         ]
         self._heartbeat = s.declare_publisher(k.status)

@@ -34,6 +34,12 @@ DEFAULT_MIN_SPREAD_MM = 5.0
 DEFAULT_MIN_ORIENTATION_SPREAD = 0.2
 
 
+#: Every ``CalibrationError.code``.
+CALIBRATION_REFUSALS = frozenset(
+    {"too_few_points", "collinear_points", "similar_orientations", "residual_too_high", "invalid_points"}
+)
+
+
 class CalibrationError(ValueError):
     """Calibration refused; ``code`` is machine-readable, the message says what to do."""
 

@@ -24,6 +24,7 @@ from drivers.sim import SimulatedArm
 from planning.calibration import CalibrationError, fit_plane, fit_tool
 from planning.kinematics import Kinematics, load_robot
 from planning.workplane import WorkPlane
+from support_daemon import Daemon
 
 #: A tilted plane within the Zu 7's reach: 12 deg about base x then 25 deg about its normal.
 PLANE = WorkPlane(
@@ -302,3 +303,44 @@ def test_calibrate_aborts_when_the_input_ends_early(tmp_path: Path, sim) -> None
     assert proc.returncode == 1
     assert "aborted after 1 of 3 points" in proc.stderr
     assert not list(tmp_path.glob("*.bak"))
+
+
+# -- over Zenoh, through the daemon --------------------------------------------------------------
+
+
+def test_remote_calibration_through_the_daemon(tmp_path: Path) -> None:
+    robot = tmp_path / "zu7.toml"
+    robot.write_text(config_path("robots", "jaka-zu7.toml").read_text())
+    before = robot.read_text()
+    daemon = Daemon(tmp_path, robot=str(robot)).start()
+    try:
+        with daemon.client() as c:
+            key = c.keys.calibrate
+            joints = plane_joints([0.0, 0.0, 0.0]).tolist()
+            dry = c.query(key("plane"), json.dumps({"joints_rad": joints}))
+            assert dry["written"] is None and robot.read_text() == before
+            poses = flange_poses(TOOL_OFFSET, TIP, [(0, 0), (2, 0), (0, 2), (1, 1)])
+            flange = Kinematics(load_robot(robot))
+            similar = [flange.ik(p).q[0].tolist() for p in poses]
+            refused = c.query(key("tool"), json.dumps({"joints_rad": similar, "write": True}))
+            bad = [c.query(key("plane"), text) for text in ('{"joints_rad": [[1, 2, 3]]}', "not json", '{"joints": []}')]
+            unknown = c.query(key("sphere"), json.dumps({"joints_rad": joints}))
+            written = c.query(key("plane"), json.dumps({"joints_rad": joints, "write": True}))
+        # the CLI's remote mode: the joints the daemon publishes (its simulated arm rests at home)
+        proc = subprocess.run(
+            [sys.executable, "-m", "cell.cli", "calibrate", "plane", "--remote", "--config", str(daemon.config),
+             "--points", "3", "--dry-run"],
+            input="\n\n\n", capture_output=True, text=True, timeout=120,
+        )
+    finally:
+        assert daemon.stop() == 0, daemon.log.read_text()
+    assert refused["error"] == "similar_orientations"
+    assert [b["error"] for b in bad] == ["invalid_request", "invalid_json", "invalid_request"]
+    assert unknown["error"] == "unknown_target"
+    assert written["written"] == str(robot) and Path(written["backup"]).read_text() == before
+    assert dry["report"] == written["report"] and written["report"]["max_residual_mm"] < 1e-6
+    plane = load_robot(robot).default_work_plane
+    assert np.abs(plane.to_base(PLANE_XY) - PLANE.to_base(PLANE_XY)).max() < 0.05
+    home_deg = np.round(np.degrees(load_robot("jaka-zu7").home_q), 4).tolist()
+    assert proc.returncode == 3, proc.stdout + proc.stderr
+    assert proc.stdout.count(f"joints {home_deg} deg") == 3 and "refused: collinear_points" in proc.stdout

@@ -75,7 +75,7 @@ def no_reply(client: SecureClient, key: str, payload: str | None = None) -> floa
     return time.monotonic() - started
 
 
-def test_operator_job_runs_and_a_viewer_can_neither_submit_nor_cancel_nor_set_the_speed(cell: Cell) -> None:
+def test_operator_job_runs_and_a_viewer_can_neither_submit_nor_cancel_nor_set_the_speed_nor_calibrate(cell: Cell) -> None:
     doc = job(id="op-square")
     with cell.client("operator", timeout_s=10) as op, cell.client("viewer") as viewer:
         assert op.submit(doc) == {"id": "op-square", "state": "queued"}
@@ -83,6 +83,7 @@ def test_operator_job_runs_and_a_viewer_can_neither_submit_nor_cancel_nor_set_th
         refused_s = [
             no_reply(viewer, KEYS.job_cancel("op-square")),
             no_reply(viewer, KEYS.job_speed("op-square"), '{"percent": 50}'),
+            no_reply(viewer, KEYS.calibrate("plane"), '{"joints_rad": [[0, 0, 0, 0, 0, 0]]}'),
             no_reply(viewer, KEYS.submit, '{"id": "viewer-get", "picture": {"contours": [[[0,0],[9,0],[9,9]]]}}'),
             no_reply(viewer, f"{KEYS.root}/**"),
         ]
