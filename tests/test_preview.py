@@ -3,6 +3,10 @@ and never closer to the plane than the clearance, neither planned nor as streame
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 
 from planning.kinematics import load_robot
@@ -55,3 +59,16 @@ def test_a_preview_job_never_comes_closer_to_the_plane_than_the_clearance(daemon
     recorded = arm.recorded_joints_rad()
     np.testing.assert_allclose(recorded, expected.trajectory.q, atol=1e-7)
     assert heights_mm(recorded).min() >= CLEARANCE_MM - 0.05
+
+
+def test_plan_preview_flag_writes_a_lifted_plan(tmp_path) -> None:
+    contours = tmp_path / "square.json"
+    contours.write_text(json.dumps([SQUARE]))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "cell.cli", "plan", str(contours), "--out", str(out), "--robot", ROBOT,
+                           "--clearance-mm", str(CLEARANCE_MM), "--preview"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((out / "plan.json").read_text())
+    assert report["preview_lift_mm"] == CLEARANCE_MM and report["validation"]["passed"]
+    q = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1, usecols=range(1, 7))
+    assert heights_mm(q).min() >= CLEARANCE_MM - 0.05

@@ -3,6 +3,9 @@ and sped up again over Zenoh, checked on what the simulated arm recorded."""
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from typing import Any
 
 import numpy as np
@@ -10,6 +13,7 @@ import pytest
 from scipy.interpolate import make_interp_spline
 
 from cell.cmd_fake_robot import load_limits
+from cell.cmd_watch import speed_for_key
 from drivers.time_scale import MAX_SPEED, MIN_SPEED, TimeScaler, control_points, evaluate
 from planning.kinematics import Kinematics, load_robot
 from planning.pipeline import PlanRequest, plan
@@ -125,10 +129,13 @@ def test_a_running_job_slowed_and_sped_up_over_zenoh(daemons, arm) -> None:
         final = c.follow("override-1", on_status, timeout_s=90)
         assert final["state"] == "done", final
         after = c.speed("override-1", 50)
+        cli = subprocess.run([sys.executable, "-m", "cell.cli", "speed", "override-1", "50", "--config", str(d.config)],
+                             capture_output=True, text=True, timeout=60)
         bad = [c.speed("override-1", p) for p in (5, 101)] + [c.query(c.keys.job_speed("override-1"), "{}")]
     assert replies == [{"id": "override-1", "state": "running", "percent": 40.0},
                        {"id": "override-1", "state": "running", "percent": 100.0}]
     assert after["error"] == "not_running" and all(r["error"] == "invalid_speed" for r in bad)
+    assert cli.returncode == 2 and json.loads(cli.stdout)["error"] == "not_running"
     recorded = arm.recorded_joints_rad()
     assert len(recorded) > n + 50  # slowed for a while
     assert np.all(ratios(recorded) <= 1.0 + _WIRE_SLACK), ratios(recorded)
@@ -143,3 +150,8 @@ def test_a_running_job_slowed_and_sped_up_over_zenoh(daemons, arm) -> None:
     for p in slowed:
         assert p["eta_s"] == pytest.approx(n * (1 - p["fraction"]) * period / 0.4, rel=1e-9)
     assert statuses[-1]["execution"]["sent"] == len(recorded)
+
+
+def test_watch_keys_step_and_set_the_speed() -> None:
+    assert [speed_for_key(k, 50.0) for k in "-+0139x"] == [40.0, 60.0, 100.0, 10.0, 30.0, 90.0, None]
+    assert speed_for_key("-", 10.0) == 10.0 and speed_for_key("+", 100.0) == 100.0
