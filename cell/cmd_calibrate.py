@@ -54,8 +54,9 @@ from planning.kinematics import load_robot
 
 log = logging.getLogger(__name__)
 
-#: Joint change between two status packets below which the arm counts as at rest, rad.
-_REST_TOLERANCE_RAD = 1e-6
+#: Joint change between two status packets below which the arm counts as at rest, rad (0.02 mm
+#: at 1 m: above a controller's encoder jitter, below the calibration's accuracy).
+_REST_TOLERANCE_RAD = 2e-5
 #: Longest wait for the arm to be seen at rest after Enter, s.
 _REST_TIMEOUT_S = 5.0
 #: TCP connect timeout and socket wake-up interval of the status connection, s.

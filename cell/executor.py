@@ -58,6 +58,7 @@ class _Slot:
     plan: PlannedJob
     cancel: threading.Event
     interrupt: bool = False
+    streaming_plan: bool = False  # the plan itself streams (not the move to its start)
 
 
 def _draw_contour(label: str) -> int | None:
@@ -181,7 +182,7 @@ class Executor:
         False if it is not the job streaming its plan right now."""
         with self._lock:
             slot = self._slot
-            if slot is None or slot.plan.job_id != job_id or not self._streaming:
+            if slot is None or slot.plan.job_id != job_id or not slot.streaming_plan:
                 return False
         return self.driver.set_speed(fraction)
 
@@ -316,6 +317,7 @@ class Executor:
                 kind = "plan"
                 if result is not None:
                     self._wait_at_rest()  # the controller may still be executing the move's tail
+                slot.streaming_plan = True
                 result = self.driver.stream(
                     plan.setpoints,
                     plan.period_s,
@@ -323,7 +325,7 @@ class Executor:
                     cancel=slot.cancel,
                 )
         finally:
-            self._streaming = False
+            self._streaming = slot.streaming_plan = False
         execution = execution_doc(result, started_at, kind)
         if result.reason is StopReason.COMPLETED:
             self.board.transition(job_id, JobState.DONE, execution=execution)

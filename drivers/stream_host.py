@@ -159,6 +159,7 @@ class StreamHost:
         self._queue: queue.SimpleQueue[Command | None] = queue.SimpleQueue()
         self._cancels: dict[int, threading.Event] = {}
         self._scalers: dict[int, TimeScaler] = {}
+        self._early_speeds: dict[int, float] = {}  # asked for before the stream's scaler existed
         self._cancels_lock = threading.Lock()
         self._closing = threading.Event()
 
@@ -205,6 +206,8 @@ class StreamHost:
             elif isinstance(message, SetSpeed):
                 with self._cancels_lock:
                     scaler = self._scalers.get(message.seq)
+                    if scaler is None and message.seq in self._cancels:
+                        self._early_speeds[message.seq] = message.fraction
                 if scaler is not None:
                     log.info("stream %d: speed %.0f%% asked", message.seq, 100 * scaler.request(message.fraction))
                 continue
@@ -243,6 +246,8 @@ class StreamHost:
         with self._cancels_lock:
             cancel = self._cancels[order.seq]
             self._scalers[order.seq] = scaler
+            if order.seq in self._early_speeds:
+                scaler.request(self._early_speeds.pop(order.seq))
         token = _StreamToken(cancel, self._parent_pid)
 
         def post(progress: StreamProgress) -> None:
@@ -264,6 +269,7 @@ class StreamHost:
             with self._cancels_lock:
                 self._cancels.pop(order.seq, None)
                 self._scalers.pop(order.seq, None)
+                self._early_speeds.pop(order.seq, None)
         if os.getppid() != self._parent_pid:
             log.warning("the daemon died during stream %d: the arm was brought to rest", order.seq)
         self._reports.deliver(report)
