@@ -47,7 +47,6 @@ import time
 from drivers.base import StreamProgress
 from drivers.jaka import JakaDriver
 from drivers.realtime import lock_memory, set_thread_realtime
-from drivers.time_scale import TimeScaler
 from drivers.stream_messages import (
     ATOMIC_FRAME_BYTES,
     BEAT_S,
@@ -71,6 +70,7 @@ from drivers.stream_messages import (
     frame,
     write_all,
 )
+from drivers.time_scale import TimeScaler
 
 log = logging.getLogger(__name__)
 

@@ -295,7 +295,7 @@ def test_calibrate_tool_recovers_a_known_offset_from_the_simulated_arm(tmp_path:
 
 def test_calibrate_aborts_when_the_input_ends_early(tmp_path: Path, sim) -> None:
     arm, _ = sim
-    cell, robot = cell_files(tmp_path, arm, [0.0, 0.0, 0.0])
+    cell, _ = cell_files(tmp_path, arm, [0.0, 0.0, 0.0])
     proc = subprocess.run(
         [sys.executable, "-m", "cell.cli", "calibrate", "plane", "--config", str(cell)],
         input="\n", capture_output=True, text=True, timeout=60,
