@@ -69,6 +69,8 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
         help="any trajectory setting, as in config/cell.toml [planning.trajectory] (e.g. lift_speed_mm_s=100; "
         "repeatable; a JSON value, e.g. blend_factors=[1,0.5,0])",
     )
+    parser.add_argument("--preview", action="store_true",
+                        help="plan the whole job in the air: lifted by the clearance height along the plane normal")
     add_drawing_options(parser)
     parser.add_argument("--plots", action="store_true",
                         help="also write joints.png, tool_path.png, order.png, convergence.png (needs matplotlib; ~1.5 s)")
@@ -123,6 +125,7 @@ def request_from_args(picture: str, args: argparse.Namespace) -> PlanRequest:
         return_to_start=not args.no_return,
         start_mm=None if args.start_mm is None else tuple(args.start_mm),
         robot=args.robot,
+        preview=args.preview,
         trajectory=trajectory_from_args(args),
     )
     if Path(picture).suffix.lower() == ".json":

@@ -30,6 +30,7 @@ from typing import Any
 
 from cell import notify
 from cell.board import JobBoard
+from cell.calibration import RemoteCalibration
 from cell.executor import Executor
 from cell.instance import Instance
 from cell.intake import Intake, Refusal, reply_for
@@ -39,7 +40,8 @@ from cell.planner_worker import PlannerWorker
 from cell.retention import RetentionWorker
 from cell.robot import load_cell_robot
 from cell.scheduler import Scheduler
-from cell.settings import CellSettings, SettingsError, load_settings
+from cell.settings import DEFAULT_CONFIG, CellSettings, SettingsError, load_settings
+from cell.speed import speed_override
 from cell.store import JobRecord, JobStore, plan_summary
 from cell.zenoh_api import CellApi, Handlers, daemon_config, encode
 from drivers.jaka import JakaConfig
@@ -166,7 +168,11 @@ class Daemon:
                             lambda: self.scheduler.wake())
         self.executor = executor
         self.scheduler = Scheduler(board, planner, executor, lambda: self.settings)
-        handlers = Handlers(self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list, self._plan)
+        handlers = Handlers(
+            self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list, self._plan,
+            speed=lambda job_id, payload, params: speed_override(self.store, executor.set_speed, job_id, payload, params),
+            calibrate=RemoteCalibration(Path(self.config_path or DEFAULT_CONFIG).resolve(), lambda: self.settings).handle,
+        )
         self.api.serve(handlers, self._on_displaced)
         for record in recovered:
             board.announce(record)

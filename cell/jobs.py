@@ -59,6 +59,8 @@ class ErrorCode(str, enum.Enum):
     STORAGE_ERROR = "storage_error"
     UNKNOWN_JOB = "unknown_job"
     NOT_CANCELLABLE = "not_cancellable"
+    NOT_RUNNING = "not_running"
+    INVALID_SPEED = "invalid_speed"
     PLANNER_CRASHED = "planner_crashed"
     PLANNING_TIMEOUT = "planning_timeout"
     INTERNAL_ERROR = "internal_error"
@@ -206,6 +208,9 @@ class JobSpec(BaseModel):
         default=None, description="travel back to the start at the end; absent: the cell's [planning] return_to_start"
     )
     dry_run: bool = Field(default=False, description="plan and validate only, never move the arm")
+    preview: bool = Field(
+        default=False, description="run the whole plan in the air, lifted by the clearance height along the plane normal"
+    )
     priority: int = Field(default=0, ge=-1000, le=1000, description="higher runs first; FIFO within a priority")
 
     @field_validator("method")

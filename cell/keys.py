@@ -93,6 +93,10 @@ class CellKeys:
         """Queryable: cancel the job."""
         return self.job(job_id, "cancel")
 
+    def job_speed(self, job_id: str) -> str:
+        """Queryable: the running job's speed override."""
+        return self.job(job_id, "speed")
+
     def job_info(self, job_id: str) -> str:
         """Queryable: the job's record (request, events, plan summary, execution)."""
         return self.job(job_id, "info")
@@ -100,6 +104,10 @@ class CellKeys:
     def job_plan(self, job_id: str) -> str:
         """Queryable: the job's whole plan report (contours, trajectory summary, ...)."""
         return self.job(job_id, "plan")
+
+    def calibrate(self, target: str) -> str:
+        """Queryable: fit and write the cell's work plane (``plane``) or tool (``tool``)."""
+        return f"{self.root}/calibrate/{target}"
 
     @staticmethod
     def job_id_of(key: str) -> str:
