@@ -36,6 +36,7 @@ COMMANDS: dict[str, Command] = {
     "schema": Command("cell.cmd_client", "print the job's JSON Schema"),
     "router": Command("cell.cmd_router", "run a Zenoh router (e.g. config/zenoh-router-secure.json5)"),
     "watch": Command("cell.cmd_watch", "live terminal dashboard of the cell"),
+    "dashboard": Command("cell.cmd_dashboard", "live web dashboard of a cell or a fleet (browser, SSE)"),
 }
 """Every sub-command, in the order ``tracecell --help`` lists them."""
 

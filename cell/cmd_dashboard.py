@@ -1,0 +1,122 @@
+"""``tracecell dashboard``: the live web dashboard of a cell or a fleet (cell/dashboard/).
+
+Zenoh side: ``--zenoh FILE`` (a session JSON5 file, e.g. a viewer's TLS and credentials, see
+docs/security.md), else a peer connected to ``--connect`` (default: the listen endpoints of the
+cell of ``--config``). ``--cell ID`` (repeatable) follows those cells; without it, every cell seen
+under the prefix (a router with access control refuses such wildcard subscriptions: name the
+cells there). HTTP side: ``--listen HOST:PORT`` (default 127.0.0.1:8080); an address other than
+loopback needs ``--allow-remote`` (put a reverse proxy with TLS and authentication in front of
+it: the dashboard has no login of its own). ``--operator`` shows and allows submit and cancel;
+give it operator credentials (the router refuses a viewer's anyway).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import ipaddress
+import logging
+import signal
+import sys
+from pathlib import Path
+
+from cell.cli import add_command
+
+log = logging.getLogger(__name__)
+DEFAULT_LISTEN = "127.0.0.1:8080"
+
+
+def parse_listen(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` (``[v6]:PORT`` too) -> (host, port); raises ValueError."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(f"--listen wants HOST:PORT, got {text!r}")
+    return host.strip("[]") or "127.0.0.1", int(port)
+
+
+def is_loopback(host: str) -> bool:
+    """True for ``localhost`` and loopback addresses (127.0.0.0/8, ::1)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _zenoh_config(args: argparse.Namespace) -> tuple[object, str]:
+    """The session config and the key prefix."""
+    from cell.client import daemon_endpoints
+    from cell.settings import load_settings
+    from cell.zenoh_api import client_config, load_config
+
+    settings = load_settings(args.config)
+    prefix = args.prefix or settings.zenoh.prefix
+    if args.zenoh:
+        return load_config(Path(args.zenoh).resolve()), prefix
+    return client_config(args.connect or daemon_endpoints(settings)), prefix
+
+
+async def serve(args: argparse.Namespace, host: str, port: int) -> int:
+    """Run until SIGTERM/SIGINT."""
+    from aiohttp import web
+
+    from cell.dashboard.fleet import Fleet
+    from cell.dashboard.server import Changes, make_app
+
+    config, prefix = _zenoh_config(args)
+    loop = asyncio.get_running_loop()
+    changes = Changes(loop)
+    stop = asyncio.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, stop.set)
+    with Fleet(config, prefix, tuple(args.cell or ()), on_change=changes.notify) as fleet:  # type: ignore[arg-type]
+        runner = web.AppRunner(make_app(fleet, changes, "operator" if args.operator else "viewer"),
+                               handle_signals=False, access_log=None)
+        await runner.setup()
+        site = web.TCPSite(runner, host, port)
+        await site.start()
+        bound = runner.addresses[0][1] if runner.addresses else port
+        shown = f"[{host}]" if ":" in host else host
+        print(f"dashboard on http://{shown}:{bound}/ ({'operator' if args.operator else 'viewer'}, "
+              f"cells: {', '.join(args.cell) if args.cell else f'every cell under {prefix}/'})", flush=True)
+        await stop.wait()
+        await runner.cleanup()
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check the options, then serve."""
+    from cell.settings import SettingsError
+
+    try:
+        host, port = parse_listen(args.listen)
+    except ValueError as exc:
+        print(f"tracecell dashboard: {exc}", file=sys.stderr)
+        return 2
+    if not is_loopback(host) and not args.allow_remote:
+        print(f"tracecell dashboard: {host} is not a loopback address; the dashboard has no login of its own, so "
+              "binding elsewhere needs --allow-remote (and a reverse proxy with TLS and authentication in front)",
+              file=sys.stderr)
+        return 2
+    try:
+        return asyncio.run(serve(args, host, port))
+    except (SettingsError, OSError) as exc:
+        print(f"tracecell dashboard: {exc}", file=sys.stderr)
+        return 2
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``dashboard`` sub-command."""
+    from cell.settings import DEFAULT_CONFIG
+
+    parser = add_command(subparsers, "dashboard")
+    parser.add_argument("--listen", default=DEFAULT_LISTEN, help=f"HTTP address, HOST:PORT (default {DEFAULT_LISTEN}; port 0: any free one)")
+    parser.add_argument("--allow-remote", action="store_true", help="allow a --listen address that is not loopback")
+    parser.add_argument("--zenoh", help="Zenoh session JSON5 file (e.g. a viewer's TLS and credentials)")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="cell.toml (the prefix, and the endpoints without --zenoh)")
+    parser.add_argument("--connect", action="append", help="daemon or router endpoint (default: the config's listen endpoints)")
+    parser.add_argument("--cell", action="append", help="follow this cell id (repeatable; default: every cell seen)")
+    parser.add_argument("--prefix", help="key prefix (default: the config's [zenoh] prefix)")
+    parser.add_argument("--operator", action="store_true", help="show and allow submit and cancel (give operator credentials)")
+    parser.set_defaults(func=run)
