@@ -54,7 +54,9 @@ def _zenoh_config(args: argparse.Namespace) -> tuple[object, str]:
     prefix = args.prefix or settings.zenoh.prefix
     if args.zenoh:
         return load_config(Path(args.zenoh).resolve()), prefix
-    return client_config(args.connect or daemon_endpoints(settings)), prefix
+    config = client_config(args.connect or daemon_endpoints(settings))
+    config.insert_json5("mode", '"client"')  # routed by a router; a daemon (a peer) accepts clients too
+    return config, prefix
 
 
 async def serve(args: argparse.Namespace, host: str, port: int) -> int:
@@ -87,6 +89,8 @@ async def serve(args: argparse.Namespace, host: str, port: int) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Check the options, then serve."""
+    from zenoh import ZError
+
     from cell.settings import SettingsError
 
     try:
@@ -101,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         return asyncio.run(serve(args, host, port))
-    except (SettingsError, OSError) as exc:
+    except (SettingsError, OSError, ZError) as exc:
         print(f"tracecell dashboard: {exc}", file=sys.stderr)
         return 2
 

@@ -80,6 +80,7 @@ function render(doc) {
   document.getElementById("progress-bar").style.width = (100 * fraction).toFixed(1) + "%";
   const progress = document.getElementById("progress");
   progress.dataset.fraction = String(fraction);
+  progress.dataset.job = jobId || "";
   setText("progress", job ? job.state + (p ? ": " + TC.progressText(p) : "") : "");
   if (planJob && planJob === jobId) {
     if (doc.trail_reset) plane.trail = [];

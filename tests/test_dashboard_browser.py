@@ -1,0 +1,186 @@
+"""The web dashboard in a real browser (headless system Chromium, Selenium): three real daemons,
+each with its simulated arm, behind one Zenoh router; one ``tracecell dashboard`` process
+connected to the router. The fleet page shows all three and follows a job on each; the cell page
+shows a submitted job within 1 s of its ``queued`` status, progress advancing and the tool marker
+moving; the operator cancels from the page; a killed daemon is shown lost within its lease.
+Screenshots go to bench/results/dashboard/. No console errors on any page."""
+
+from __future__ import annotations
+
+import queue
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from support_browser import SCREENSHOTS, DashboardProcess, PlainRouter, chrome, console_errors, until
+from support_daemon import Daemon, job
+
+CELLS = ("cell-a", "cell-b", "cell-c")
+LEASE_S = 10.0  # Zenoh's default lease: the longest a lost daemon's token may outlive it
+# a 30 mm square drawn at 10 mm/s: a stream of ~13 s, long enough to watch
+SQUARE_30 = [[-15.0, -15.0], [15.0, -15.0], [15.0, 15.0], [-15.0, 15.0]]
+
+
+class Fleet:
+    """The router, the daemons (by cell id), the dashboard, a browser."""
+
+    def __init__(self, tmp: Path) -> None:
+        self.router = PlainRouter(tmp)
+        self.daemons: dict[str, Daemon] = {}
+        self.dashboard: DashboardProcess | None = None
+        self.driver: Any = None
+        for cell in CELLS:
+            folder = tmp / cell
+            folder.mkdir()
+            self.daemons[cell] = Daemon(folder, cell_id=cell, connect=(self.router.endpoint,)).start()
+        self.dashboard = DashboardProcess(tmp, "--connect", self.router.endpoint, "--operator")
+        self.driver = chrome()
+
+    def close(self) -> None:
+        """Quit the browser, stop the dashboard (exit 0), the daemons (exit 0), the router."""
+        try:
+            if self.driver is not None:
+                self.driver.quit()
+            if self.dashboard is not None:
+                assert self.dashboard.stop() == 0, self.dashboard.log.read_text()
+            for d in self.daemons.values():
+                if d.alive():
+                    assert d.stop() == 0, d.log.read_text()
+        finally:
+            for d in self.daemons.values():
+                if d.alive():
+                    d.kill()
+            self.router.stop()
+
+    def js(self, script: str, *args: Any) -> Any:
+        """Run ``script`` (a function body) in the page."""
+        return self.driver.execute_script(script, *args)
+
+    def open(self, path: str) -> None:
+        """Load a page of the dashboard."""
+        assert self.dashboard is not None
+        self.driver.get(self.dashboard.url + path)
+
+    def no_console_errors(self) -> None:
+        """The browser logged no error since the last check."""
+        assert console_errors(self.driver) == []
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    f = Fleet(tmp_path_factory.mktemp("fleet"))
+    try:
+        yield f
+    finally:
+        f.close()
+
+
+def row_of(f: Fleet, selector: str) -> dict[str, str] | None:
+    """The dataset of the first element matching ``selector``, or None."""
+    return f.js("const r = document.querySelector(arguments[0]); return r ? Object.assign({}, r.dataset) : null;", selector)
+
+
+def test_the_fleet_page_shows_every_cell_and_follows_a_job_on_each(fleet: Fleet) -> None:
+    fleet.open("/")
+    for cell in CELLS:
+        until(lambda: (row_of(fleet, f'tr[data-cell="{cell}"]') or {}).get("state") == "running", 20, f"{cell} running")
+    clients = {cell: d.client() for cell, d in fleet.daemons.items()}
+    try:
+        for cell, client in clients.items():
+            assert client.submit(job(SQUARE_30, id=f"fleet-{cell}", drawing_speed_mm_s=10.0)) == {"id": f"fleet-{cell}", "state": "queued"}
+        seen: dict[str, set[float]] = {cell: set() for cell in CELLS}
+
+        def every_cell_advanced() -> bool:
+            for cell in CELLS:
+                row = row_of(fleet, f'tr[data-cell="{cell}"]') or {}
+                if row.get("job") == f"fleet-{cell}" and row.get("fraction"):
+                    seen[cell].add(float(row["fraction"]))
+            return all(len(fractions) >= 3 for fractions in seen.values())
+
+        until(every_cell_advanced, 40, "a job's progress on every cell")
+        for cell, fractions in seen.items():
+            assert 0.0 <= min(fractions) < max(fractions) <= 1.0, (cell, fractions)
+        fleet.driver.save_screenshot(str(SCREENSHOTS / "fleet.png"))
+        for cell, client in clients.items():
+            assert client.follow(f"fleet-{cell}", timeout_s=60)["state"] == "done"
+    finally:
+        for client in clients.values():
+            client.close()
+    fleet.no_console_errors()
+
+
+def test_the_cell_page_shows_a_job_within_a_second_then_draws_it(fleet: Fleet) -> None:
+    cell, job_id = CELLS[0], "drawn-1"
+    fleet.open(f"/cell/{cell}")
+    until(lambda: (row_of(fleet, "#state") or {}).get("state") == "running", 20, "the cell page's state")
+    with fleet.daemons[cell].client() as client:
+        queued: queue.SimpleQueue[float] = queue.SimpleQueue()
+        client.subscribe(client.keys.job_status(job_id),
+                         lambda _k, doc: queued.put(time.monotonic()) if doc["state"] == "queued" else None)
+        assert client.submit(job(SQUARE_30, id=job_id, drawing_speed_mm_s=10.0))["state"] == "queued"
+        queued_at = queued.get(timeout=10)
+        until(lambda: row_of(fleet, f'tr[data-job="{job_id}"]'), 5, "the job's row", poll_s=0.01)
+        assert time.monotonic() - queued_at < 1.0
+        samples: list[tuple[float, float, float]] = []
+
+        def advanced() -> bool:
+            progress = row_of(fleet, "#progress") or {}
+            tool = row_of(fleet, "#tool") or {}
+            if progress.get("job") == job_id and progress.get("fraction") and tool.get("x"):
+                sample = (float(progress["fraction"]), float(tool["x"]), float(tool["y"]))
+                if not samples or sample != samples[-1]:
+                    samples.append(sample)
+            return len(samples) >= 8 and 0.3 < samples[-1][0] < 0.9
+
+        until(advanced, 40, "progress and tool position while drawing")
+        fleet.driver.save_screenshot(str(SCREENSHOTS / "cell-midjob.png"))
+        fractions = [s[0] for s in samples]
+        assert fractions == sorted(fractions) and fractions[-1] > fractions[0]
+        positions = {(round(x, 1), round(y, 1)) for _f, x, y in samples}
+        assert len(positions) >= 4, positions
+        # the marker is where the tool is: on the plane, within the square's reach (start point included)
+        assert all(abs(x) < 60 and abs(y) < 60 for _f, x, y in samples), samples
+        assert client.follow(job_id, timeout_s=60)["state"] == "done"
+    until(lambda: (row_of(fleet, f'tr[data-job="{job_id}"]') or {}).get("state") == "done", 5, "done on the page")
+    fleet.no_console_errors()
+
+
+def test_a_finished_job_page_shows_its_plan_report(fleet: Fleet) -> None:
+    fleet.open(f"/cell/{CELLS[0]}/job/drawn-1")
+    until(lambda: fleet.js("return document.body.dataset.loaded"), 10, "the job page loaded")
+    text = fleet.js("return document.body.innerText")
+    for words in ("free travel", "cycle time", "max deviation", "validation", "passed", "velocity", "completed"):
+        assert words in text, words
+    fleet.driver.save_screenshot(str(SCREENSHOTS / "job-done.png"))
+    fleet.no_console_errors()
+
+
+def test_the_operator_cancels_from_the_page(fleet: Fleet) -> None:
+    cell, job_id = CELLS[1], "to-cancel"
+    fleet.open(f"/cell/{cell}")
+    with fleet.daemons[cell].client() as client:
+        assert client.submit(job(SQUARE_30, id=job_id, drawing_speed_mm_s=5.0))["state"] == "queued"
+        until(lambda: (row_of(fleet, f'tr[data-job="{job_id}"]') or {}).get("state") == "running", 30, "running")
+        fleet.js("document.querySelector(arguments[0]).click()", f'button.cancel[data-job="{job_id}"]')
+        assert client.follow(job_id, timeout_s=30)["state"] == "cancelled"
+        until(lambda: (row_of(fleet, f'tr[data-job="{job_id}"]') or {}).get("state") == "cancelled", 5, "cancelled on the page")
+    assert fleet.js("return document.querySelector(arguments[0])", f'button.cancel[data-job="{job_id}"]') is None
+    fleet.no_console_errors()
+
+
+def test_a_killed_cell_is_shown_lost_within_its_lease(fleet: Fleet) -> None:
+    fleet.open("/")
+    victim = fleet.daemons[CELLS[2]]
+    until(lambda: (row_of(fleet, f'tr[data-cell="{CELLS[2]}"]') or {}).get("state") == "running", 20, "running")
+    killed_at = time.monotonic()
+    victim.kill()
+    until(lambda: (row_of(fleet, f'tr[data-cell="{CELLS[2]}"]') or {}).get("state") == "lost", LEASE_S, "lost")
+    assert time.monotonic() - killed_at < LEASE_S
+    for cell in CELLS[:2]:
+        assert (row_of(fleet, f'tr[data-cell="{cell}"]') or {}).get("state") == "running"
+    fleet.driver.save_screenshot(str(SCREENSHOTS / "fleet-lost.png"))
+    fleet.no_console_errors()
