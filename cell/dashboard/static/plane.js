@@ -66,9 +66,17 @@ class PlaneView {
       ctx.lineWidth = drawn ? 2 : 1;
       this.polyline(ctx, c.points, c.closed);
     });
-    const down = this.trail.filter((p) => Math.abs(p[2] - (plan.draw_height_mm || 0)) < 1.0);
-    ctx.fillStyle = "#e03a3a";
-    for (const [x, y] of down) { const [u, v] = this.px(x, y); ctx.fillRect(u - 1, v - 1, 2, 2); }
+    // the trail where the tool was down on the plane (within 1 mm of the drawing height)
+    ctx.strokeStyle = "#e03a3a"; ctx.lineWidth = 2;
+    ctx.beginPath();
+    let penDown = false;
+    for (const [x, y, h] of this.trail) {
+      const [u, v] = this.px(x, y);
+      const down = Math.abs(h - (plan.draw_height_mm || 0)) < 1.0;
+      if (down && penDown) ctx.lineTo(u, v); else if (down) ctx.moveTo(u, v);
+      penDown = down;
+    }
+    ctx.stroke();
     if (this.tool) {
       const [u, v] = this.px(this.tool.x_mm, this.tool.y_mm);
       ctx.strokeStyle = "#e03a3a"; ctx.lineWidth = 2;
