@@ -15,10 +15,14 @@ from __future__ import annotations
 import argparse
 import asyncio
 import ipaddress
+import json
 import logging
+import os
 import signal
+import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 from cell.cli import add_command
 
@@ -44,17 +48,41 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def _zenoh_config(args: argparse.Namespace) -> tuple[object, str]:
+_SETTINGS_PROBE = """
+import json, sys
+from cell.client import daemon_endpoints
+from cell.settings import SettingsError, load_settings
+try:
+    settings = load_settings(sys.argv[1])
+    print(json.dumps({"prefix": settings.zenoh.prefix, "endpoints": daemon_endpoints(settings)}))
+except SettingsError as exc:
+    print(json.dumps({"error": str(exc)}))
+"""
+
+
+def cell_settings(config: str) -> dict[str, Any]:
+    """``{"prefix", "endpoints"}`` of a cell.toml, read in a short-lived child process: the
+    settings model imports the planner (~60 MB resident) that the long-running dashboard does not
+    need. Raises ValueError for an invalid file."""
+    done = subprocess.run([sys.executable, "-c", _SETTINGS_PROBE, config], check=False, capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}, timeout=120)
+    if done.returncode != 0:
+        raise ValueError(f"cannot read {config}: {done.stderr.strip()}")
+    doc = json.loads(done.stdout.strip().splitlines()[-1])
+    if "error" in doc:
+        raise ValueError(doc["error"])
+    return doc
+
+
+def _zenoh_config(args: argparse.Namespace) -> tuple[Any, str]:
     """The session config and the key prefix."""
-    from cell.client import daemon_endpoints
-    from cell.settings import load_settings
     from cell.zenoh_api import client_config, load_config
 
-    settings = load_settings(args.config)
-    prefix = args.prefix or settings.zenoh.prefix
+    settings = cell_settings(args.config) if not (args.prefix and (args.zenoh or args.connect)) else {}
+    prefix = args.prefix or settings["prefix"]
     if args.zenoh:
         return load_config(Path(args.zenoh).resolve()), prefix
-    config = client_config(args.connect or daemon_endpoints(settings))
+    config = client_config(args.connect or settings["endpoints"])
     config.insert_json5("mode", '"client"')  # routed by a router; a daemon (a peer) accepts clients too
     return config, prefix
 
@@ -72,7 +100,7 @@ async def serve(args: argparse.Namespace, host: str, port: int) -> int:
     stop = asyncio.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, stop.set)
-    with Fleet(config, prefix, tuple(args.cell or ()), on_change=changes.notify) as fleet:  # type: ignore[arg-type]
+    with Fleet(config, prefix, tuple(args.cell or ()), on_change=changes.notify) as fleet:
         runner = web.AppRunner(make_app(fleet, changes, "operator" if args.operator else "viewer"),
                                handle_signals=False, access_log=None)
         await runner.setup()
@@ -91,8 +119,6 @@ def run(args: argparse.Namespace) -> int:
     """Check the options, then serve."""
     from zenoh import ZError
 
-    from cell.settings import SettingsError
-
     try:
         host, port = parse_listen(args.listen)
     except ValueError as exc:
@@ -105,20 +131,20 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         return asyncio.run(serve(args, host, port))
-    except (SettingsError, OSError, ZError) as exc:
+    except (ValueError, OSError, ZError) as exc:
         print(f"tracecell dashboard: {exc}", file=sys.stderr)
         return 2
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``dashboard`` sub-command."""
-    from cell.settings import DEFAULT_CONFIG
+    from config import config_path
 
     parser = add_command(subparsers, "dashboard")
     parser.add_argument("--listen", default=DEFAULT_LISTEN, help=f"HTTP address, HOST:PORT (default {DEFAULT_LISTEN}; port 0: any free one)")
     parser.add_argument("--allow-remote", action="store_true", help="allow a --listen address that is not loopback")
     parser.add_argument("--zenoh", help="Zenoh session JSON5 file (e.g. a viewer's TLS and credentials)")
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="cell.toml (the prefix, and the endpoints without --zenoh)")
+    parser.add_argument("--config", default=str(config_path("cell.toml")), help="cell.toml (the prefix, and the endpoints without --zenoh)")
     parser.add_argument("--connect", action="append", help="daemon or router endpoint (default: the config's listen endpoints)")
     parser.add_argument("--cell", action="append", help="follow this cell id (repeatable; default: every cell seen)")
     parser.add_argument("--prefix", help="key prefix (default: the config's [zenoh] prefix)")

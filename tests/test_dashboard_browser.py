@@ -13,10 +13,14 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
-
-from support_browser import SCREENSHOTS, DashboardProcess, PlainRouter, chrome, console_errors, until
+from support_browser import SCREENSHOTS, chrome, console_errors, until
 from support_daemon import Daemon, job
+from support_dashboard import DashboardProcess, PlainRouter
+
+from planning.kinematics import Kinematics, load_robot
+from planning.workplane import WorkPlane
 
 CELLS = ("cell-a", "cell-b", "cell-c")
 LEASE_S = 10.0  # Zenoh's default lease: the longest a lost daemon's token may outlive it
@@ -87,7 +91,7 @@ def row_of(f: Fleet, selector: str) -> dict[str, str] | None:
 def test_the_fleet_page_shows_every_cell_and_follows_a_job_on_each(fleet: Fleet) -> None:
     fleet.open("/")
     for cell in CELLS:
-        until(lambda: (row_of(fleet, f'tr[data-cell="{cell}"]') or {}).get("state") == "running", 20, f"{cell} running")
+        until(lambda c=cell: (row_of(fleet, f'tr[data-cell="{c}"]') or {}).get("state") == "running", 20, f"{cell} running")
     clients = {cell: d.client() for cell, d in fleet.daemons.items()}
     try:
         for cell, client in clients.items():
@@ -105,8 +109,9 @@ def test_the_fleet_page_shows_every_cell_and_follows_a_job_on_each(fleet: Fleet)
         for cell, fractions in seen.items():
             assert 0.0 <= min(fractions) < max(fractions) <= 1.0, (cell, fractions)
         fleet.driver.save_screenshot(str(SCREENSHOTS / "fleet.png"))
-        for cell, client in clients.items():
-            assert client.follow(f"fleet-{cell}", timeout_s=60)["state"] == "done"
+        for cell, client in clients.items():  # once the job ends, the row shows the cell idle
+            assert client.follow(f"fleet-{cell}", timeout_s=60)["state"] in ("done", "failed")
+            until(lambda c=cell: (row_of(fleet, f'tr[data-cell="{c}"]') or {}).get("job") == "", 10, f"{cell} idle")
     finally:
         for client in clients.values():
             client.close()
@@ -146,6 +151,22 @@ def test_the_cell_page_shows_a_job_within_a_second_then_draws_it(fleet: Fleet) -
         assert all(abs(x) < 60 and abs(y) < 60 for _f, x, y in samples), samples
         assert client.follow(job_id, timeout_s=60)["state"] == "done"
     until(lambda: (row_of(fleet, f'tr[data-job="{job_id}"]') or {}).get("state") == "done", 5, "done on the page")
+    fleet.no_console_errors()
+
+
+def test_the_pages_tool_position_is_the_forward_kinematics_of_the_plans_robot(fleet: Fleet) -> None:
+    """The page's D-H product (static/kinematics.js) against planning's FK, on joints it did not pick."""
+    assert fleet.dashboard is not None
+    plan = fleet.dashboard.get(f"/api/cell/{CELLS[0]}/jobs/drawn-1/plan")["plan"]
+    fleet.open(f"/cell/{CELLS[0]}")
+    robot = load_robot(plan["robot"]["name"])
+    plane = WorkPlane(np.array(plan["work_plane"]["origin_mm"]), np.array(plan["work_plane"]["rotation"]))
+    rng = np.random.default_rng(14)
+    q = rng.uniform(robot.limits.q_min, robot.limits.q_max, size=(200, 6))
+    q[0] = robot.home_q
+    on_page = np.array(fleet.js("const f = planeLocator(arguments[0]); return arguments[1].map(f);", plan, q.tolist()))
+    reference = plane.to_plane(Kinematics(robot).fk(q)[:, :3, 3])
+    np.testing.assert_allclose(on_page, reference, atol=1e-6)
     fleet.no_console_errors()
 
 

@@ -12,9 +12,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
-from support_browser import DashboardProcess, chrome, console_errors, until
+from support_browser import chrome, console_errors, until
 from support_daemon import free_port, job, wait_state
+from support_dashboard import DashboardProcess
 from support_security import Router, SecureDaemon, make_cell_folder
 
 SLOW_SQUARE = [[-15.0, -15.0], [15.0, -15.0], [15.0, 15.0], [-15.0, 15.0]]

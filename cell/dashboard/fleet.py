@@ -4,11 +4,16 @@ One Zenoh session subscribes, for ``<prefix>/<scope>/`` (``scope`` is a cell id,
 every cell on the network), to the heartbeat ``status``, ``robot/joints``, ``jobs/*/status``,
 ``jobs/*/metrics`` and the ``alive/**`` liveliness tokens, and queries ``jobs/list`` (the queue,
 every :data:`LIST_PERIOD_S`), ``jobs/<id>/plan`` (once per job it draws) and ``jobs/<id>/info``
-(a job's page). These are the keys a viewer may read (docs/security.md); under access control
+(a job's page). While a job runs it keeps the joint angles the cell publishes (its *trail*): the
+pages turn them into tool positions on the work plane with the plan's kinematics
+(``static/kinematics.js``). These are the keys a viewer may read (docs/security.md); under access control
 the router refuses wildcard declarations, so the cells are named there (``scope`` per cell).
 
 A cell whose every ``alive`` token has gone is *lost* (a killed daemon's token disappears
-when its link closes, a hung one's within its Zenoh lease). Times are UNIX time, s.
+when its link closes, a hung one's within its Zenoh lease). Times are UNIX time, s; angles rad.
+
+This module imports neither the planner nor the job model (``cell.jobs`` and ``cell.settings``
+load the planner, ~60 MB resident): the dashboard is a long-running process that stays small.
 """
 
 from __future__ import annotations
@@ -24,21 +29,19 @@ from typing import Any
 
 import zenoh
 
-from cell.dashboard.toolpos import Locator, plane_locator
-from cell.jobs import FINAL_STATES
-
 log = logging.getLogger(__name__)
 
 LIST_PERIOD_S = 5.0
 """How often each cell's ``jobs/list`` is asked again, s (status publications update it between)."""
 LIST_LIMIT = 30
 """Jobs asked per ``jobs/list`` query, and kept per cell."""
-TRAIL_POINTS = 20000
-"""Most tool positions kept for the running job's drawn trail."""
+TRAIL_POINTS = 36000
+"""Most joint samples kept for the running job's trail (an hour at 10 Hz)."""
 PLANS_KEPT = 4
 """Plan reports kept per cell (the running job's and the latest few)."""
-_FINAL = {s.value for s in FINAL_STATES}
-_PLAN_KEYS = ("contours", "order", "entries", "start", "metrics", "validation", "work_plane", "robot",
+FINAL_STATES = frozenset({"done", "failed", "cancelled", "interrupted"})
+"""The states that end a job (docs/zenoh-api.md; the same as ``cell.jobs.FINAL_STATES``)."""
+_PLAN_KEYS = ("contours", "order", "entries", "start", "metrics", "validation", "work_plane", "robot", "tool_offset_mm",
               "draw_height_mm", "clearance_mm", "period_s", "draw_speed_mm_s", "method", "seed", "picture",
               "return_to_start")
 
@@ -59,8 +62,6 @@ class CellView:
     jobs: dict[str, dict[str, Any]] = field(default_factory=dict)
     metrics: dict[str, dict[str, Any]] = field(default_factory=dict)
     plans: dict[str, dict[str, Any] | None] = field(default_factory=dict)
-    locators: dict[str, Locator | None] = field(default_factory=dict)
-    tool: dict[str, Any] | None = None
     trail_job: str | None = None
     trail: list[list[float]] = field(default_factory=list)
     listed_at: float = 0.0
@@ -95,12 +96,11 @@ class CellView:
                 "message": job["error"].get("message")}
 
     def detail(self, now: float) -> dict[str, Any]:
-        """The cell page's document: the summary, the joints, the tool position, the queue."""
-        jobs = sorted(self.jobs.values(), key=lambda j: (j.get("state") in _FINAL, -(j.get("submitted_at") or 0.0)))
+        """The cell page's document: the summary, the joints, the queue."""
+        jobs = sorted(self.jobs.values(), key=lambda j: (j.get("state") in FINAL_STATES, -(j.get("submitted_at") or 0.0)))
         return {
             **self.summary(now),
             "joints": self.joints,
-            "tool": self.tool,
             "trail_job": self.trail_job,
             "trail_length": len(self.trail),
             "jobs": jobs[:LIST_LIMIT],
@@ -196,19 +196,13 @@ class Fleet:
 
     def _on_joints(self, cell: CellView, _rest: str, sample: zenoh.Sample) -> None:
         doc = json.loads(sample.payload.to_string())
-        cell.joints = doc
-        job_id = cell.heartbeat.get("current_job") or cell.trail_job
-        locate = cell.locators.get(job_id or "")
-        if locate is None:
-            return
-        x, y, h = locate(doc["joints_rad"])
-        cell.tool = {"job": job_id, "x_mm": x, "y_mm": y, "height_mm": h, "at": doc.get("at")}
-        running = cell.jobs.get(job_id or "", {})
-        if running.get("state") == "running":
+        job_id = cell.heartbeat.get("current_job")
+        cell.joints = {**doc, "job": job_id}
+        if job_id and cell.jobs.get(job_id, {}).get("state") == "running":
             if cell.trail_job != job_id:
                 cell.trail_job, cell.trail = job_id, []
             if len(cell.trail) < TRAIL_POINTS:
-                cell.trail.append([round(x, 3), round(y, 3), round(h, 3)])
+                cell.trail.append([float(v) for v in doc["joints_rad"]])
 
     def _on_status(self, cell: CellView, rest: str, sample: zenoh.Sample) -> None:
         doc = json.loads(sample.payload.to_string())
@@ -221,7 +215,7 @@ class Fleet:
         if doc["state"] in ("ready", "running") and job_id not in cell.plans:
             self._ask_plan(cell.cell, job_id)
         if len(cell.jobs) > 2 * LIST_LIMIT:
-            finished = sorted((j for j in cell.jobs.values() if j.get("state") in _FINAL), key=lambda j: j.get("at") or 0.0)
+            finished = sorted((j for j in cell.jobs.values() if j.get("state") in FINAL_STATES), key=lambda j: j.get("at") or 0.0)
             for old in finished[: len(cell.jobs) - LIST_LIMIT]:
                 del cell.jobs[old["id"]]
 
@@ -274,17 +268,14 @@ class Fleet:
                     self._asked.discard((cell_id, job_id))  # not planned yet: ask again later
                 return
             kept = {k: plan.get(k) for k in _PLAN_KEYS}
-            locate = plane_locator(plan)
         except Exception:
             log.exception("cannot read the plan of job %s of cell %s", job_id, cell_id)
             return
         with self.lock:
             cell = self.cells[cell_id]
-            cell.plans[job_id], cell.locators[job_id] = kept, locate
+            cell.plans[job_id] = kept
             while len(cell.plans) > PLANS_KEPT:
-                old = next(iter(cell.plans))
-                cell.plans.pop(old)
-                cell.locators.pop(old, None)
+                cell.plans.pop(next(iter(cell.plans)))
         self.on_change()
 
     def _ask_list(self, cell_id: str) -> None:
@@ -334,7 +325,7 @@ class Fleet:
             return None if cell is None else {"at": now, **cell.detail(now)}
 
     def trail(self, cell_id: str, since: int) -> tuple[str | None, list[list[float]]]:
-        """The running job's id and its trail points from index ``since`` on (plane mm)."""
+        """The running job's id and its trail (joint angles, rad) from sample ``since`` on."""
         with self.lock:
             cell = self.cells.get(cell_id)
             return (None, []) if cell is None else (cell.trail_job, cell.trail[since:])

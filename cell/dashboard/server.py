@@ -72,7 +72,7 @@ class Changes:
         event = self._event
         try:
             await asyncio.wait_for(event.wait(), timeout_s)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             pass
 
 
@@ -131,7 +131,8 @@ async def fleet_events(request: web.Request) -> web.StreamResponse:
 
 
 async def cell_events(request: web.Request) -> web.StreamResponse:
-    """The cell's document plus the new points of the running job's trail (``trail``: plane mm)."""
+    """The cell's document plus the running job's new joint samples (``trail``: rad; ``trail_reset``
+    when they start over for another job)."""
     fleet, cell_id = request.app[FLEET_KEY], request.match_info["cell"]
     sent = {"job": None, "count": 0}
 

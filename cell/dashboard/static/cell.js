@@ -5,7 +5,8 @@ const FINAL = new Set(["done", "failed", "cancelled", "interrupted"]);
 const cellId = decodeURIComponent(location.pathname.split("/")[2]);
 const plane = new PlaneView(document.getElementById("plane"));
 const rows = new Map();
-let planJob = null, planAsked = null, operator = false;
+let planJob = null, planAsked = null, operator = false, locate = null;
+let trailJob = null, trailJoints = []; // the running job's joint samples (rad), from the server
 
 document.getElementById("cell-id").textContent = cellId;
 
@@ -16,7 +17,9 @@ async function loadPlan(jobId) {
   const reply = await (await fetch("/api/cell/" + encodeURIComponent(cellId) + "/jobs/" + encodeURIComponent(jobId) + "/plan")).json();
   if (!reply.plan) { planAsked = null; return; }
   planJob = jobId;
-  plane.trail = [];
+  locate = planeLocator(reply.plan);
+  plane.trail = locate && trailJob === jobId ? trailJoints.map(locate) : [];
+  if (!locate) setText("tool", "unknown (the plan's robot has no D-H table)");
   plane.setPlan(reply.plan);
   fillKv(document.getElementById("metrics"), planMetrics(reply.plan));
 }
@@ -82,15 +85,18 @@ function render(doc) {
   progress.dataset.fraction = String(fraction);
   progress.dataset.job = jobId || "";
   setText("progress", job ? job.state + (p ? ": " + TC.progressText(p) : "") : "");
+  if (doc.trail_reset) { trailJob = doc.trail_job; trailJoints = []; if (planJob === trailJob) plane.trail = []; }
+  trailJoints.push(...doc.trail);
   if (planJob && planJob === jobId) {
-    if (doc.trail_reset) plane.trail = [];
-    plane.trail.push(...doc.trail);
+    if (locate && planJob === trailJob) plane.trail.push(...doc.trail.map(locate));
     plane.drawnUpTo = job && job.state === "done" ? Infinity : p && p.contour !== null && p.contour !== undefined ? plane.position.get(p.contour) : plane.drawnUpTo;
-    if (doc.tool && doc.tool.job === jobId) {
-      plane.tool = doc.tool;
+    const joints = doc.joints || {};
+    if (locate && joints.job === jobId && joints.joints_rad) {
+      const [x, y, h] = locate(joints.joints_rad);
+      plane.tool = { x_mm: x, y_mm: y, height_mm: h };
       const tool = document.getElementById("tool");
-      tool.dataset.x = doc.tool.x_mm.toFixed(3); tool.dataset.y = doc.tool.y_mm.toFixed(3);
-      tool.textContent = "x " + doc.tool.x_mm.toFixed(1) + " mm, y " + doc.tool.y_mm.toFixed(1) + " mm, height " + doc.tool.height_mm.toFixed(1) + " mm";
+      tool.dataset.x = x.toFixed(3); tool.dataset.y = y.toFixed(3); tool.dataset.job = jobId;
+      tool.textContent = "x " + x.toFixed(1) + " mm, y " + y.toFixed(1) + " mm, height " + h.toFixed(1) + " mm";
     }
     plane.draw();
   }

@@ -1,5 +1,5 @@
 // A drawing of a plan on the work plane, to scale (mm, plane frame, y up): the contours, the free
-// travel between them, the part already drawn, the tool's trail and marker.
+// travel between them, the part already drawn, the tool's trail ([x, y, height] mm) and marker.
 "use strict";
 
 class PlaneView {
