@@ -7,7 +7,9 @@ running on the same PC. Before submitting ``config/samples/logo.png`` it waits f
 daemon's heartbeat (its pid, the demo cell id); it follows the job with a progress bar (every
 status must come from that daemon), prints the plan and execution summary, then stops the
 daemon (SIGTERM). Exit code 0 if the job ended ``done``; 1 otherwise, or if the daemon did not
-start (the reason and its log are printed, nothing is submitted).
+start (the reason and its log are printed, nothing is submitted). With ``--dashboard`` it also
+starts a ``tracecell dashboard`` (operator, loopback) following the demo cell and prints its
+URL; without, it prints the command that starts one.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ import base64
 import json
 import os
 import queue
+import re
+import select
 import socket
 import subprocess
 import sys
@@ -58,6 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--speed", type=float, default=None, help="drawing speed, mm/s (default: the cell's)")
     parser.add_argument("--dry-run", action="store_true", help="plan only, do not stream")
     parser.add_argument("--listen", default=None, help="the demo daemon's endpoint (default: a free loopback port)")
+    parser.add_argument("--dashboard", nargs="?", const="127.0.0.1:8080", default=None, metavar="HOST:PORT",
+                        help="also run a web dashboard of the demo cell (default address 127.0.0.1:8080)")
     parser.set_defaults(func=run)
 
 
@@ -79,6 +85,23 @@ def _start_daemon(folder: Path, listen: str | None, verbose: bool) -> tuple[subp
     )
     command = [sys.executable, "-m", "cell.cli", *(["-v"] if verbose else []), "daemon", "--config", str(config)]
     return subprocess.Popen(command, stderr=(folder / "daemon.log").open("wb")), config
+
+
+def _start_dashboard(folder: Path, endpoint: str, cell_id: str, listen: str) -> tuple[subprocess.Popen[bytes], str]:
+    """``tracecell dashboard`` following the demo cell, and its URL once it serves."""
+    command = [sys.executable, "-m", "cell.cli", "dashboard", "--connect", endpoint, "--cell", cell_id,
+               "--prefix", "tracecell", "--listen", listen, "--operator"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=(folder / "dashboard.log").open("wb"))
+    assert process.stdout is not None
+    deadline = time.monotonic() + _START_TIMEOUT_S
+    while time.monotonic() < deadline and process.poll() is None:
+        if select.select([process.stdout], [], [], 0.2)[0]:
+            found = re.search(r"(http://\S+/)", process.stdout.readline().decode())
+            if found:
+                return process, f"{found.group(1)}cell/{cell_id}"
+    process.kill()
+    process.wait(10)
+    raise DemoError(f"its dashboard did not start: {(folder / 'dashboard.log').read_text()}")
 
 
 def _wait_up(client: CellClient, daemon: subprocess.Popen[bytes], cell_id: str) -> dict[str, Any]:
@@ -160,12 +183,19 @@ def run(args: argparse.Namespace) -> int:
         job["drawing_speed_mm_s"] = args.speed
     with tempfile.TemporaryDirectory(prefix="tracecell-demo-") as tmp:
         daemon, config = _start_daemon(Path(tmp), args.listen, args.verbose)
+        dashboard: subprocess.Popen[bytes] | None = None
         try:
             settings = load_settings(config)
             with CellClient(CellKeys(settings.key_prefix), settings.zenoh.listen) as client:
                 instance = _wait_up(client, daemon, settings.cell.id)
                 print(f"demo daemon: cell {settings.cell.id}, pid {daemon.pid}, {settings.zenoh.listen[0]}, "
                       f"simulated arm, state in a throw-away folder")
+                if args.dashboard:
+                    dashboard, url = _start_dashboard(Path(tmp), settings.zenoh.listen[0], settings.cell.id, args.dashboard)
+                    print(f"dashboard: {url}")
+                else:
+                    print(f"dashboard: none running; start one with `tracecell demo --dashboard`, or while this runs: "
+                          f"tracecell dashboard --connect {settings.zenoh.listen[0]} --cell {settings.cell.id}")
                 submitted_at = time.time()
                 reply = client.submit(job)
                 if reply.get("state") != "queued":
@@ -183,5 +213,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"tracecell demo: {exc}; daemon log:\n{(Path(tmp) / 'daemon.log').read_text()}", file=sys.stderr)
             return 1
         finally:
+            if dashboard is not None:
+                dashboard.terminate()
+                dashboard.wait(30)
             daemon.terminate()
             daemon.wait(60)
