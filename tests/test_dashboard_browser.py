@@ -192,12 +192,28 @@ def test_a_finished_job_page_shows_its_plan_report(fleet: Fleet) -> None:
     fleet.no_console_errors()
 
 
-def test_the_operator_cancels_from_the_page(fleet: Fleet) -> None:
-    cell, job_id = CELLS[1], "to-cancel"
+def test_the_operator_uploads_a_drawing_then_cancels_it_from_the_page(fleet: Fleet, tmp_path: Path) -> None:
+    cell = CELLS[1]
     fleet.open(f"/cell/{cell}")
+    until(lambda: fleet.js("return !document.getElementById('operator').hidden"), 10, "the operator's form")
+    form = fleet.driver.find_element
+    drawing = tmp_path / "square.svg"  # a 30 mm square, drawn in ~12 s
+    drawing.write_text('<svg xmlns="http://www.w3.org/2000/svg" width="40mm" height="40mm" viewBox="0 0 40 40">'
+                       '<rect x="5" y="5" width="30" height="30" fill="none" stroke="black"/></svg>')
+    form("id", "f-picture").send_keys(str(drawing))
+    form("id", "f-width").send_keys("40")
+    form("id", "f-ox").send_keys("3")
+    form("id", "f-speed").send_keys("10")
+    fleet.js("document.getElementById('f-method').value = 'greedy'")
+    form("id", "submit").click()
+    result = until(lambda: row_of(fleet, "#submit-result[data-status]"), 10, "the submission's reply")
+    assert result["status"] == "200", fleet.js("return document.getElementById('submit-result').textContent")
+    job_id = fleet.js("return document.getElementById('submit-result').textContent").removeprefix("queued as ")
     with fleet.daemons[cell].client() as client:
-        assert client.submit(job(SQUARE_30, id=job_id, drawing_speed_mm_s=5.0))["state"] == "queued"
-        until(lambda: (row_of(fleet, f'tr[data-job="{job_id}"]') or {}).get("state") == "running", 30, "running")
+        request = client.info(job_id)["request"]
+        assert {k: request["placement"][k] for k in ("width_mm", "origin_mm")} == {"width_mm": 40.0, "origin_mm": [3.0, 0.0]}
+        assert (request["drawing_speed_mm_s"], request["method"], request["picture"]["format"]) == (10.0, "greedy", "svg")
+        until(lambda: (row_of(fleet, f'tr[data-job="{job_id}"]') or {}).get("state") == "running", 60, "running")
         fleet.js("document.querySelector(arguments[0]).click()", f'button.cancel[data-job="{job_id}"]')
         assert client.follow(job_id, timeout_s=30)["state"] == "cancelled"
         until(lambda: (row_of(fleet, f'tr[data-job="{job_id}"]') or {}).get("state") == "cancelled", 5, "cancelled on the page")

@@ -66,17 +66,14 @@ class PlaneView {
       ctx.lineWidth = drawn ? 2 : 1;
       this.polyline(ctx, c.points, c.closed);
     });
-    // the trail where the tool was down on the plane (within 1 mm of the drawing height)
-    ctx.strokeStyle = "#e03a3a"; ctx.lineWidth = 2;
-    ctx.beginPath();
-    let penDown = false;
+    // the tool's sampled positions (robot/joints, 10 Hz) where it was down on the plane (within
+    // 1 mm of the drawing height): dots, since straight lines between samples would cut corners
+    ctx.fillStyle = "#e03a3a";
     for (const [x, y, h] of this.trail) {
+      if (Math.abs(h - (plan.draw_height_mm || 0)) >= 1.0) continue;
       const [u, v] = this.px(x, y);
-      const down = Math.abs(h - (plan.draw_height_mm || 0)) < 1.0;
-      if (down && penDown) ctx.lineTo(u, v); else if (down) ctx.moveTo(u, v);
-      penDown = down;
+      ctx.beginPath(); ctx.arc(u, v, 2, 0, 2 * Math.PI); ctx.fill();
     }
-    ctx.stroke();
     if (this.tool) {
       const [u, v] = this.px(this.tool.x_mm, this.tool.y_mm);
       ctx.strokeStyle = "#e03a3a"; ctx.lineWidth = 2;
