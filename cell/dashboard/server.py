@@ -9,7 +9,7 @@ Routes (``{cell}`` a cell id, ``{job}`` a job id):
 | ``GET /cell/{cell}/job/{job}`` | a job's page: its record, plan report and plots |
 | ``GET /api/session`` | ``{"role", "csrf"}``: what this dashboard may do, the token mutating calls carry |
 | ``GET /api/fleet``, ``GET /api/cell/{cell}`` | the live documents (:class:`cell.dashboard.fleet.Fleet`) |
-| ``GET /api/events/fleet``, ``GET /api/events/cell/{cell}`` | the same as Server-Sent Events (``data:`` JSON per change, at most every :data:`MIN_PUSH_S`) |
+| ``GET /api/events/fleet``, ``GET /api/events/cell/{cell}`` | the same as Server-Sent Events (``data:`` JSON per change, at most every :data:`MIN_PUSH_S`, at least every :data:`TICK_S`) |
 | ``GET /api/cell/{cell}/jobs/{job}/plan``, ``.../info`` | the job's plan report (no trajectory), its record |
 | ``POST /api/cell/{cell}/submit`` | operator: multipart form, ``picture`` file + placement, speed, method |
 | ``POST /api/cell/{cell}/jobs/{job}/cancel`` | operator: cancel the job |
@@ -38,8 +38,9 @@ log = logging.getLogger(__name__)
 STATIC = Path(__file__).with_name("static")
 MIN_PUSH_S = 0.1
 """Shortest time between two events of one stream, s."""
-KEEPALIVE_S = 15.0
-"""An SSE comment line after this long without a change, s (proxies drop idle streams)."""
+TICK_S = 1.0
+"""Longest time between two events of one stream, s: ages (heartbeat, queue) advance on the page,
+and proxies do not drop the idle stream."""
 MAX_UPLOAD_BYTES = 32 * 1024 * 1024
 """Largest request body (a picture upload), bytes; the daemon applies its own ``jobs.max_payload_bytes``."""
 CSRF_HEADER = "X-Tracecell-CSRF"
@@ -119,8 +120,8 @@ async def _stream(request: web.Request, snapshot: Any) -> web.StreamResponse:
             doc = snapshot()
             await response.write(b"data: " + json.dumps(doc, separators=(",", ":")).encode() + b"\n\n")
             await asyncio.sleep(MIN_PUSH_S)
-            await changes.wait(KEEPALIVE_S)
-    except (ConnectionResetError, asyncio.CancelledError):
+            await changes.wait(TICK_S)
+    except ConnectionResetError:  # the page was closed
         pass
     return response
 
