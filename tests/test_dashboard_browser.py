@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import queue
+import signal
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -221,6 +222,25 @@ def test_the_operator_uploads_a_drawing_then_cancels_it_from_the_page(fleet: Fle
     fleet.no_console_errors()
 
 
+def test_a_hung_cell_is_shown_stale_then_lost_within_its_lease(fleet: Fleet) -> None:
+    """SIGSTOP: the heartbeat stops at once (stale after three periods), the token stays until the
+    router's lease on the frozen session runs out."""
+    fleet.open("/")
+    cell = CELLS[1]
+    hung = fleet.daemons[cell]
+    assert hung.process is not None
+    until(lambda: (row_of(fleet, f'tr[data-cell="{cell}"]') or {}).get("state") == "running", 20, "running")
+    stopped_at = time.monotonic()
+    hung.process.send_signal(signal.SIGSTOP)
+    try:
+        until(lambda: (row_of(fleet, f'tr[data-cell="{cell}"]') or {}).get("state") == "stale", 5, "stale")
+        until(lambda: (row_of(fleet, f'tr[data-cell="{cell}"]') or {}).get("state") == "lost", LEASE_S + 5, "lost")
+        assert time.monotonic() - stopped_at > 0.6  # three heartbeat periods of 0.2 s at least
+    finally:
+        hung.kill()  # SIGKILL ends a stopped process too
+    fleet.no_console_errors()
+
+
 def test_a_killed_cell_is_shown_lost_within_its_lease(fleet: Fleet) -> None:
     fleet.open("/")
     victim = fleet.daemons[CELLS[2]]
@@ -229,7 +249,8 @@ def test_a_killed_cell_is_shown_lost_within_its_lease(fleet: Fleet) -> None:
     victim.kill()
     until(lambda: (row_of(fleet, f'tr[data-cell="{CELLS[2]}"]') or {}).get("state") == "lost", LEASE_S, "lost")
     assert time.monotonic() - killed_at < LEASE_S
-    for cell in CELLS[:2]:
-        assert (row_of(fleet, f'tr[data-cell="{cell}"]') or {}).get("state") == "running"
+    for cell, daemon in fleet.daemons.items():  # the others are shown as they are
+        if daemon.alive():
+            assert (row_of(fleet, f'tr[data-cell="{cell}"]') or {}).get("state") == "running", cell
     fleet.driver.save_screenshot(str(SCREENSHOTS / "fleet-lost.png"))
     fleet.no_console_errors()
