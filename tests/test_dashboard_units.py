@@ -9,12 +9,12 @@ import tomllib
 from fnmatch import fnmatch
 
 import pytest
+from support_daemon import ROOT
 
 from cell.cmd_dashboard import is_loopback, parse_listen
 from cell.dashboard.fleet import FINAL_STATES
 from cell.dashboard.server import STATIC
 from cell.jobs import FINAL_STATES as JOB_FINAL_STATES
-from support_daemon import ROOT
 
 
 def test_final_states_are_the_job_models() -> None:
@@ -44,7 +44,7 @@ def test_loopback_hosts(host: str, loopback: bool) -> None:
 
 
 def test_a_non_loopback_address_needs_allow_remote() -> None:
-    done = subprocess.run([sys.executable, "-m", "cell.cli", "dashboard", "--listen", "0.0.0.0:0"], cwd=ROOT,
+    done = subprocess.run([sys.executable, "-m", "cell.cli", "dashboard", "--listen", "0.0.0.0:0"], cwd=ROOT, check=False,
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2, done
     assert "--allow-remote" in done.stderr and "reverse proxy" in done.stderr
