@@ -38,6 +38,7 @@ COMMANDS: dict[str, Command] = {
     "router": Command("cell.cmd_router", "run a Zenoh router (e.g. config/zenoh-router-secure.json5)"),
     "watch": Command("cell.cmd_watch", "live terminal dashboard of the cell"),
     "calibrate": Command("cell.cmd_calibrate", "calibrate the work plane or the tool by touching points with the arm"),
+    "dashboard": Command("cell.cmd_dashboard", "live web dashboard of a cell or a fleet (browser, SSE)"),
 }
 """Every sub-command, in the order ``tracecell --help`` lists them."""
 
