@@ -86,9 +86,9 @@ class TimeScaler:
         self._q = np.asarray(samples, dtype=float)
         self._c = control_points(self._q)
         self._end = float(len(self._q) - 1)
-        self._limits = np.stack([limits.servo_velocity_rad_s * period_s,
-                                 limits.acceleration_rad_s2 * period_s**2,
-                                 limits.jerk_rad_s3 * period_s**3])
+        self._limits = np.stack([limits.v_max * period_s,
+                                 limits.a_max * period_s**2,
+                                 limits.j_max * period_s**3])
         self._period = period_s
         self._retry = max(1, round(retry_s / period_s))
         self._s = -1.0  # position of the last setpoint given (none yet)

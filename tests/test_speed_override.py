@@ -26,16 +26,16 @@ LIMITS = load_cell_robot(ROBOT)[1]
 #: recorded setpoints' velocity, acceleration and jerk ratios (first, second, third differences).
 _QUANTUM_RAD = np.radians(1e-6)
 _WIRE_SLACK = np.array([
-    _QUANTUM_RAD / 0.008 / LIMITS.servo_velocity_rad_s.min(),
-    2 * _QUANTUM_RAD / 0.008**2 / LIMITS.acceleration_rad_s2.min(),
-    4 * _QUANTUM_RAD / 0.008**3 / LIMITS.jerk_rad_s3.min(),
+    _QUANTUM_RAD / 0.008 / LIMITS.v_max.min(),
+    2 * _QUANTUM_RAD / 0.008**2 / LIMITS.a_max.min(),
+    4 * _QUANTUM_RAD / 0.008**3 / LIMITS.j_max.min(),
 ])
 
 
 def ratios(q: np.ndarray, period_s: float = 0.008) -> np.ndarray:
     """(3,) worst joint |v|/v_servo, |a|/a_max, |j|/j_max of uniform samples ``q``."""
     lim = LIMITS
-    return limit_ratios(q, period_s, lim.servo_velocity_rad_s, lim.acceleration_rad_s2, lim.jerk_rad_s3).max(axis=1)
+    return limit_ratios(q, period_s, lim.v_max, lim.a_max, lim.j_max).max(axis=1)
 
 
 @pytest.fixture(scope="module")
