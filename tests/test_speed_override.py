@@ -72,9 +72,11 @@ def test_a_slower_speed_from_the_start_keeps_the_limits_and_ends_on_the_last_sam
     assert len(out) > 0.95 * len(trajectory) / speed
     assert np.all(ratios(out) <= 1.0)
     # asked before the start: no ramp; v, a, j scale by the speed, its square and cube, the jerk up
-    # to the cubic spline's overshoot between samples at the plan's jerk steps (~30 % at 0.1-0.3)
+    # to the cubic spline's overshoot between samples at the plan's jerk steps (the drawing law
+    # switches its jerk between +-j_max: the interpolant's piecewise-constant third derivative
+    # overshoots such a step by up to 2x; measured 1.6x at 0.5 and 1.96x at 0.1)
     v, a, j = ratios(out)
-    assert v <= 1.02 * speed and a <= 1.1 * speed**2 and j <= 1.5 * speed**3
+    assert v <= 1.02 * speed and a <= 1.1 * speed**2 and j <= 2.0 * speed**3
 
 
 def test_random_changes_mid_stream_keep_every_difference_within_the_limits(trajectory: np.ndarray) -> None:
@@ -140,10 +142,11 @@ def test_a_running_job_slowed_and_sped_up_over_zenoh(daemons, arm) -> None:
     assert len(recorded) > n + 50  # slowed for a while
     assert np.all(ratios(recorded) <= 1.0 + _WIRE_SLACK), ratios(recorded)
     np.testing.assert_allclose(recorded[-1], expected.trajectory.q[-1], atol=1e-7)
-    # every vertex of the square drawn: within 0.1 mm of the tool's recorded path
+    # every vertex of the square drawn: a corner blend cuts a 90 degree corner by up to the
+    # deviation budget / sin 45 deg (planning/validation.py, coverage), slowed or not
     path = tool_on_plane(recorded)
     gaps = np.min(np.linalg.norm(path[None, :, :] - np.array(SQUARE, float)[:, None, :], axis=2), axis=1)
-    assert gaps.max() < 0.1, gaps
+    assert gaps.max() < expected.request.trajectory.deviation_budget_mm / np.sin(np.pi / 4), gaps
     # progress followed the override: at 40 % the ETA is the plan's remaining time / 0.4
     slowed = [s["progress"] for s in statuses if s.get("progress", {}).get("speed") == 0.4]
     assert slowed

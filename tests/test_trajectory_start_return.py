@@ -70,25 +70,27 @@ def test_reported_free_travel_is_the_driven_one(name: str, request: pytest.Fixtu
 
 
 @pytest.mark.parametrize("name", ["no_return", "from_start"])
-def test_lift_and_lower_legs_stay_above_their_foot(name: str, request: pytest.FixtureRequest) -> None:
-    """Below the clearance a move only goes up or down: its in-plane position is an end's."""
+def test_moves_keep_the_move_rule_by_forward_kinematics(name: str, request: pytest.FixtureRequest) -> None:
+    """Recomputed from the joint samples: below ``leg_height_mm`` a move only goes straight up or
+    down over one of its ends (planning/trajectory/clearance.py), and farther than
+    ``clearance_radius_mm`` in the plane from both ends it is at or above the clearance."""
     result: PlanResult = request.getfixturevalue(name)
     local = tool_in_plane(result)
-    clearance = result.request.trajectory.clearance_mm
-    tol = result.request.trajectory.height_tol_mm
-    low_samples = 0
+    params = result.request.trajectory
+    tol = params.height_tol_mm
+    leg_top = params.draw_height_mm + params.leg_height_mm - tol
+    leg_samples = far_samples = 0
     for idx in moves(result):
         pts = local[idx]
-        low = np.flatnonzero(pts[:, 2] < clearance - tol)
-        above = np.flatnonzero(pts[:, 2] >= clearance - tol)
-        assert above.size, "a move never reaches the clearance"
-        lift, lower = low[low < above[0]], low[low > above[-1]]
-        assert lift.size + lower.size == low.size, "a move dips below the clearance between its legs"
-        for leg, foot in ((lift, pts[0, :2]), (lower, pts[-1, :2])):
-            if leg.size:
-                assert np.abs(pts[leg, :2] - foot).max() < LEG_XY_TOL_MM
-        low_samples += low.size
-    assert low_samples > 0  # the legs were there to check
+        ends = pts[[0, -1], :2]
+        to_ends = np.linalg.norm(pts[:, None, :2] - ends[None], axis=2)  # (n, 2) in-plane distances, mm
+        legs = np.flatnonzero(pts[:, 2] < leg_top)
+        assert np.all(to_ends[legs].min(axis=1) < LEG_XY_TOL_MM), "a move runs in the plane below its leg height"
+        far = np.flatnonzero(to_ends.min(axis=1) > params.clearance_radius_mm)
+        assert np.all(pts[far, 2] >= params.clearance_mm - tol), "a move dips below the clearance away from its ends"
+        leg_samples += legs.size
+        far_samples += far.size
+    assert leg_samples > 0 and far_samples > 0  # there were legs and far travel to check
 
 
 def test_no_return_ends_lifted_above_the_last_exit(no_return: PlanResult) -> None:
