@@ -1,9 +1,10 @@
 """Install what the browser tests need: Chromium and its WebDriver from the system's packages.
 
-Run by the README's test command before pytest: quick when ``chromium`` and ``chromedriver``
-are already on PATH; otherwise installs the Debian packages ``chromium`` and
-``chromium-driver`` with apt-get (as root, or through sudo) and fails loudly (exit 1) when it
-cannot: the browser tests never skip.
+Run by the browser tests' session fixture (``system_browser`` in tests/support_browser.py) on a
+machine that lacks ``/usr/bin/chromium`` or ``/usr/bin/chromedriver``, or by hand: quick when
+``chromium`` and ``chromedriver`` are already on PATH; otherwise installs the Debian packages
+``chromium`` and ``chromium-driver`` with apt-get (as root, or through sudo) and fails loudly
+(exit 1) when it cannot: the browser tests then fail, never skip.
 """
 
 from __future__ import annotations

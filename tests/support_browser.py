@@ -1,14 +1,18 @@
 """Helpers for the dashboard's browser tests: headless Chromium (the system's ``chromium`` and
-``chromedriver``, installed by scripts/browser_setup.py) driven by Selenium, its console errors,
-waiting on a page. A missing browser fails, never skips."""
+``chromedriver``) driven by Selenium, its console errors, waiting on a page. The session fixture
+:func:`system_browser` installs the browser on a machine that lacks it (scripts/browser_setup.py);
+a browser that cannot be installed is a test error, never a skip."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
+import pytest
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
 from support_daemon import ROOT
@@ -16,13 +20,28 @@ from support_daemon import ROOT
 SCREENSHOTS = ROOT / "bench" / "results" / "dashboard"
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
+SETUP = ROOT / "scripts" / "browser_setup.py"
 T = TypeVar("T")
 
 
+@pytest.fixture(scope="session")
+def system_browser() -> None:
+    """Chromium and chromedriver are there: when either is missing, scripts/browser_setup.py
+    installs them (apt-get); its failure fails every browser test (an error, not a skip)."""
+    if all(Path(path).exists() for path in (CHROMIUM, CHROMEDRIVER)):
+        return
+    setup = subprocess.run([sys.executable, str(SETUP)], cwd=ROOT, capture_output=True, text=True, timeout=1800)
+    if setup.returncode != 0:
+        pytest.fail(f"{SETUP.name} could not install the browser (exit {setup.returncode}):\n{setup.stdout}{setup.stderr}")
+    missing = [path for path in (CHROMIUM, CHROMEDRIVER) if not Path(path).exists()]
+    if missing:
+        pytest.fail(f"{SETUP.name} ran, still missing: {', '.join(missing)}")
+
+
 def chrome() -> webdriver.Chrome:
-    """Headless system Chromium with its browser log kept (quit it)."""
+    """Headless system Chromium with its browser log kept (quit it); the test uses :func:`system_browser`."""
     for path in (CHROMIUM, CHROMEDRIVER):
-        assert Path(path).exists(), f"{path} is missing: run python scripts/browser_setup.py"
+        assert Path(path).exists(), f"{path} is missing: the test must use the system_browser fixture"
     options = webdriver.ChromeOptions()
     options.binary_location = CHROMIUM
     for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1280,1100"):

@@ -17,13 +17,14 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support_browser import SCREENSHOTS, chrome, console_errors, until
+from support_browser import SCREENSHOTS, chrome, console_errors, system_browser, until  # noqa: F401 (fixture)
 from support_daemon import ROOT, Daemon, job
 from support_dashboard import DashboardProcess, PlainRouter
 
 from planning.kinematics import Kinematics, load_robot
 from planning.workplane import WorkPlane
 
+pytestmark = pytest.mark.usefixtures("system_browser")
 CELLS = ("cell-a", "cell-b", "cell-c")
 LEASE_S = 10.0  # Zenoh's default lease: the longest a lost daemon's token may outlive it
 # a 30 mm square drawn at 10 mm/s: a stream of ~13 s, long enough to watch

@@ -12,11 +12,12 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from support_browser import chrome, console_errors, until
+from support_browser import chrome, console_errors, system_browser, until  # noqa: F401 (fixture)
 from support_daemon import free_port, job, wait_state
 from support_dashboard import DashboardProcess
 from support_security import Router, SecureDaemon, make_cell_folder
 
+pytestmark = pytest.mark.usefixtures("system_browser")
 SLOW_SQUARE = [[-15.0, -15.0], [15.0, -15.0], [15.0, 15.0], [-15.0, 15.0]]
 
 
