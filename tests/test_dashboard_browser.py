@@ -2,8 +2,9 @@
 each with its simulated arm, behind one Zenoh router; one ``tracecell dashboard`` process
 connected to the router. The fleet page shows all three and follows a job on each; the cell page
 shows a submitted job within 1 s of its ``queued`` status, progress advancing and the tool marker
-moving; the operator cancels from the page; a killed daemon is shown lost within its lease.
-Screenshots go to bench/results/dashboard/. No console errors on any page."""
+moving; the operator cancels from the page and slows the running job down (the first cell's
+simulated arm runs in the test process, recording); a killed daemon is shown lost within its
+lease. Screenshots go to bench/results/dashboard/. No console errors on any page."""
 
 from __future__ import annotations
 
@@ -18,8 +19,9 @@ from typing import Any
 import numpy as np
 import pytest
 from support_browser import SCREENSHOTS, chrome, console_errors, system_browser, until  # noqa: F401 (fixture)
-from support_daemon import ROOT, Daemon, job
+from support_daemon import ROOT, Daemon, job, make_arm
 from support_dashboard import DashboardProcess, PlainRouter
+from support_setpoints import assert_recorded_within_limits
 
 from planning.kinematics import Kinematics, load_robot
 from planning.workplane import WorkPlane
@@ -39,22 +41,25 @@ def LOGO_JOB(job_id: str) -> dict[str, Any]:
 
 
 class Fleet:
-    """The router, the daemons (by cell id), the dashboard, a browser."""
+    """The router, the daemons (by cell id; the first one's simulated arm :attr:`arm` in this
+    process, the others' in their daemons), the dashboard, a browser."""
 
     def __init__(self, tmp: Path) -> None:
         self.router = PlainRouter(tmp)
+        self.arm = make_arm()
         self.daemons: dict[str, Daemon] = {}
         self.dashboard: DashboardProcess | None = None
         self.driver: Any = None
         for cell in CELLS:
             folder = tmp / cell
             folder.mkdir()
-            self.daemons[cell] = Daemon(folder, cell_id=cell, connect=(self.router.endpoint,)).start()
+            arm = self.arm if cell == CELLS[0] else None
+            self.daemons[cell] = Daemon(folder, arm, cell_id=cell, connect=(self.router.endpoint,)).start()
         self.dashboard = DashboardProcess(tmp, "--connect", self.router.endpoint, "--operator")
         self.driver = chrome()
 
     def close(self) -> None:
-        """Quit the browser, stop the dashboard (exit 0), the daemons (exit 0), the router."""
+        """Quit the browser, stop the dashboard (exit 0), the daemons (exit 0), the router, the arm."""
         try:
             if self.driver is not None:
                 self.driver.quit()
@@ -68,6 +73,7 @@ class Fleet:
                 if d.alive():
                     d.kill()
             self.router.stop()
+            self.arm.close()
 
     def js(self, script: str, *args: Any) -> Any:
         """Run ``script`` (a function body) in the page."""
@@ -191,6 +197,70 @@ def test_a_finished_job_page_shows_its_plan_report(fleet: Fleet) -> None:
                   info["state"], info["execution"]["reason"], str(info["execution"]["sent"])):
         assert words in text, words
     fleet.driver.save_screenshot(str(SCREENSHOTS / "job-done.png"))
+    fleet.no_console_errors()
+
+
+def shown_speed(f: Fleet) -> tuple[float, float, float] | None:
+    """The cell page's (speed %, progress fraction, ETA s) of its running job, from one render."""
+    speed, progress = row_of(f, "#speed") or {}, row_of(f, "#progress") or {}
+    if not (speed.get("percent") and progress.get("fraction") and progress.get("eta")):
+        return None
+    return float(speed["percent"]), float(progress["fraction"]), float(progress["eta"])
+
+
+def test_the_operator_slows_the_running_job_from_the_page(fleet: Fleet) -> None:
+    """-10 % five times mid-job: the page shows 50 % and the ETA at that speed (the plan's
+    remaining time, doubled); 100 % brings it back. The setpoints the arm recorded keep the limits."""
+    cell, job_id = CELLS[0], "slowed-1"
+    fleet.open(f"/cell/{cell}")
+    until(lambda: (row_of(fleet, "#state") or {}).get("state") == "running", 20, "the cell page's state")
+    assert fleet.js("return [...document.querySelectorAll('#speed-control button')].map((b) => b.dataset.speed)") == \
+        ["down", "up", "full"]
+    first = len(fleet.arm.recorded_setpoints())  # the cell is idle: what follows is this job's
+    button = "return document.querySelector('#speed-control button[data-speed=\"' + arguments[0] + '\"]')"
+    with fleet.daemons[cell].client() as client:
+        statuses: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
+        client.subscribe(client.keys.job_status(job_id), lambda _k, doc: statuses.put(doc))
+        assert client.submit(LOGO_JOB(job_id))["state"] == "queued"
+
+        def drawing() -> tuple[float, float, float] | None:
+            shown = shown_speed(fleet)
+            if shown and 0.1 < shown[1] < 0.4 and fleet.js(button + ".disabled === false", "down"):
+                return shown
+            return None
+
+        before = until(drawing, 40, "the job drawing, its speed buttons enabled")
+        assert before[0] == pytest.approx(100.0)
+        for percent in (90.0, 80.0, 70.0, 60.0, 50.0):
+            fleet.js(button + ".click()", "down")
+            until(lambda p=percent: (shown_speed(fleet) or (0.0,))[0] == pytest.approx(p), 10, f"{percent} % on the page")
+            assert (row_of(fleet, "#speed-result") or {}).get("status") == "200"
+        slowed = shown_speed(fleet)
+        assert slowed is not None
+        fleet.driver.save_screenshot(str(SCREENSHOTS / "cell-speed-50.png"))
+        # the ETA grew, and is the plan's remaining time at half speed: eta / (1 - fraction) is the
+        # plan's whole duration over the speed (cell/executor.py's progress), twice what it was
+        assert slowed[2] > before[2]
+        assert slowed[2] / (1 - slowed[1]) == pytest.approx(2 * before[2] / (1 - before[1]), rel=1e-9)
+        assert "speed 50 %" in fleet.js("return document.getElementById('progress').textContent")
+
+        def a_tenth_later() -> tuple[float, float, float] | None:
+            shown = shown_speed(fleet)
+            return shown if shown and shown[1] > slowed[1] + 0.1 else None
+
+        held = until(a_tenth_later, 30, "a tenth of the plan drawn at 50 %")
+        assert held[0] == pytest.approx(50.0)  # a tenth of the plan at half speed: a tenth more setpoints
+        fleet.js(button + ".click()", "full")
+        until(lambda: (shown_speed(fleet) or (0.0,))[0] == pytest.approx(100.0), 10, "100 % on the page")
+        final = client.follow(job_id, timeout_s=90)
+        assert final["state"] == "done", final
+    reported = []
+    while not statuses.empty():
+        reported.append(statuses.get())
+    setpoints = max(d["progress"]["setpoints"] for d in reported if d.get("progress"))
+    recorded = np.array([r.joints_rad for r in fleet.arm.recorded_setpoints()[first:]])
+    assert len(recorded) > 1.1 * setpoints  # slowed (see held above)
+    assert_recorded_within_limits(recorded)
     fleet.no_console_errors()
 
 

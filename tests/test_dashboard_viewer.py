@@ -1,8 +1,9 @@
 """The dashboard with a viewer's credentials, in the secure set-up of docs/security.md (site router
 with mutual TLS, passwords and access control; the real daemon a client of it): the cell page
-follows a job in headless Chromium but has no cancel button or submit form, the server refuses
-mutating calls (403), and a dashboard started with ``--operator`` on a viewer's credentials cannot
-widen them: the router refuses its cancel, the job runs on. Mutating calls without the CSRF token
+follows a job in headless Chromium but has no cancel button, speed buttons or submit form, the
+server refuses mutating calls (403), and a dashboard started with ``--operator`` on a viewer's
+credentials cannot widen them: the router refuses its cancel and speed override, the job runs on
+at full speed. Mutating calls without the CSRF token
 or from another origin are refused."""
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from support_dashboard import DashboardProcess
 from support_security import Router, SecureDaemon, make_cell_folder
 
 pytestmark = pytest.mark.usefixtures("system_browser")
-SLOW_SQUARE = [[-15.0, -15.0], [15.0, -15.0], [15.0, 15.0], [-15.0, 15.0]]
+SLOW_SQUARE = [[-15.0, -15.0], [15.0, -15.0], [15.0, 15.0], [-15.0, 15.0]]  # at 2.5 mm/s: a stream of ~50 s
 
 
 def viewer_zenoh_file(folder: Path, endpoint: str, password: str) -> Path:
@@ -78,7 +79,7 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SecureSite]:
         s.close()
 
 
-def test_a_viewer_sees_the_job_but_no_cancel_button_and_cannot_cancel(site: SecureSite) -> None:
+def test_a_viewer_sees_the_job_but_no_cancel_or_speed_buttons_and_cannot_use_them(site: SecureSite) -> None:
     assert site.daemon is not None
     driver = chrome()
     try:
@@ -86,22 +87,25 @@ def test_a_viewer_sees_the_job_but_no_cancel_button_and_cannot_cancel(site: Secu
         state = "return (document.querySelector('#state') || {dataset: {}}).dataset.state"
         until(lambda: driver.execute_script(state) == "running", 20, "the cell's state on the viewer's page")
         with site.daemon.client() as operator:
-            assert operator.submit(job(SLOW_SQUARE, id="v-1", drawing_speed_mm_s=5.0))["state"] == "queued"
+            assert operator.submit(job(SLOW_SQUARE, id="v-1", drawing_speed_mm_s=2.5))["state"] == "queued"
             wait_state(operator, "v-1", {"running"})
             row = "const r = document.querySelector('tr[data-job=\"v-1\"]'); return r && r.dataset.state"
             until(lambda: driver.execute_script(row) == "running", 10, "the job running on the viewer's page")
             assert driver.execute_script("return document.querySelectorAll('button.cancel').length") == 0
+            speed = "return document.getElementById('speed').dataset.percent"
+            until(lambda: driver.execute_script(speed) == "100", 10, "the job's speed on the viewer's page")
+            assert driver.execute_script("return document.querySelectorAll('#speed-control button').length") == 0
             assert driver.execute_script("return document.getElementById('operator').hidden") is True
             assert "view" in driver.execute_script("return document.getElementById('role').textContent")
 
             for dashboard in (site.viewer, site.posing):
                 csrf = dashboard.get("/api/session")["csrf"]
-                status, reply = dashboard.post("/api/cell/cell1/jobs/v-1/cancel", {"X-Tracecell-CSRF": csrf})
-                assert status in (403, 422), (status, reply)
-                if dashboard is site.viewer:
-                    assert status == 403 and "viewer" in reply["details"]
-                else:  # it asked, the router refused the viewer's query: no reply
-                    assert status == 422 and reply["error"] == "no_reply", reply
+                for action, body in (("cancel", b""), ("speed", b'{"percent": 50}')):
+                    status, reply = dashboard.post(f"/api/cell/cell1/jobs/v-1/{action}", {"X-Tracecell-CSRF": csrf}, body)
+                    if dashboard is site.viewer:
+                        assert status == 403 and "viewer" in reply["details"], (action, status, reply)
+                    else:  # it asked, the router refused the viewer's query: no reply
+                        assert status == 422 and reply["error"] == "no_reply", (action, status, reply)
             status, reply = site.posing.post("/api/cell/cell1/jobs/v-1/cancel", {})
             assert status == 403 and "CSRF" in reply["details"]
             csrf = site.posing.get("/api/session")["csrf"]
@@ -109,6 +113,7 @@ def test_a_viewer_sees_the_job_but_no_cancel_button_and_cannot_cancel(site: Secu
                                              {"X-Tracecell-CSRF": csrf, "Origin": "http://evil.example"})
             assert status == 403 and "cross-site" in reply["details"]
             assert operator.info("v-1")["state"] == "running"
+            assert driver.execute_script(speed) == "100"  # the speed asked through the router never came
             assert operator.cancel("v-1")["cancel"] == "requested"
             assert operator.follow("v-1", timeout_s=30)["state"] == "cancelled"
         assert [e for e in console_errors(driver)] == []

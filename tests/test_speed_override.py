@@ -12,30 +12,13 @@ import numpy as np
 import pytest
 from scipy.interpolate import make_interp_spline
 
-from cell.robot import load_cell_robot
 from cell.cmd_watch import speed_for_key
 from drivers.time_scale import MAX_SPEED, MIN_SPEED, TimeScaler, control_points, evaluate
 from planning.kinematics import Kinematics, load_robot
 from planning.pipeline import PlanRequest, plan
 from planning.trajectory import TrajectoryParams
-from planning.trajectory.differences import limit_ratios
 from support_daemon import ROBOT, SQUARE, arm, daemons, job, planned  # noqa: F401 (fixtures)
-
-LIMITS = load_cell_robot(ROBOT)[1]
-#: What the wire's rounding (to 1e-6 deg, so at most half that per setpoint) can add to the
-#: recorded setpoints' velocity, acceleration and jerk ratios (first, second, third differences).
-_QUANTUM_RAD = np.radians(1e-6)
-_WIRE_SLACK = np.array([
-    _QUANTUM_RAD / 0.008 / LIMITS.v_max.min(),
-    2 * _QUANTUM_RAD / 0.008**2 / LIMITS.a_max.min(),
-    4 * _QUANTUM_RAD / 0.008**3 / LIMITS.j_max.min(),
-])
-
-
-def ratios(q: np.ndarray, period_s: float = 0.008) -> np.ndarray:
-    """(3,) worst joint |v|/v_servo, |a|/a_max, |j|/j_max of uniform samples ``q``."""
-    lim = LIMITS
-    return limit_ratios(q, period_s, lim.v_max, lim.a_max, lim.j_max).max(axis=1)
+from support_setpoints import LIMITS, assert_recorded_within_limits, ratios
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +121,7 @@ def test_a_running_job_slowed_and_sped_up_over_zenoh(daemons, arm) -> None:
     assert cli.returncode == 2 and json.loads(cli.stdout)["error"] == "not_running"
     recorded = arm.recorded_joints_rad()
     assert len(recorded) > n + 50  # slowed for a while
-    assert np.all(ratios(recorded) <= 1.0 + _WIRE_SLACK), ratios(recorded)
+    assert_recorded_within_limits(recorded)
     np.testing.assert_allclose(recorded[-1], expected.trajectory.q[-1], atol=1e-7)
     # every vertex of the square drawn: within 0.1 mm of the tool's recorded path
     path = tool_on_plane(recorded)

@@ -13,6 +13,7 @@ Routes (``{cell}`` a cell id, ``{job}`` a job id):
 | ``GET /api/cell/{cell}/jobs/{job}/plan``, ``.../info`` | the job's plan report (no trajectory), its record |
 | ``POST /api/cell/{cell}/submit`` | operator: multipart form, ``picture`` file + placement, speed, method |
 | ``POST /api/cell/{cell}/jobs/{job}/cancel`` | operator: cancel the job |
+| ``POST /api/cell/{cell}/jobs/{job}/speed`` | operator: JSON ``{"percent": 10-100}``, the running job's speed override |
 
 Mutating calls need the operator role (``--operator``), the ``X-Tracecell-CSRF`` header with the
 session's token and, when the browser sends one, an ``Origin`` equal to the page's own: a page of
@@ -233,6 +234,23 @@ async def cancel(request: web.Request) -> web.Response:
     return web.json_response(reply, status=422 if "error" in reply else 200)
 
 
+async def speed(request: web.Request) -> web.Response:
+    """Forward ``{"percent": p}`` to ``jobs/<id>/speed``; the daemon checks the range (10-100 %)
+    and that the job is running, and its refusals come back with status 422."""
+    _check_mutation(request)
+    try:
+        doc = await request.json()
+    except ValueError:
+        doc = None
+    percent = doc.get("percent") if isinstance(doc, dict) else None
+    if isinstance(percent, bool) or not isinstance(percent, int | float):
+        raise web.HTTPBadRequest(text=json.dumps({"error": "invalid_speed", "details": 'the body must be {"percent": <10-100>}'}),
+                                 content_type="application/json")
+    reply = await _query(request, f"jobs/{request.match_info['job']}/speed", json.dumps({"percent": percent}))
+    log.info("speed of %s/%s: %s", request.match_info["cell"], request.match_info["job"], reply)
+    return web.json_response(reply, status=422 if "error" in reply else 200)
+
+
 @web.middleware
 async def security_headers(request: web.Request, handler: Any) -> web.StreamResponse:
     """Pages may not be framed by other sites and load nothing from elsewhere."""
@@ -263,6 +281,7 @@ def make_app(fleet: Fleet, changes: Changes, role: str) -> web.Application:
         web.get("/api/cell/{cell}/jobs/{job}/info", job_info),
         web.post("/api/cell/{cell}/submit", submit),
         web.post("/api/cell/{cell}/jobs/{job}/cancel", cancel),
+        web.post("/api/cell/{cell}/jobs/{job}/speed", speed),
         web.static("/static", STATIC),
     ])
     return app

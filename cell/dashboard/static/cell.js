@@ -7,6 +7,10 @@ const plane = new PlaneView(document.getElementById("plane"));
 const rows = new Map();
 let planJob = null, planAsked = null, operator = false, locate = null;
 let trailJob = null, trailJoints = []; // the running job's joint samples (rad), from the server
+let speedJob = null, speedPercent = 100, speedBusy = false; // the running job and its asked speed, %
+// The operator's speed buttons: what each asks for, from the speed asked now (%), as tracecell watch's keys.
+const SPEED_STEPS = [["down", "\u221210 %", (p) => Math.max(10, p - 10)], ["up", "+10 %", (p) => Math.min(100, p + 10)],
+  ["full", "100 %", () => 100]];
 
 document.getElementById("cell-id").textContent = cellId;
 
@@ -29,6 +33,34 @@ async function cancelJob(jobId, button) {
   const { status, doc } = await TC.post("/api/cell/" + encodeURIComponent(cellId) + "/jobs/" + encodeURIComponent(jobId) + "/cancel");
   button.title = status === 200 ? "cancel " + (doc.cancel || doc.state) : doc.details || doc.error;
   if (status !== 200) button.disabled = false;
+}
+
+function speedButtons() {
+  const control = document.getElementById("speed-control");
+  for (const [name, label, next] of SPEED_STEPS) {
+    const b = TC.el("button", { type: "button", "data-speed": name, disabled: true }, label);
+    b.addEventListener("click", () => setSpeed(next(speedPercent)));
+    control.append(b);
+  }
+}
+
+function enableSpeed() {
+  for (const b of document.querySelectorAll("#speed-control button")) b.disabled = speedBusy || !speedJob;
+}
+
+async function setSpeed(percent) {
+  if (!speedJob) return;
+  speedBusy = true; enableSpeed();
+  const url = "/api/cell/" + encodeURIComponent(cellId) + "/jobs/" + encodeURIComponent(speedJob) + "/speed";
+  try {
+    const { status, doc } = await TC.post(url, { percent: percent });
+    const out = document.getElementById("speed-result");
+    out.dataset.status = String(status);
+    out.className = status === 200 ? "muted" : "error";
+    out.textContent = status === 200 ? "asked " + doc.percent + " %" : (doc.error || "error") + ": " + (doc.details || "");
+  } finally {
+    speedBusy = false; enableSpeed();
+  }
 }
 
 function jobRow(job) {
@@ -84,7 +116,16 @@ function render(doc) {
   const progress = document.getElementById("progress");
   progress.dataset.fraction = String(fraction);
   progress.dataset.job = jobId || "";
+  progress.dataset.eta = p && p.eta_s !== undefined ? String(p.eta_s) : "";
   setText("progress", job ? job.state + (p ? ": " + TC.progressText(p) : "") : "");
+  const speed = document.getElementById("speed");
+  const percent = p && p.speed !== undefined ? 100 * p.speed : null;
+  speed.dataset.percent = percent === null ? "" : String(percent);
+  speed.dataset.job = jobId || "";
+  setText("speed", percent === null ? "-" : percent.toFixed(0) + " %");
+  speedJob = job && job.state === "running" && percent !== null ? jobId : null;
+  speedPercent = percent === null ? 100 : percent;
+  enableSpeed();
   if (doc.trail_reset) { trailJob = doc.trail_job; trailJoints = []; if (planJob === trailJob) plane.trail = []; }
   trailJoints.push(...doc.trail);
   if (planJob && planJob === jobId) {
@@ -115,6 +156,7 @@ document.getElementById("submit-form").addEventListener("submit", async (event) 
 TC.session.then((session) => {
   operator = session.role === "operator";
   document.getElementById("operator").hidden = !operator;
+  if (operator) speedButtons();
   document.getElementById("role").textContent = "as " + session.role;
   TC.stream("/api/events/cell/" + encodeURIComponent(cellId), render);
 });

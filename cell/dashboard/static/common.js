@@ -43,14 +43,18 @@ TC.stream = function (url, onDoc) {
   return source;
 };
 
+// A mutating call: ``body`` a FormData, or any other value sent as JSON.
 TC.post = async function (url, body) {
   const session = await TC.session;
-  const response = await fetch(url, { method: "POST", body: body, headers: { "X-Tracecell-CSRF": session.csrf } });
+  const headers = { "X-Tracecell-CSRF": session.csrf };
+  if (body !== undefined && !(body instanceof FormData)) { headers["Content-Type"] = "application/json"; body = JSON.stringify(body); }
+  const response = await fetch(url, { method: "POST", body: body, headers: headers });
   return { status: response.status, doc: await response.json() };
 };
 
 TC.progressText = function (p) {
   if (!p) return "";
   const where = p.contour !== null && p.contour !== undefined ? "contour " + p.contour : p.segment;
-  return (100 * p.fraction).toFixed(0) + " %, " + where + ", ETA " + TC.num(p.eta_s, 0, "s");
+  const slowed = p.speed !== undefined && p.speed < 1 ? ", speed " + (100 * p.speed).toFixed(0) + " %" : "";
+  return (100 * p.fraction).toFixed(0) + " %, " + where + ", ETA " + TC.num(p.eta_s, 0, "s") + slowed;
 };
