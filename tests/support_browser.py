@@ -24,18 +24,24 @@ SETUP = ROOT / "scripts" / "browser_setup.py"
 T = TypeVar("T")
 
 
+def ensure_browser(binaries: tuple[str, ...] = (CHROMIUM, CHROMEDRIVER), setup: Path = SETUP) -> None:
+    """When any of ``binaries`` is missing, run the installer ``setup``; ``pytest.fail`` (in a
+    fixture: a test error, never a skip) when it fails or the binaries are still missing."""
+    if all(Path(path).exists() for path in binaries):
+        return
+    ran = subprocess.run([sys.executable, str(setup)], cwd=ROOT, capture_output=True, text=True, timeout=1800)
+    if ran.returncode != 0:
+        pytest.fail(f"{setup.name} could not install the browser (exit {ran.returncode}):\n{ran.stdout}{ran.stderr}")
+    missing = [path for path in binaries if not Path(path).exists()]
+    if missing:
+        pytest.fail(f"{setup.name} ran, still missing: {', '.join(missing)}")
+
+
 @pytest.fixture(scope="session")
 def system_browser() -> None:
     """Chromium and chromedriver are there: when either is missing, scripts/browser_setup.py
     installs them (apt-get); its failure fails every browser test (an error, not a skip)."""
-    if all(Path(path).exists() for path in (CHROMIUM, CHROMEDRIVER)):
-        return
-    setup = subprocess.run([sys.executable, str(SETUP)], cwd=ROOT, capture_output=True, text=True, timeout=1800)
-    if setup.returncode != 0:
-        pytest.fail(f"{SETUP.name} could not install the browser (exit {setup.returncode}):\n{setup.stdout}{setup.stderr}")
-    missing = [path for path in (CHROMIUM, CHROMEDRIVER) if not Path(path).exists()]
-    if missing:
-        pytest.fail(f"{SETUP.name} ran, still missing: {', '.join(missing)}")
+    ensure_browser()
 
 
 def chrome() -> webdriver.Chrome:
