@@ -262,6 +262,15 @@ def test_the_operator_slows_the_running_job_from_the_page(fleet: Fleet) -> None:
     assert len(recorded) > 1.1 * setpoints  # slowed (see held above)
     assert_recorded_within_limits(recorded)
     fleet.no_console_errors()
+    # the server's refusals: a body that is no percentage (400), the daemon's through it (422)
+    assert fleet.dashboard is not None
+    headers = {"X-Tracecell-CSRF": fleet.dashboard.get("/api/session")["csrf"], "Content-Type": "application/json"}
+    url = f"/api/cell/{cell}/jobs/{job_id}/speed"
+    for body, status, error in ((b"{}", 400, "invalid_speed"), (b"fifty", 400, "invalid_speed"),
+                                (b'{"percent": true}', 400, "invalid_speed"), (b'{"percent": 5}', 422, "invalid_speed"),
+                                (b'{"percent": 50}', 422, "not_running")):
+        code, reply = fleet.dashboard.post(url, headers, body)
+        assert (code, reply["error"]) == (status, error), (body, code, reply)
 
 
 def test_the_operator_uploads_a_drawing_then_cancels_it_from_the_page(fleet: Fleet, tmp_path: Path) -> None:
