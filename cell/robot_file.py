@@ -32,15 +32,21 @@ def _toml_vector(values: Sequence[float] | np.ndarray) -> str:
     return "[" + ", ".join(repr(float(v) + 0.0) for v in values) + "]"
 
 
-def set_keys(text: str, section: str, values: dict[str, str]) -> str:
+def set_keys(text: str, section: str, values: dict[str, str], comment: str = "") -> str:
     """``text`` with ``key = value`` lines of ``[section]`` replaced (added when missing; the
-    section too). ``values`` maps keys to TOML value text."""
+    section too). ``values`` maps keys to TOML value text. A ``comment`` replaces the comment
+    lines right under the section's header (which described the values replaced)."""
     lines = text.splitlines()
     header = re.compile(r"^\s*\[([^\[\]]+)\]\s*(#.*)?$")
     start = next((i for i, line in enumerate(lines) if (m := header.match(line)) and m.group(1).strip() == section), None)
     if start is None:
-        lines += ["", f"[{section}]"] + [f"{k} = {v}" for k, v in values.items()]
+        lines += ["", f"[{section}]"] + ([f"# {comment}"] if comment else []) + [f"{k} = {v}" for k, v in values.items()]
         return "\n".join(lines) + "\n"
+    if comment:
+        described = start + 1
+        while described < len(lines) and lines[described].lstrip().startswith("#"):
+            described += 1
+        lines[start + 1:described] = [f"# {comment}"]
     end = next((i for i in range(start + 1, len(lines)) if header.match(lines[i])), len(lines))
     pending = dict(values)
     for i in range(start + 1, end):
@@ -49,6 +55,10 @@ def set_keys(text: str, section: str, values: dict[str, str]) -> str:
             lines[i] = f"{m.group(1)}{m.group(2)} = {pending.pop(m.group(2))}"
     lines[start + 1:start + 1] = [f"{k} = {v}" for k, v in pending.items()]
     return "\n".join(lines) + "\n"
+
+
+def _utc_now() -> str:
+    return time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
 
 
 def backup(path: Path) -> Path:
@@ -102,7 +112,7 @@ def write_work_plane(path: Path, plane: WorkPlane) -> tuple[Path, RobotModel]:
         "origin_mm": _toml_vector(plane.origin_mm),
         "x_axis": _toml_vector(plane.rotation[:, 0]),
         "normal": _toml_vector(plane.rotation[:, 2]),
-    })
+    }, comment=f"measured by tracecell calibrate plane, {_utc_now()}")
     return saved, _replace_checked(path, text)
 
 
@@ -110,5 +120,6 @@ def write_tool_offset(path: Path, offset_mm: np.ndarray) -> tuple[Path, RobotMod
     """Store the flange->tip translation (mm) in the robot file ``path``; returns the backup and
     the reloaded model."""
     saved = backup(path)
-    text = set_keys(path.read_text(), "tool", {"offset_mm": _toml_vector(offset_mm)})
+    text = set_keys(path.read_text(), "tool", {"offset_mm": _toml_vector(offset_mm)},
+                    comment=f"flange -> tool tip, mm: measured by tracecell calibrate tool, {_utc_now()}")
     return saved, _replace_checked(path, text)

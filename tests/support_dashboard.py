@@ -30,7 +30,13 @@ class DashboardProcess:
             [sys.executable, "-m", "cell.cli", "dashboard", "--listen", "127.0.0.1:0", *args],
             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=self._stderr,
         )
-        self.url = self._wait_url(30.0)
+        try:
+            self.url = self._wait_url(30.0)
+        except BaseException:
+            self.process.kill()  # never left running by a failed start
+            self.process.wait(10)
+            self._stderr.close()
+            raise
 
     def _wait_url(self, timeout_s: float) -> str:
         """The URL the process prints once it serves."""

@@ -19,10 +19,12 @@ from support_calibration import (
 from support_daemon import Daemon
 
 from cell.robot import load_cell_robot
+from cell.robot_file import write_work_plane
 from config import config_path
 from drivers.sim import SimulatedArm
 from planning.calibration import CalibrationError, fit_plane, fit_tool
 from planning.kinematics import Kinematics, load_robot
+from planning.workplane import WorkPlane
 
 # -- the fits ----------------------------------------------------------------------------------
 
@@ -231,3 +233,22 @@ def test_remote_calibration_through_the_daemon(tmp_path: Path) -> None:
     home_deg = np.round(np.degrees(load_robot("jaka-zu7").home_q), 4).tolist()
     assert proc.returncode == 3, proc.stdout + proc.stderr
     assert proc.stdout.count(f"joints {home_deg} deg") == 3 and "refused: collinear_points" in proc.stdout
+
+
+def test_a_written_plane_replaces_the_comment_that_described_the_old_one(tmp_path: Path) -> None:
+    """The preset's "horizontal plane" comment no longer describes a fitted plane: the section's
+    comment becomes the calibration's; every other line of the file stays as it was."""
+    preset = config_path("robots", "jaka-zu7.toml").read_text()
+    robot = tmp_path / "robot.toml"
+    robot.write_text(preset)
+    tilted = WorkPlane.from_axes((430.0, 40.0, 35.0), (0.9, 0.4, 0.0), (0.1, -0.2, 1.0))
+    write_work_plane(robot, tilted)
+    text = robot.read_text()
+    section = text[text.index("[work_plane]"):]
+    assert "horizontal plane" not in section and "# measured by tracecell calibrate plane, " in section
+    before, after = preset.splitlines(), text.splitlines()
+    changed = {line for line in before if line not in after}
+    assert all(line.startswith(("# horizontal plane", "# at heights", "origin_mm", "x_axis", "normal"))
+               for line in changed), changed
+    reloaded = load_robot(robot).default_work_plane
+    np.testing.assert_allclose(reloaded.rotation, tilted.rotation, atol=1e-12)

@@ -50,25 +50,40 @@ class Fleet:
         self.daemons: dict[str, Daemon] = {}
         self.dashboard: DashboardProcess | None = None
         self.driver: Any = None
-        for cell in CELLS:
-            folder = tmp / cell
-            folder.mkdir()
-            arm = self.arm if cell == CELLS[0] else None
-            self.daemons[cell] = Daemon(folder, arm, cell_id=cell, connect=(self.router.endpoint,)).start()
-        self.dashboard = DashboardProcess(tmp, "--connect", self.router.endpoint, "--operator")
-        self.driver = chrome()
+        try:
+            for cell in CELLS:
+                folder = tmp / cell
+                folder.mkdir()
+                arm = self.arm if cell == CELLS[0] else None
+                self.daemons[cell] = Daemon(folder, arm, cell_id=cell, connect=(self.router.endpoint,)).start()
+            self.dashboard = DashboardProcess(tmp, "--connect", self.router.endpoint, "--operator")
+            self.driver = chrome()
+        except BaseException:
+            self._kill_all()  # whatever started before the failure
+            raise
 
     def close(self) -> None:
         """Quit the browser, stop the dashboard (exit 0), the daemons (exit 0), the router, the arm."""
         try:
             if self.driver is not None:
                 self.driver.quit()
+                self.driver = None
             if self.dashboard is not None:
                 assert self.dashboard.stop() == 0, self.dashboard.log.read_text()
             for d in self.daemons.values():
                 if d.alive():
                     assert d.stop() == 0, d.log.read_text()
         finally:
+            self._kill_all()
+
+    def _kill_all(self) -> None:
+        """Kill fallback: the browser, the dashboard and the daemons still running; the router, the arm."""
+        try:
+            if self.driver is not None:
+                self.driver.quit()
+        finally:
+            if self.dashboard is not None and self.dashboard.process.poll() is None:
+                self.dashboard.process.kill()
             for d in self.daemons.values():
                 if d.alive():
                     d.kill()
