@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -34,7 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))  # the tests' helpers import each other by module name
 
 from support_calibration import PLANE, PLANE_XY, TILTS_DEG, TIP, TOOL_OFFSET, Jog, cell_files, flange_poses, plane_joints, run_calibrate
-from support_daemon import free_port
+from support_daemon import free_port, terminate
 
 from bench.report import report
 from drivers.framing import JsonStreamDecoder
@@ -124,12 +123,7 @@ def run(folder: Path) -> dict[str, Any]:
         finally:
             jog.close()
     finally:
-        process.send_signal(signal.SIGTERM)
-        try:
-            process.wait(10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(10)
+        terminate(process)
     plane = load_robot(robot).default_work_plane
     figures: dict[str, Any] = {
         "tool_exit_code": code_tool,

@@ -228,6 +228,17 @@ def daemon_factory(tmp_path: Path) -> tuple[DaemonFactory, list[Daemon]]:
     return make, started
 
 
+def terminate(process: subprocess.Popen, timeout_s: float = 10.0) -> int:
+    """SIGTERM ``process`` if it still runs, kill it after ``timeout_s``; its exit code."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+    try:
+        return process.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        return process.wait(10)
+
+
 def stop_all(started: list[Daemon]) -> None:
     """SIGTERM every daemon still running (kill -9 after 30 s); each must exit 0. Every one is
     stopped before the first failure is raised."""

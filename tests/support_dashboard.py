@@ -7,7 +7,6 @@ import json
 import os
 import re
 import select
-import signal
 import subprocess
 import sys
 import time
@@ -16,7 +15,7 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
-from support_daemon import ROOT, free_port
+from support_daemon import ROOT, free_port, terminate
 
 
 class DashboardProcess:
@@ -68,13 +67,7 @@ class DashboardProcess:
 
     def stop(self) -> int:
         """SIGTERM (kill after 10 s); the exit code."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGTERM)
-        try:
-            code = self.process.wait(10)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            code = self.process.wait(10)
+        code = terminate(self.process)
         self._stderr.close()
         return code
 
@@ -98,10 +91,4 @@ class PlainRouter:
 
     def stop(self) -> int:
         """SIGTERM (kill after 10 s); the exit code."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGTERM)
-        try:
-            return self.process.wait(10)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            return self.process.wait(10)
+        return terminate(self.process)

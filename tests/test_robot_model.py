@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -26,7 +25,7 @@ from planning.errors import RobotModelError
 from planning.kinematics import Kinematics, available_robots, load_robot
 from planning.kinematics.model import SERVO_VELOCITY_CAP_RAD_S
 from planning.pipeline import plan
-from support_daemon import ROOT, Daemon, job, wait_state
+from support_daemon import ROOT, Daemon, job, terminate, wait_state
 
 FIXTURES = Path(__file__).resolve().parent / "robots"
 URDF_TOML = FIXTURES / "zu7-urdf.toml"
@@ -169,13 +168,7 @@ def test_daemon_and_fake_robot_run_a_robot_given_by_path(tmp_path: Path, kind: s
     finally:
         if daemon.alive():
             daemon.kill()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
+        terminate(proc, 30.0)
     assert proc.returncode == 0, (tmp_path / "arm.log").read_text()
     model = load_robot(str(robot_toml))
     assert f"fake-robot {model.name} ready" in (tmp_path / "arm.log").read_text()
