@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from bench.reference import toppra_time
 from planning.kinematics import Kinematics, load_robot
 from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.limits_fit import fit_contour
 from planning.trajectory.params import DRAW_LAW_WINDOWS, TrajectoryParams
-from planning.trajectory.topp import PathLaw, interval_times, smooth_in_time, topp_profile
+from planning.trajectory.topp import PathLaw, curvature_jerk_cap, interval_times, smooth_in_time, topp_profile
 
 DT = 0.008
 
@@ -139,7 +140,9 @@ def test_contour_law_meets_limits_at_every_sample_and_holds_its_corners(robot: s
     q = fitted["topp"].sampled.q
     usage = fd_usage(q, model.limits)
     assert np.all(usage <= 1.0 + 1e-9), usage
-    assert usage.max() > 0.9  # the law uses the limits it is given (it is not slow by margin)
+    # the law uses the limits it is given (it is not slow by margin): at least the share of the
+    # jerk it gives the curvature term, which binds at the corners
+    assert usage.max() > TrajectoryParams().topp_jerk_share
     xy = plane.to_plane(kin.fk(q)[:, :3, 3])
     assert np.abs(xy[:, 2] - TrajectoryParams().draw_height_mm).max() < 1e-6
     deviation = distance_to_polyline(xy[:, :2], points)
@@ -160,3 +163,28 @@ def test_contour_law_meets_limits_at_every_sample_and_holds_its_corners(robot: s
     assert np.all(reach <= 0.1 / np.sin(theta / 2) + 1e-6), (reach, theta)
     # and it is faster than the earlier window law on the same path
     assert fitted["topp"].sampled.duration_s < fitted[DRAW_LAW_WINDOWS].sampled.duration_s
+
+
+def test_curvature_jerk_cap_gives_the_constant_speed_jerk_of_the_samples() -> None:
+    """On q = A sin(w s) the samples at a constant speed v have third differences of at most
+    A (2 sin(w v dt / 2))^3 / dt^3 (closed form): the cap is the speed at which that meets the
+    budget, up to the ladder's whole-step box widths, and samples at the cap keep the budget
+    within that."""
+    amp, w, budget = np.array([0.02, 0.05]), np.array([2.0, 0.7]), np.array([500.0, 300.0])
+    step = 0.01
+    s = np.arange(0.0, 40.0, step)
+    d3 = -amp * w**3 * np.cos(w * s[:, None])
+    cap = curvature_jerk_cap(d3, step, budget, DT, 50.0)
+
+    def worst_jerk(v: float) -> np.ndarray:
+        return amp * (2.0 * np.sin(w * v * DT / 2.0)) ** 3 / DT**3 / budget
+
+    v_star = brentq(lambda v: worst_jerk(v).max() - 1.0, 1e-3, 50.0)
+    mid = slice(len(s) // 4, 3 * len(s) // 4)  # away from the filters' edges
+    assert 0.95 * v_star <= cap[mid].min() <= 1.03 * v_star
+    v = float(cap[mid].min())
+    samples = np.arange(5.0, 35.0, v * DT)
+    jerk = np.abs(np.diff(amp * np.sin(w * samples[:, None]), 3, axis=0)) / DT**3 / budget
+    assert jerk.max() <= 1.1  # (1.03)^3: the ladder's box widths are whole grid steps
+    assert jerk.max() > 0.85  # not slow by margin
+

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
+from scipy.ndimage import minimum_filter1d
 
 from planning.errors import UnreachableError
 from planning.kinematics import JointLimits, Kinematics
@@ -31,7 +32,7 @@ from planning.trajectory.params import DRAW_LAW_TOPP, TrajectoryParams
 from planning.trajectory.speed_limits import path_derivatives, path_speed_limit, tangential_limits, window_maxima
 from planning.trajectory.timing import TimeLaw, capped_law, rest_to_rest_law, sample_times, window_caps
 from planning.trajectory.topp import (
-    PathLaw, envelope_zone, max_velocity_curve, rest_envelope, smooth_in_time, topp_passes,
+    PathLaw, curvature_jerk_cap, envelope_zone, max_velocity_curve, rest_envelope, smooth_in_time, topp_passes,
 )
 from planning.workplane import WorkPlane
 
@@ -42,6 +43,9 @@ _TURN_PER_SAMPLE_RAD = 0.15
 """Most tangent turn between consecutive raw IK samples (~8.6 deg), rad."""
 _TURN_GRID_MM = 0.02
 """Arc-length step on which the path's curvature is integrated to place the raw samples, mm."""
+_JERK_REFINE = 4
+"""The ``topp`` law's curvature jerk cap averages q''' on a grid this many times finer than
+its own (a servo period at a corner's speed spans only a few of its steps)."""
 MIN_SAMPLE_STEP_MM = 1e-3
 """Least arc-length step between raw IK samples, mm: the quintic interpolating spline
 (``make_interp_spline``) needs strictly increasing parameters, and two samples closer than this
@@ -211,8 +215,7 @@ class ContourDrawer:
         d1, d2 = free(s, 1), free(s, 2)
         x_max, alpha, beta = max_velocity_curve(d1, d2, lim.v_max, p.topp_accel_share * lim.a_max,
                                                 p.draw_speed_mm_s, p.draw_accel_mm_s2)
-        d3 = path_derivatives(s, free, p.period_s * p.draw_speed_mm_s)[2]
-        x_jerk = np.min(np.cbrt(p.topp_jerk_share * lim.j_max / d3), axis=1) ** 2
+        x_jerk = self._jerk_cap(s, free) ** 2
         end_jerk = min(p.draw_jerk_mm_s3, float(np.min(0.5 * lim.j_max / (np.abs(d1).max(axis=0) + 1e-12))))
         envelope = rest_envelope(s, length_mm, end_jerk)
         x_max = np.minimum(np.minimum(x_max, x_jerk), envelope**2)
@@ -221,6 +224,16 @@ class ContourDrawer:
         caps = np.zeros(len(edges) - 1)
         np.maximum.at(caps, window, np.sqrt(x_max))
         return edges, caps, ToppGrid(s, x_max, alpha, beta, window, envelope)
+
+    def _jerk_cap(self, s: np.ndarray, free: BSpline) -> np.ndarray:
+        """(N,) curvature jerk speed cap (mm/s) at the ``topp`` grid ``s`` (mm) along the joint
+        path ``free``: :func:`.topp.curvature_jerk_cap` of its q''' on a grid ``_JERK_REFINE``
+        times finer, each grid point taking the least cap within half a grid step."""
+        p = self.params
+        fine = np.linspace(0.0, float(s[-1]), (len(s) - 1) * _JERK_REFINE + 1)
+        cap = curvature_jerk_cap(free(fine, 3), float(fine[1]), p.topp_jerk_share * self.limits.j_max, p.period_s,
+                                 p.draw_speed_mm_s)
+        return minimum_filter1d(cap, _JERK_REFINE + 1, mode="nearest")[::_JERK_REFINE]
 
     def raw_motion(self, prepared: PreparedContour, sampled: SampledContour) -> tuple[np.ndarray, np.ndarray]:
         """Table 4's "raw" joint motion: IK of the contour's own points (as extracted, in drawing

@@ -8,7 +8,8 @@ s is arc length along the contour's Cartesian spline, q(s) its joint path):
    |q_k' u + q_k'' x| <= a_k is linear in (u, x) (TOPP-RA's form); the job's tangential
    acceleration |u| <= a_tan and the tool speed x <= v^2 are added, and the joint jerk's
    curvature term at constant speed |q_k'''| sdot^3 <= m j_k (m = ``topp_jerk_share``) caps x
-   point by point. :func:`max_velocity_curve` gives the largest x for which some u is feasible
+   point by point, q''' averaged as the servo samples see it at that speed
+   (:func:`curvature_jerk_cap`: the slower the corner, the shorter the average). :func:`max_velocity_curve` gives the largest x for which some u is feasible
    (closed form, every pairwise condition is linear in x).
 2. **Forward / backward passes** (:func:`topp_passes`): the largest x reachable from rest with
    the largest feasible u, and the largest from which rest can still be reached with the
@@ -49,6 +50,10 @@ from scipy.ndimage import minimum_filter1d, uniform_filter1d
 _TINY = 1e-12
 _SMOOTH_STEP_S = 5e-4
 """Time step on which the jerk-limited pass filters the profile, s."""
+_JERK_LEVELS = 12
+"""Speeds of the ladder :func:`curvature_jerk_cap` tries."""
+_JERK_LEVEL_RATIO = 0.8
+"""Ratio of consecutive speeds of that ladder (12 levels reach 9 % of the requested speed)."""
 
 
 def max_velocity_curve(d1: np.ndarray, d2: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
@@ -74,6 +79,31 @@ def max_velocity_curve(d1: np.ndarray, d2: np.ndarray, v_max: np.ndarray, a_max:
     tan = np.where(ab > 0, (alpha + a_tan) / np.where(ab > 0, ab, 1.0), np.inf).min(axis=1)
     vel = np.min((v_max / g) ** 2, axis=1)
     return np.minimum(np.minimum(pair, tan), np.minimum(vel, v_req * v_req)), alpha, beta
+
+
+def curvature_jerk_cap(d3: np.ndarray, step: float, jerk: np.ndarray, period_s: float, v_req: float) -> np.ndarray:
+    """(N,) path speed cap (mm/s) from the curvature term of the samples' joint jerk, from the
+    pointwise q''' ``d3`` (N, dofs) rad/mm^3 on a uniform grid of step ``step`` mm and the jerk
+    budget ``jerk`` (dofs,) rad/s^3.
+
+    At a constant speed v the third difference of the samples q(s(t_k)) over three periods is
+    v^3 times q''' averaged with the quadratic B-spline kernel 3 v ``period_s`` long (three
+    boxes v ``period_s`` long): the slower the law, the shorter the average and the nearer its
+    peak to the pointwise one. Each speed v of a ladder (``v_req`` x ``_JERK_LEVEL_RATIO``^i,
+    ``_JERK_LEVELS`` of them) is tried with its own kernel, and a point's cap is the best of
+    min(v, cbrt(jerk / |q''' averaged at v|)). Exact for a smooth path at a ladder speed; an
+    estimate elsewhere, not a bound: the grid samples q''', and a cap far below every ladder
+    speed is taken with the kernel of a faster one (at a sharp corner it can be too high, which
+    the limit fit corrects where a sample says so, cheaper than capping every phase of the
+    sampling at its worst). The limit fit checks the samples."""
+    cap = np.zeros(len(d3))
+    for i in range(_JERK_LEVELS):
+        v = v_req * _JERK_LEVEL_RATIO**i
+        avg = d3
+        for _ in range(3):
+            avg = uniform_filter1d(avg, max(int(round(v * period_s / step)), 1), axis=0, mode="nearest")
+        cap = np.maximum(cap, np.minimum(v, np.min(np.cbrt(jerk / (np.abs(avg) + _TINY)), axis=1)))
+    return cap
 
 
 def topp_passes(x_max: np.ndarray, alpha: np.ndarray, beta: np.ndarray, step: float, a_tan: float) -> np.ndarray:
