@@ -116,3 +116,45 @@ def test_planner_hops_between_close_points_below_the_clearance_and_faster() -> N
     assert hop_move.duration_s < full.duration_s
     full_local = plane.to_plane(kin.fk(np.vstack([qa, full.q]))[:, :3, 3])
     assert full_local[:, 2].max() >= PARAMS.clearance_mm - 1e-3
+
+
+def keeps_rule_by_hand(local: np.ndarray, a: np.ndarray, b: np.ndarray, tol: float = 1e-3) -> bool:
+    """The move rule checked here, not with the planner's helper: straight 1 mm legs over a and
+    b, at least 1 mm up in between, at or above the 5 mm clearance farther than 2 mm from both."""
+    h = local[:, 2]
+    d_a = np.linalg.norm(local[:, :2] - a, axis=1)
+    d_b = np.linalg.norm(local[:, :2] - b, axis=1)
+    up = np.flatnonzero(h >= 1.0 - tol)
+    first, last = up[0], up[-1]
+    return bool(np.all(d_a[:first] <= tol) and np.all(d_b[last + 1:] <= tol) and h.min() >= -tol
+                and np.all(h[first:last + 1] >= 1.0 - tol)
+                and np.all(h[np.minimum(d_a, d_b) > 2.0 + tol] >= 5.0 - tol))
+
+
+@pytest.mark.parametrize("length_mm", [4.2, 4.5, 5.5])
+def test_moves_a_little_longer_than_two_radii_are_tried_low_and_keep_the_rule(monkeypatch, length_mm) -> None:
+    """Just beyond twice the clearance radius, legs of the leg height are tried too: the move
+    kept is clear (checked by hand from FK) and never slower than the one with legs to the
+    clearance (the planner before, _LOW_REACH = 2); on the paper arm most are faster."""
+    import planning.trajectory.transitions as transitions
+    from planning.kinematics import Kinematics, load_robot
+
+    model = load_robot("paper-arm")
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    faster = 0
+    for angle in np.linspace(0.0, 2.0 * np.pi, 6, endpoint=False):
+        a = np.array([10.0, -20.0])
+        b = a + length_mm * np.array([np.cos(angle), np.sin(angle)])
+        qa, qb = (kin.ik(plane.tool_poses(p[None], 0.0)[0], model.home_q).q[0] for p in (a, b))
+        move = TransitPlanner(kin, plane, model.limits, PARAMS).plan(qa, qb, a, b)
+        monkeypatch.setattr(transitions, "_LOW_REACH", 2.0)
+        before = TransitPlanner(kin, plane, model.limits, PARAMS).plan(qa, qb, a, b)
+        monkeypatch.undo()
+        local = plane.to_plane(kin.fk(np.vstack([qa, move.q]))[:, :3, 3])
+        assert keeps_rule_by_hand(local, a, b)
+        assert np.linalg.norm(local[-1, :2] - b) < 1e-6 and abs(local[-1, 2]) < 1e-6
+        assert move.duration_s <= before.duration_s
+        faster += move.duration_s < before.duration_s
+    if length_mm < 5.0:
+        assert faster >= 3

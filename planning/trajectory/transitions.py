@@ -28,7 +28,8 @@ Also the approach from home (travel, lower) and the return to home (lift, travel
   up to ``max_extra_lift_mm``; a dip is never accepted. A hop between points at most
   2 ``clearance_radius_mm`` apart (every point between them can lie within a radius of one
   end) is first tried with legs of ``leg_height_mm`` only, so it need not climb to the
-  clearance.
+  clearance; a move up to ``_LOW_REACH`` radii long is tried so too, and takes those legs if
+  the travel's own rise keeps the rule and is faster than the legs to the clearance.
 - Limit fit: legs start at ``_LEG_MARGIN`` of the joint limits. The leg path's curvature terms
   (q'' hdot^2, 3 q'' hdot hddot, ...) and the 8 ms sampling are not in that bound, so the
   chosen candidate's finite-difference v, a, j (the validator's definition, with the rest states
@@ -87,6 +88,11 @@ _LEG_GRID_MM = 0.5
 """Height step of the IK grid a leg's joint path q(h) interpolates, mm."""
 _HEIGHT_TOL_MM = 1e-6
 """How far a leg's height profile may leave [bottom, top] or turn back (rounding), mm."""
+_LOW_REACH = 3.0
+"""A move between contour points at most this many clearance radii apart is also tried with
+legs of the leg height only (beyond two radii the discs leave its middle, where the travel's own
+rise may reach the clearance: on the bench's paper-arm logo moves of 4.2 to 4.4 mm do, 0.18 s
+faster each, and none from 4.7 mm on), mm/mm."""
 _REST_PAD = 3
 """Copies of the rest state before (and, less one, after) a move's samples in the limit check:
 every difference stencil touching the move sees its at-rest ends."""
@@ -426,14 +432,17 @@ class TransitPlanner:
         q_from = np.asarray(q_from, dtype=np.float64)
         q_to = np.asarray(q_to, dtype=np.float64)
         # a hop whose ends are within twice the clearance radius of each other may stay inside
-        # the two discs: legs of the leg height only, tried first
+        # the two discs: legs of the leg height only, tried first and kept if clear; a move a
+        # little longer (up to _LOW_REACH radii) is tried so too and kept if clear and faster
         low = self._rule.draw_height_mm + self._rule.leg_height_mm
-        if (xy_from is not None and xy_to is not None and low < p.clearance_mm - 1e-9
-                and np.linalg.norm(np.asarray(xy_to) - np.asarray(xy_from)) <= 2.0 * self._rule.radius_mm):
-            lines = (self.line(xy_from, q_from, low), self.line(xy_to, q_to, low))
-            move = self._fit(q_from, q_to, lines, low - p.clearance_mm)
-            if move is not None:
-                return move
+        low_move = None
+        if xy_from is not None and xy_to is not None and low < p.clearance_mm - 1e-9:
+            hop = float(np.linalg.norm(np.asarray(xy_to) - np.asarray(xy_from)))
+            if hop <= _LOW_REACH * self._rule.radius_mm:
+                lines = (self.line(xy_from, q_from, low), self.line(xy_to, q_to, low))
+                low_move = self._fit(q_from, q_to, lines, low - p.clearance_mm)
+                if low_move is not None and hop <= 2.0 * self._rule.radius_mm:
+                    return low_move
         extra = 0.0
         while extra <= p.max_extra_lift_mm + 1e-9:
             top = p.clearance_mm + extra
@@ -441,7 +450,7 @@ class TransitPlanner:
                      None if xy_to is None else self.line(xy_to, q_to, top))
             move = self._fit(q_from, q_to, lines, extra)
             if move is not None:
-                return move
+                return low_move if low_move is not None and low_move.duration_s < move.duration_s else move
             extra += p.clearance_step_mm
             log.info("travel dips below the clearance; lifting %.1f mm higher", extra)
         raise TrajectoryError(
