@@ -158,3 +158,25 @@ def test_moves_a_little_longer_than_two_radii_are_tried_low_and_keep_the_rule(mo
         faster += move.duration_s < before.duration_s
     if length_mm < 5.0:
         assert faster >= 3
+
+
+@pytest.mark.parametrize("robot", ["jaka-zu7", "paper-arm"])
+def test_hops_on_the_presets_stay_below_the_clearance_and_keep_the_rule(robot) -> None:
+    """A hop inside the two discs takes legs of the leg height, or halfway to the clearance
+    where the travel between 1 mm legs sags below 1 mm (the jaka-zu7's joint-space travel
+    does): never the legs to the clearance, clear by hand, faster than those."""
+    from planning.kinematics import Kinematics, load_robot
+
+    model = load_robot(robot)
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    for angle, length_mm in zip(np.linspace(0.0, 2.0 * np.pi, 5, endpoint=False), (0.7, 1.5, 2.5, 3.3, 3.9)):
+        a = np.array([-15.0, 12.0])
+        b = a + length_mm * np.array([np.cos(angle), np.sin(angle)])
+        qa, qb = (kin.ik(plane.tool_poses(p[None], 0.0)[0], model.home_q).q[0] for p in (a, b))
+        move = TransitPlanner(kin, plane, model.limits, PARAMS).plan(qa, qb, a, b)
+        full = TransitPlanner(kin, plane, model.limits, PARAMS.with_(clearance_radius_mm=0.0)).plan(qa, qb, a, b)
+        local = plane.to_plane(kin.fk(np.vstack([qa, move.q]))[:, :3, 3])
+        assert keeps_rule_by_hand(local, a, b)
+        assert local[:, 2].max() < PARAMS.clearance_mm - 0.5
+        assert move.duration_s < full.duration_s

@@ -71,23 +71,25 @@ def test_reported_free_travel_is_the_driven_one(name: str, request: pytest.Fixtu
 
 @pytest.mark.parametrize("name", ["no_return", "from_start"])
 def test_lift_and_lower_legs_stay_above_their_foot(name: str, request: pytest.FixtureRequest) -> None:
-    """Below the clearance a move only goes up or down: its in-plane position is an end's."""
+    """The move rule (README): below the leg height a move only goes up or down, its in-plane
+    position an end's; farther than the clearance radius from both ends it is at or above the
+    clearance (so only a hop between close points stays below the clearance)."""
     result: PlanResult = request.getfixturevalue(name)
     local = tool_in_plane(result)
-    clearance = result.request.trajectory.clearance_mm
-    tol = result.request.trajectory.height_tol_mm
+    p = result.request.trajectory
+    leg_top = p.draw_height_mm + p.leg_height_mm
+    tol = p.height_tol_mm
     low_samples = 0
     for idx in moves(result):
         pts = local[idx]
-        low = np.flatnonzero(pts[:, 2] < clearance - tol)
-        above = np.flatnonzero(pts[:, 2] >= clearance - tol)
-        assert above.size, "a move never reaches the clearance"
-        lift, lower = low[low < above[0]], low[low > above[-1]]
-        assert lift.size + lower.size == low.size, "a move dips below the clearance between its legs"
-        for leg, foot in ((lift, pts[0, :2]), (lower, pts[-1, :2])):
-            if leg.size:
-                assert np.abs(pts[leg, :2] - foot).max() < LEG_XY_TOL_MM
-        low_samples += low.size
+        d_start = np.linalg.norm(pts[:, :2] - pts[0, :2], axis=1)
+        d_end = np.linalg.norm(pts[:, :2] - pts[-1, :2], axis=1)
+        low = pts[:, 2] < leg_top - tol
+        assert np.all(np.minimum(d_start, d_end)[low] < LEG_XY_TOL_MM), "a move drags the tool sideways low"
+        away = np.minimum(d_start, d_end) > p.clearance_radius_mm + tol
+        assert np.all(pts[away, 2] >= p.clearance_mm - tol), "a move dips below the clearance away from its ends"
+        assert pts[:, 2].min() >= p.draw_height_mm - tol
+        low_samples += int(low.sum())
     assert low_samples > 0  # the legs were there to check
 
 

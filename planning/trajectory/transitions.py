@@ -27,9 +27,11 @@ Also the approach from home (travel, lower) and the return to home (lift, travel
   no candidate is clear, the tops are raised by ``clearance_step_mm`` and all are tried again,
   up to ``max_extra_lift_mm``; a dip is never accepted. A hop between points at most
   2 ``clearance_radius_mm`` apart (every point between them can lie within a radius of one
-  end) is first tried with legs of ``leg_height_mm`` only, so it need not climb to the
-  clearance; a move up to ``_LOW_REACH`` radii long is tried so too, and takes those legs if
-  the travel's own rise keeps the rule and is faster than the legs to the clearance.
+  end) is first tried with legs of ``leg_height_mm`` only, then (where the joint-space travel
+  between such legs sags below the leg height, as on the jaka-zu7) with legs halfway to the
+  clearance, so it need not climb to the clearance; a move up to ``_LOW_REACH`` radii long is
+  tried with legs of ``leg_height_mm`` too, and takes them if the travel's own rise keeps the
+  rule and is faster than the legs to the clearance.
 - Limit fit: legs start at ``_LEG_MARGIN`` of the joint limits. The leg path's curvature terms
   (q'' hdot^2, 3 q'' hdot hddot, ...) and the 8 ms sampling are not in that bound, so the
   chosen candidate's finite-difference v, a, j (the validator's definition, with the rest states
@@ -413,6 +415,17 @@ class TransitPlanner:
             f"after {_MAX_FITS} slower plans of its legs"
         )
 
+    def _fit_low(self, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray, xy_to: np.ndarray,
+                 tops: tuple[float, ...]) -> Transit | None:
+        """The move between two contour points with legs below the clearance: the first of the
+        leg tops ``tops`` (mm above the plane) with which a move keeps the rule, or None."""
+        for top in tops:
+            lines = (self.line(xy_from, q_from, top), self.line(xy_to, q_to, top))
+            move = self._fit(q_from, q_to, lines, top - self.params.clearance_mm)
+            if move is not None:
+                return move
+        return None
+
     def plan(self, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray | None, xy_to: np.ndarray | None,
              lift_from_mm: float | None = None) -> Transit:
         """Move from rest at ``q_from`` to rest at ``q_to`` (rad).
@@ -432,17 +445,19 @@ class TransitPlanner:
         q_from = np.asarray(q_from, dtype=np.float64)
         q_to = np.asarray(q_to, dtype=np.float64)
         # a hop whose ends are within twice the clearance radius of each other may stay inside
-        # the two discs: legs of the leg height only, tried first and kept if clear; a move a
-        # little longer (up to _LOW_REACH radii) is tried so too and kept if clear and faster
+        # the two discs: legs of the leg height, else halfway to the clearance, tried first and
+        # kept if clear; a move a little longer (up to _LOW_REACH radii) is tried with legs of
+        # the leg height too and kept if clear and faster
         low = self._rule.draw_height_mm + self._rule.leg_height_mm
         low_move = None
         if xy_from is not None and xy_to is not None and low < p.clearance_mm - 1e-9:
             hop = float(np.linalg.norm(np.asarray(xy_to) - np.asarray(xy_from)))
-            if hop <= _LOW_REACH * self._rule.radius_mm:
-                lines = (self.line(xy_from, q_from, low), self.line(xy_to, q_to, low))
-                low_move = self._fit(q_from, q_to, lines, low - p.clearance_mm)
-                if low_move is not None and hop <= 2.0 * self._rule.radius_mm:
+            if hop <= 2.0 * self._rule.radius_mm:
+                low_move = self._fit_low(q_from, q_to, xy_from, xy_to, (low, 0.5 * (low + p.clearance_mm)))
+                if low_move is not None:
                     return low_move
+            elif hop <= _LOW_REACH * self._rule.radius_mm:
+                low_move = self._fit_low(q_from, q_to, xy_from, xy_to, (low,))
         extra = 0.0
         while extra <= p.max_extra_lift_mm + 1e-9:
             top = p.clearance_mm + extra
