@@ -2,13 +2,17 @@
 
     python bench/plan.py [--picture config/samples/logo.png] [--robot paper-arm,jaka-zu7]
         [--method aco] [--speed 50] [--out bench/results] [--plots] [--repeat 5]
-        [--ref-grid 0.05] [--no-baseline]
+        [--ref-grid 0.05] [--no-baseline] [--no-jerk-diagnostic]
 
 Per robot: the plan with the default drawing law (``topp``), next to today's figures from the
 same run (the same plan with the earlier ``windows`` law: drawing, moves, cycle, trajectory
 stage wall and CPU time, the CPU time counting the forked half too); drawing is compared with
 toppra's jerk-free time-optimal timing of the same paths (:mod:`bench.reference`: joint velocity
-and acceleration limits and the tool speed), moves with the constrained bound below.
+and acceleration limits and the tool speed), moves with the constrained bound below. What
+binds the drawing is shown by a diagnostic plan of the same tour with the joint jerk limits
+x 100 (velocity and acceleration unchanged; never streamed): its drawing time against toppra,
+and both plans against toppra per third of the contours by length (``jerk_diagnostic`` in the
+JSON).
 
 Times each stage (contours, ordering, trajectory, validation; wall clock, one process; the first
 plan cold, the median of the --repeat - 1 others warm, as in the daemon's long-lived planner), and
@@ -46,6 +50,7 @@ PNG plots with --plots) to --out.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import os
@@ -67,7 +72,7 @@ from planning.placement import Placement  # noqa: E402
 from planning.trajectory import TrajectoryParams, build_trajectory, clear_memo  # noqa: E402
 from planning.trajectory.assemble import drawn_contours  # noqa: E402
 from planning.trajectory.params import DRAW_LAW_TOPP, DRAW_LAW_WINDOWS  # noqa: E402
-from planning.trajectory.samples import Trajectory  # noqa: E402
+from planning.trajectory.samples import KIND_DRAW, Trajectory  # noqa: E402
 from planning.validation import validate  # noqa: E402
 from planning.workplane import WorkPlane  # noqa: E402
 
@@ -144,6 +149,38 @@ def repeated(args: argparse.Namespace, robot: str, law: str) -> tuple[dict[str, 
     return dict(runs[0][0]), timings_warm, runs[-1][1], len(runs)
 
 
+JERK_RELAXED = 100.0
+"""Factor on the joint jerk limits of the diagnostic plan that shows what the jerk costs."""
+
+
+def jerk_diagnostic(made: dict[str, Any], reference: dict[str, Any]) -> dict[str, Any]:
+    """What binds the drawing (module docstring): the same tour drawn by the same law with the
+    joint jerk limits x ``JERK_RELAXED`` (velocity and acceleration as they are; diagnostic only,
+    never streamed), and this plan's and that one's drawing time against toppra per third of
+    the contours by length (shortest, middle, longest), s."""
+    model = made["model"]
+    limits = dataclasses.replace(model.limits, j_max=model.limits.j_max * JERK_RELAXED)
+    clear_memo()
+    traj = build_trajectory(made["contours"], made["tour"], Kinematics(dataclasses.replace(model, limits=limits)),
+                            made["plane"], made["params"], model.home_q)
+    clear_memo()
+    lengths = np.array([made["contours"][i].length_mm for i in made["tour"].order])
+    ref = np.array(reference["per_contour"])
+    thirds = np.array_split(np.argsort(lengths, kind="stable"), 3)
+    rows = []
+    for name, sel in zip(("shortest", "middle", "longest"), thirds):
+        plan_s, free_s = (float(draw_times(x)[sel].sum()) for x in (made["traj"], traj))
+        rows.append({"third": name, "length_mm": float(lengths[sel].sum()), "reference_s": float(ref[sel].sum()),
+                     "draw_s": plan_s, "jerk_relaxed_draw_s": free_s})
+    return {"jerk_factor": JERK_RELAXED, "draw_time_s": traj.draw_time_s,
+            "draw_over_reference": traj.draw_time_s / reference["draw_s"], "thirds": rows}
+
+
+def draw_times(traj: Trajectory) -> np.ndarray:
+    """(contours,) drawing time of each contour of ``traj`` in tour order, s."""
+    return np.array([seg.t_end_s - seg.t_start_s for seg in traj.segments if seg.kind == KIND_DRAW])
+
+
 def baseline(args: argparse.Namespace, robot: str, reference_s: float) -> dict[str, Any]:
     """Today's figures in the same run: the same plan with the earlier drawing law
     (``draw_law = "windows"``), its times and plan timings, s."""
@@ -191,6 +228,8 @@ def run(args: argparse.Namespace, robot: str) -> dict[str, Any]:
     }
     if not args.no_baseline:
         result["baseline"] = baseline(args, robot, reference["draw_s"])
+    if not args.no_jerk_diagnostic:
+        result["jerk_diagnostic"] = jerk_diagnostic(made, reference)
     if args.plots:
         from planning.plots.trajectory import plot_joint_motion, plot_tool_path
 
@@ -270,6 +309,16 @@ def print_comparison(r: dict[str, Any]) -> None:
     for name, draw, moves, cycle, warm, ok in cols:
         print(f"  {name:<24} {draw:8.2f}  {draw / ref['draw_s']:11.3f}  {moves:9.2f}  {moves / moves_ref:11.3f}  "
               f"{cycle:9.2f}  {warm['trajectory']:19.3f}  {warm['trajectory_cpu']:18.3f}  {warm['total']:13.3f}  {ok}")
+    if "jerk_diagnostic" in r:
+        jd = r["jerk_diagnostic"]
+        print(f"  what binds the drawing: the same law with the joint jerk limits x{jd['jerk_factor']:g} draws in "
+              f"{jd['draw_time_s']:.2f} s ({jd['draw_over_reference']:.3f} x toppra); "
+              "per third of the contours by length:")
+        print("    third      length (mm)  toppra (s)  draw (s)  draw/toppra  jerk relaxed (s)  relaxed/toppra")
+        for row in jd["thirds"]:
+            print(f"    {row['third']:<9} {row['length_mm']:12.1f}  {row['reference_s']:10.2f}  {row['draw_s']:8.2f}  "
+                  f"{row['draw_s'] / row['reference_s']:11.3f}  {row['jerk_relaxed_draw_s']:16.2f}  "
+                  f"{row['jerk_relaxed_draw_s'] / row['reference_s']:14.3f}")
 
 
 def main() -> None:
@@ -285,6 +334,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5, help="whole plans timed (1 cold + the rest warm)")
     ap.add_argument("--ref-grid", type=float, default=REF_GRID_MM, help="toppra reference grid, mm")
     ap.add_argument("--no-baseline", action="store_true", help="skip today's law (draw_law = windows)")
+    ap.add_argument("--no-jerk-diagnostic", action="store_true",
+                    help="skip the diagnostic plan with the joint jerk limits relaxed")
     logging.basicConfig(level=logging.WARNING)
     args = ap.parse_args()
     results = []

@@ -9,8 +9,9 @@ s is arc length along the contour's Cartesian spline, q(s) its joint path):
    acceleration |u| <= a_tan and the tool speed x <= v^2 are added, and the joint jerk's
    curvature term at constant speed |q_k'''| sdot^3 <= m j_k (m = ``topp_jerk_share``) caps x
    point by point, q''' averaged as the servo samples see it at that speed
-   (:func:`curvature_jerk_cap`: the slower the corner, the shorter the average). :func:`max_velocity_curve` gives the largest x for which some u is feasible
-   (closed form, every pairwise condition is linear in x).
+   (:func:`curvature_jerk_cap`: the slower the corner, the shorter the average).
+   :func:`max_velocity_curve` gives the largest x for which some u is feasible (closed form,
+   every pairwise condition is linear in x).
 2. **Forward / backward passes** (:func:`topp_passes`): the largest x reachable from rest with
    the largest feasible u, and the largest from which rest can still be reached with the
    largest feasible deceleration; the pointwise minimum is the jerk-free time-optimal profile
