@@ -97,13 +97,15 @@ def curvature_jerk_cap(d3: np.ndarray, step: float, jerk: np.ndarray, period_s: 
     speed is taken with the kernel of a faster one (at a sharp corner it can be too high, which
     the limit fit corrects where a sample says so, cheaper than capping every phase of the
     sampling at its worst). The limit fit checks the samples."""
+    share = np.ascontiguousarray((d3 / jerk).T)  # (dofs, N): q''' per unit of each joint's budget
     cap = np.zeros(len(d3))
     for i in range(_JERK_LEVELS):
         v = v_req * _JERK_LEVEL_RATIO**i
-        avg = d3
+        avg = share
         for _ in range(3):
-            avg = uniform_filter1d(avg, max(int(round(v * period_s / step)), 1), axis=0, mode="nearest")
-        cap = np.maximum(cap, np.minimum(v, np.min(np.cbrt(jerk / (np.abs(avg) + _TINY)), axis=1)))
+            avg = uniform_filter1d(avg, max(int(round(v * period_s / step)), 1), axis=-1, mode="nearest")
+        # the least over joints of cbrt(jerk / |avg|): cbrt(1 / the largest |avg| / jerk)
+        cap = np.maximum(cap, np.minimum(v, np.cbrt(1.0 / (np.abs(avg).max(axis=0) + _TINY))))
     return cap
 
 
