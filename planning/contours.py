@@ -218,15 +218,19 @@ def contour_report(
 
 
 def _raster_order(chains: Sequence[np.ndarray]) -> list[int]:
-    """Indices of pixel chains sorted by their top-most, then left-most pixel (then size)."""
-
-    def key(i: int) -> tuple[int, int, int]:
-        chain = chains[i]
-        top = int(chain[:, 1].min())
-        left = int(chain[chain[:, 1] == top, 0].min())
-        return top, left, -len(chain)
-
-    return sorted(range(len(chains)), key=key)
+    """Indices of pixel chains (each (n, 2) x, y px, n >= 1) sorted by their top-most, then
+    left-most pixel (then the longer chain first; ties keep the given order). One numpy pass
+    over all the chains' pixels: a noisy picture has thousands of chains, most of them dropped
+    later."""
+    if not chains:
+        return []
+    sizes = np.array([len(c) for c in chains], dtype=np.int64)
+    starts = np.r_[0, np.cumsum(sizes)[:-1]]
+    pixels = np.concatenate(chains).astype(np.int64)
+    top = np.minimum.reduceat(pixels[:, 1], starts)
+    on_top = pixels[:, 1] == np.repeat(top, sizes)
+    left = np.minimum.reduceat(np.where(on_top, pixels[:, 0], np.iinfo(np.int64).max), starts)
+    return np.lexsort((-sizes, left, top)).tolist()  # stable: as sorted() by (top, left, -size)
 
 
 class _Largest:

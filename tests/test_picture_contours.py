@@ -16,6 +16,7 @@ from config import config_path
 from planning.contour import Contour
 from planning.contours import (
     ExtractionOptions,
+    _raster_order,
     contours_from_picture,
     contours_from_polylines,
     simplify,
@@ -183,6 +184,32 @@ def test_deterministic_raster_order() -> None:
     contours, _ = contours_from_picture(png(img), Placement(mm_per_px=1.0))
     tops_lefts = [(-c.points[:, 1].max(), c.points[:, 0].min()) for c in contours]
     assert tops_lefts == sorted(tops_lefts)
+
+
+def _raster_order_reference(chains: list[np.ndarray]) -> list[int]:
+    """The raster order spelled out: Python's stable sort by (top row, left-most x on it, -size)."""
+    def key(i: int) -> tuple[int, int, int]:
+        chain = chains[i]
+        top = int(chain[:, 1].min())
+        return top, int(chain[chain[:, 1] == top, 0].min()), -len(chain)
+    return sorted(range(len(chains)), key=key)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(st.tuples(st.integers(0, 6), st.integers(0, 6)), min_size=1, max_size=6),
+                min_size=1, max_size=40))
+def test_raster_order_matches_the_sorted_reference(raw: list[list[tuple[int, int]]]) -> None:
+    # small coordinates: many chains share a top row, a left-most pixel and a size (ties)
+    chains = [np.array(c, dtype=np.int32).reshape(-1, 2) for c in raw]
+    assert _raster_order(chains) == _raster_order_reference(chains)
+
+
+def test_raster_order_of_a_noisy_picture_matches_the_reference() -> None:
+    rng = np.random.default_rng(7)
+    mask = np.where(rng.random((200, 260)) < 0.15, 255, 0).astype(np.uint8)  # thousands of specks
+    chains = [c.reshape(-1, 2) for c in cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)[0]]
+    assert len(chains) > 1000
+    assert _raster_order(chains) == _raster_order_reference(chains)
 
 
 def test_threshold_otsu_fixed_invert() -> None:
