@@ -1,7 +1,8 @@
 """The whole planner as one call: a picture (or polylines) in, a validated plan out.
 
 Stages (each timed, in seconds, in :attr:`PlanResult.timings_s`): ``contours`` (picture ->
-contours in mm on the work plane), ``ordering`` (drawing order and entry points),
+contours in mm on the work plane), ``ordering`` (drawing order and entry points, and the random
+orders the plan's ``random_free_travel_mm`` averages),
 ``trajectory`` (splines, IK, quintic B-splines, Ruckig transitions: one joint trajectory at the
 servo period) and ``validation`` (the gate: a plan whose report did not pass is never streamed).
 Every stage raises a :class:`~planning.errors.PlanningError` subclass on bad input; the
@@ -230,8 +231,8 @@ def plan(request: PlanRequest) -> PlanResult:
         problem = OrderingProblem(contours=contours, start=start, return_to_start=request.return_to_start)
         t0 = time.perf_counter()
         tour = solve(problem, method=request.method, seed=request.seed)
-        timings["ordering"] = time.perf_counter() - t0
         random_mean, _ = random_baseline(problem, seed=request.seed, shuffles=request.random_shuffles)
+        timings["ordering"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     with where("trajectory"):

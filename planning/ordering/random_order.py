@@ -34,8 +34,5 @@ def random_baseline(problem: OrderingProblem, seed: int = 0, shuffles: int = 20)
     """
     validate_problem(problem)
     shuffles = check_int("shuffles", shuffles, 1)
-    lengths = []
-    for s in range(shuffles):
-        sol = solve_random(problem, seed + s)
-        lengths.append(free_travel_length(problem, sol.order, sol.entries, sol.reversed_))
+    lengths = [solve_random(problem, seed + s).history[0] for s in range(shuffles)]  # its free travel
     return float(np.mean(lengths)), float(np.std(lengths))
