@@ -10,7 +10,7 @@ with its documented code), ``invalid_plan`` (a plan that FAILED validation) or
 ``crash:<exception>`` (anything else: a bug). Prints a table (picture, robot, width, contours,
 outcome, plan time (wall and CPU), cycle time, plan time / cycle time, drawing length), the
 outcome counts, the
-worst plan-time ratio, and how each stage's time grows with the contour count and the drawing
+worst plan-time ratio, and how each stage's CPU time grows with the contour count and the drawing
 length (the log-log slope over the planned runs: 1 = linear; above ~1.2 is named as growing
 faster than linearly), and writes it all as JSON to ``--out`` (after every run, so a run cut
 short keeps what it did). Wall-clock figures are noisy when other work shares the cores; the
@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import sys
 import time
 import traceback
@@ -37,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.corpus_pictures import NASTY, PICTURES, picture_bytes  # noqa: E402
 from bench.report import report  # noqa: E402
 from planning.errors import PlanningError  # noqa: E402
-from planning.pipeline import PlanRequest, plan  # noqa: E402
+from planning.pipeline import PlanRequest, cpu_time_s, plan  # noqa: E402
 from planning.placement import Placement  # noqa: E402
 
 log = logging.getLogger("bench.corpus")
@@ -54,13 +53,6 @@ RATIO_TARGET = 0.03
 """Target plan time / cycle time per picture (issue 10)."""
 
 
-def _cpu_s() -> float:
-    """CPU seconds used so far by this process and its finished children (the planner's forked
-    worker), s: the plan's cost without the wait for cores other work holds."""
-    t = os.times()
-    return t.user + t.system + t.children_user + t.children_system
-
-
 def plan_picture(name: str, robot: str, width_mm: float) -> dict[str, Any]:
     """Plan corpus picture ``name`` on ``robot`` placed ``width_mm`` wide; one table row (see
     the module docstring for ``outcome``; times s, lengths mm)."""
@@ -68,7 +60,7 @@ def plan_picture(name: str, robot: str, width_mm: float) -> dict[str, Any]:
     row: dict[str, Any] = {"picture": name, "robot": robot, "width_mm": width_mm, "contours": None,
                            "outcome": None, "message": "", "plan_s": None, "cycle_s": None,
                            "ratio": None, "draw_length_mm": None, "stage_s": {}, "cleaned": None}
-    t0, cpu0 = time.perf_counter(), _cpu_s()
+    t0, cpu0 = time.perf_counter(), cpu_time_s()
     try:
         result = plan(PlanRequest(picture=data, placement=Placement(width_mm=width_mm), robot=robot))
     except PlanningError as exc:
@@ -81,11 +73,11 @@ def plan_picture(name: str, robot: str, width_mm: float) -> dict[str, Any]:
             message="" if result.validation.passed else str(dict(result.validation.failure_counts)),
             contours=len(result.contours), cycle_s=result.trajectory.cycle_time_s,
             draw_length_mm=float(sum(c.length_mm for c in result.contours)),
-            stage_s=dict(result.timings_s), cleaned=result.contour_report.cleaned,
+            stage_s=dict(result.timings_s), stage_cpu_s=dict(result.cpu_s), cleaned=result.contour_report.cleaned,
             max_deviation_mm=result.validation.max_deviation_mm,
         )
     row["plan_s"] = time.perf_counter() - t0
-    row["plan_cpu_s"] = _cpu_s() - cpu0
+    row["plan_cpu_s"] = cpu_time_s() - cpu0
     if row["cycle_s"]:
         row["ratio"] = row["plan_s"] / row["cycle_s"]
         row["cpu_ratio"] = row["plan_cpu_s"] / row["cycle_s"]
@@ -93,8 +85,9 @@ def plan_picture(name: str, robot: str, width_mm: float) -> dict[str, Any]:
 
 
 def growth(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
-    """Log-log slope of each stage's wall time (and the whole plan's CPU time) against the contour count and
-    against the drawing length, over the planned runs (least squares; 1 = linear)."""
+    """Log-log slope of each stage's CPU time (its wall time in runs saved before stages had CPU
+    times) and of the whole plan's CPU time against the contour count and against the drawing
+    length, over the planned runs (least squares; 1 = linear)."""
     planned = [r for r in rows if r["outcome"] == "planned" and r["contours"] > 1]
     out: dict[str, dict[str, float]] = {}
     if len(planned) < 3:
@@ -105,7 +98,7 @@ def growth(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
             continue
         out[size] = {}
         for stage in (*STAGES, "total"):
-            t = [r["plan_cpu_s"] if stage == "total" else r["stage_s"][stage] for r in planned]
+            t = [r["plan_cpu_s"] if stage == "total" else r.get("stage_cpu_s", r["stage_s"])[stage] for r in planned]
             out[size][stage] = float(np.polyfit(x, np.log(np.maximum(t, 1e-6)), 1)[0])
     return out
 
@@ -126,8 +119,8 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         {k: worst_cpu[k] for k in ("picture", "robot", "width_mm", "contours", "plan_cpu_s", "cycle_s", "cpu_ratio")},
         "over_ratio_target": [f"{r['picture']}/{r['robot']}/{r['width_mm']:g}" for r in planned
                               if r["cpu_ratio"] > RATIO_TARGET],
-        "contours_2000": [{k: r[k] for k in ("picture", "robot", "width_mm", "contours", "plan_s", "plan_cpu_s",
-                                             "stage_s")}
+        "contours_2000": [{k: r.get(k) for k in ("picture", "robot", "width_mm", "contours", "plan_s", "plan_cpu_s",
+                                                 "stage_s", "stage_cpu_s")}
                           for r in big],
         "growth_slopes": slopes,
         "superlinear_stages": sorted({f"{stage} vs {size}" for size, st in slopes.items()

@@ -5,7 +5,9 @@ contours in mm on the work plane), ``ordering`` (drawing order and entry points,
 orders the plan's ``random_free_travel_mm`` averages),
 ``trajectory`` (splines, IK, quintic B-splines, Ruckig transitions: one joint trajectory at the
 servo period) and ``validation`` (the gate: a plan whose report did not pass is never streamed).
-Every stage raises a :class:`~planning.errors.PlanningError` subclass on bad input; the
+:attr:`PlanResult.cpu_s` has each stage's CPU time (this process and the trajectory stage's
+forked worker), which other work on the cores does not inflate. Every stage raises a
+:class:`~planning.errors.PlanningError` subclass on bad input; the
 validation verdict is returned, not raised (:meth:`PlanResult.require_valid` raises it). Any other
 exception is a bug and leaves :func:`plan` as a :class:`~planning.internal.InternalError` naming
 the stage (``robot`` for loading the robot model, then the four above) and, in the trajectory
@@ -18,8 +20,10 @@ import importlib.util
 import json
 import logging
 import os
+import resource
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -110,6 +114,7 @@ class PlanResult:
     trajectory: Trajectory
     validation: ValidationReport
     timings_s: dict[str, float]
+    cpu_s: dict[str, float] = field(default_factory=dict)
 
     def require_valid(self) -> None:
         """Raise :class:`ValidationFailedError` unless the plan passed validation."""
@@ -203,6 +208,26 @@ def home_point_on_plane(kinematics: Kinematics, home_q: np.ndarray, work_plane: 
     return work_plane.to_plane(tcp[None, :])[0, :2]
 
 
+def cpu_time_s() -> float:
+    """CPU seconds used so far by this process and its reaped children (the trajectory stage's
+    forked worker), s (getrusage: microseconds, where os.times counts clock ticks)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+@contextmanager
+def _stage(name: str, wall: dict[str, float], cpu: dict[str, float]) -> Iterator[None]:
+    """Run one stage under :func:`planning.internal.where` ``name``; record its wall and CPU
+    time, s (also when it raises)."""
+    t0, c0 = time.perf_counter(), cpu_time_s()
+    try:
+        with where(name):
+            yield
+    finally:
+        wall[name] = time.perf_counter() - t0
+        cpu[name] = cpu_time_s() - c0
+
+
 def plan(request: PlanRequest) -> PlanResult:
     """Run every stage for ``request``.
 
@@ -211,6 +236,7 @@ def plan(request: PlanRequest) -> PlanResult:
         InternalError: a bug, with the stage and contour it happened in.
     """
     timings: dict[str, float] = {}
+    cpu: dict[str, float] = {}
     with where("robot"):
         robot = request.robot if isinstance(request.robot, RobotModel) else load_robot(request.robot)
         kinematics = Kinematics(robot)
@@ -218,36 +244,28 @@ def plan(request: PlanRequest) -> PlanResult:
         if request.preview:
             work_plane = work_plane.lifted(request.trajectory.clearance_mm)
 
-    t0 = time.perf_counter()
-    with where("contours"):
+    with _stage("contours", timings, cpu):
         contours, report = _contours(request)
-    timings["contours"] = time.perf_counter() - t0
 
-    with where("ordering"):
+    with _stage("ordering", timings, cpu):
         if request.start_mm is None:
             start = home_point_on_plane(kinematics, robot.home_q, work_plane)
         else:
             start = np.asarray(request.start_mm, dtype=float)
         problem = OrderingProblem(contours=contours, start=start, return_to_start=request.return_to_start)
-        t0 = time.perf_counter()
         tour = solve(problem, method=request.method, seed=request.seed)
         random_mean, _ = random_baseline(problem, seed=request.seed, shuffles=request.random_shuffles)
-        timings["ordering"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    with where("trajectory"):
+    with _stage("trajectory", timings, cpu):
         trajectory = build_trajectory(
             contours, tour, kinematics, work_plane, request.trajectory, robot.home_q,
             start_mm=request.start_mm, return_to_start=request.return_to_start,
         )
-    timings["trajectory"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    with where("validation"):
+    with _stage("validation", timings, cpu):
         validation = validate(
             trajectory, kinematics, robot.limits, contours, tour, work_plane, request.trajectory
         )
-    timings["validation"] = time.perf_counter() - t0
 
     result = PlanResult(
         request=request,
@@ -261,6 +279,7 @@ def plan(request: PlanRequest) -> PlanResult:
         trajectory=trajectory,
         validation=validation,
         timings_s=timings,
+        cpu_s=cpu,
     )
     log.info(
         "planned %d contours on %s in %.3f s: cycle %.1f s, validation %s",

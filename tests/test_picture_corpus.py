@@ -68,6 +68,9 @@ def test_quick_corpus_slice_plans_or_is_refused_with_a_documented_code(name: str
     ), f"{name}: {outcome}: {row['message']}"
     if outcome == "planned":
         assert row["contours"] >= 1 and row["cycle_s"] > 0 and row["max_deviation_mm"] <= 0.1
+        stages = row["stage_cpu_s"]
+        assert set(stages) == {"contours", "ordering", "trajectory", "validation"} == set(row["stage_s"])
+        assert min(stages.values()) >= 0.0 and sum(stages.values()) <= row["plan_cpu_s"] + 1e-3
     else:
         assert len(row["message"]) > 40 and any(w in row["message"] for w in ("width_mm", "2 px", "raise"))
 
