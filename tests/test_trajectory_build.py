@@ -171,7 +171,8 @@ def test_two_workers_draw_the_same_plan_as_one() -> None:
     contours = [circle(-30 + 15 * k, 10 - 8 * (k % 3), 5 + k % 4, n=400) for k in range(6)] + [star(30, -20, 9)]
     tour = in_order(len(contours))
     one = build_trajectory(contours, tour, kin, plane, TrajectoryParams(workers=1), model.home_q)
-    assert contour_batch.can_fork() and sum(len(c.points) for c in contours) >= contour_batch.MIN_POINTS_TO_SPLIT
+    drawn = [c.drawn_from(0, False) for c in contours]
+    assert contour_batch.can_fork() and contour_batch.work_mm(drawn).sum() >= contour_batch.MIN_WORK_TO_SPLIT_MM
     two = build_trajectory(contours, tour, kin, plane, TrajectoryParams(workers=2), model.home_q)
     np.testing.assert_array_equal(one.q, two.q)
     assert [s.speed_factor for s in one.segments] == [s.speed_factor for s in two.segments]
@@ -186,6 +187,30 @@ def test_two_workers_draw_the_same_plan_as_one() -> None:
         stop.set()
         other.join()
     np.testing.assert_array_equal(one.q, threaded.q)
+
+
+def test_the_tour_is_cut_where_the_two_halves_have_about_equal_work() -> None:
+    """One long straight stroke (2 points) then many small rings: the cut is by work (a fixed
+    share per contour plus its length), where points would put almost half the rings with the
+    stroke; it is the most even cut (brute force), within one contour's work."""
+    from planning.trajectory import contour_batch
+
+    def best_cut(w: list[float]) -> int:
+        return min(range(1, len(w)), key=lambda k: abs(sum(w[:k]) - sum(w[k:])))
+
+    stroke = np.array([[0.0, 0.0], [600.0, 0.0]])
+    ring = circle(0.0, 0.0, 0.5, n=8).drawn_from(0, False)  # closed: ends on its entry
+    drawn = [stroke] + [ring] * 40
+    work = contour_batch.work_mm(drawn)
+    ring_mm = float(np.linalg.norm(np.diff(ring, axis=0), axis=1).sum())
+    np.testing.assert_allclose(work, [contour_batch.CONTOUR_WORK_MM + 600.0] + [contour_batch.CONTOUR_WORK_MM + ring_mm] * 40)
+    cut = contour_batch.split_index(work)
+    assert cut == best_cut(list(work)) and abs(work[:cut].sum() - work[cut:].sum()) <= work.max()
+    by_points = best_cut([float(len(p)) for p in drawn])
+    assert cut < 15 < by_points  # the stroke's 600 mm weigh as much as ~20 rings; its 2 points as none
+    for w in ([1.0, 1.0], [5.0, 1.0, 1.0, 1.0], [1.0] * 7, list(np.random.default_rng(3).uniform(1, 50, 99))):
+        k = contour_batch.split_index(w)
+        assert k == best_cut(w) and abs(sum(w[:k]) - sum(w[k:])) <= max(w)
 
 
 def test_an_error_in_the_forked_half_reaches_the_caller_as_itself(monkeypatch) -> None:

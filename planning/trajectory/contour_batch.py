@@ -6,7 +6,9 @@ Each contour's IK is seeded with the joint state the arm leaves the previous con
 last raw IK sample: the pose at the previous contour's last point), and its move starts there;
 that is the only link between contours.
 
-For ``workers`` = 2 the tour is cut in two halves of about equal point counts. The seed of the
+For ``workers`` = 2 the tour is cut in two halves of about equal work (:func:`work_mm`: a fixed
+share per contour plus its length; a point count would leave the half with many small contours
+far behind, as their moves and per-contour steps cost the most). The seed of the
 second half is found by chaining single-pose IK through the end points of the first half's
 contours (cheap, and normally the very joint state the first half ends in), and a forked
 process (``os.fork``) draws the second half while this one draws the first; its result, or its
@@ -39,8 +41,13 @@ from planning.trajectory.transitions import Transit, TransitPlanner
 
 log = logging.getLogger(__name__)
 
-MIN_POINTS_TO_SPLIT = 2000
-"""Below this many contour points in the job, splitting costs more than it saves."""
+CONTOUR_WORK_MM = 25.0
+"""The fixed part of one contour's work (its move, IK calls and fits), in millimetres of drawing:
+the trajectory stage's CPU time per contour fits 14 ms + 0.6 ms/mm of contour length (rms 5 ms;
+392 contours of text, scattered rings, a logo and a spiral on jaka-zu7), i.e. about 25 mm."""
+MIN_WORK_TO_SPLIT_MM = 200.0
+"""Below this much work in the job (:func:`work_mm`, about 0.1 s of CPU), forking the second
+half costs more than it saves."""
 
 
 @dataclass(frozen=True)
@@ -134,10 +141,17 @@ def can_fork() -> bool:
     return hasattr(os, "fork") and threading.active_count() == 1
 
 
-def split_index(sizes: Sequence[int]) -> int:
-    """Cut of a run of contours with ``sizes`` points into two halves of about equal points."""
-    total = np.cumsum(sizes)
-    return int(np.clip(np.searchsorted(total, total[-1] / 2.0), 1, len(sizes) - 1))
+def work_mm(drawn: Sequence[np.ndarray]) -> np.ndarray:
+    """(n,) estimated work of drawing each contour (points (m, 2) mm) and the move into it, mm:
+    :data:`CONTOUR_WORK_MM` plus its polyline length."""
+    return np.array([CONTOUR_WORK_MM + float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) for p in drawn])
+
+
+def split_index(work: Sequence[float]) -> int:
+    """Cut k (1 .. n - 1) of a run of n >= 2 contours with ``work`` each: the one where the two
+    halves ``work[:k]`` and ``work[k:]`` differ least (by at most the largest single work)."""
+    before = np.cumsum(work)[:-1]  # work of the first half for k = 1 .. n - 1
+    return int(np.argmin(np.abs(2.0 * before - np.sum(work)))) + 1
 
 
 class ForkedWorkerError(RuntimeError):
@@ -213,10 +227,10 @@ def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequenc
     Raises:
         UnreachableError, TrajectoryError: the first contour that fails, in tour order.
     """
-    sizes = [len(p) for p in drawn]
-    if workers < 2 or len(drawn) < 2 or sum(sizes) < MIN_POINTS_TO_SPLIT or not can_fork() or len(os.sched_getaffinity(0)) < 2:
+    work = work_mm(drawn)
+    if workers < 2 or len(drawn) < 2 or work.sum() < MIN_WORK_TO_SPLIT_MM or not can_fork() or len(os.sched_getaffinity(0)) < 2:
         return draw_run(planners, drawn, closed, contour_ids, q_home, None)
-    cut = split_index(sizes)
+    cut = split_index(work)
     seed = exit_seed(planners.drawer, drawn[:cut], q_home, contour_ids[:cut])
     second = _Forked(draw_run, planners, list(drawn[cut:]), list(closed[cut:]), list(contour_ids[cut:]), seed, drawn[cut - 1][-1])
     try:
