@@ -195,8 +195,8 @@ def test_the_tour_is_cut_where_the_two_halves_have_about_equal_work() -> None:
     stroke; it is the most even cut (brute force), within one contour's work."""
     from planning.trajectory import contour_batch
 
-    def best_cut(w: list[float]) -> int:
-        return min(range(1, len(w)), key=lambda k: abs(sum(w[:k]) - sum(w[k:])))
+    def best_cut(w: list[float], chain: float = 0.0) -> int:
+        return min(range(1, len(w)), key=lambda k: abs(sum(w[:k]) - chain * k - sum(w[k:])))
 
     stroke = np.array([[0.0, 0.0], [600.0, 0.0]])
     ring = circle(0.0, 0.0, 0.5, n=8).drawn_from(0, False)  # closed: ends on its entry
@@ -211,6 +211,10 @@ def test_the_tour_is_cut_where_the_two_halves_have_about_equal_work() -> None:
     for w in ([1.0, 1.0], [5.0, 1.0, 1.0, 1.0], [1.0] * 7, list(np.random.default_rng(3).uniform(1, 50, 99))):
         k = contour_batch.split_index(w)
         assert k == best_cut(w) and abs(sum(w[:k]) - sum(w[k:])) <= max(w)
+        # the forked half also chains the seed through the first half (chain x k, below any
+        # contour's work): a cut no earlier
+        k_chain = contour_batch.split_index(w, 0.5)
+        assert k_chain == best_cut(w, 0.5) >= k
 
 
 def test_an_error_in_the_forked_half_reaches_the_caller_as_itself(monkeypatch) -> None:

@@ -8,10 +8,11 @@ that is the only link between contours.
 
 For ``workers`` = 2 the tour is cut in two halves of about equal work (:func:`work_mm`: a fixed
 share per contour plus its length; a point count would leave the half with many small contours
-far behind, as their moves and per-contour steps cost the most). The seed of the
-second half is found by chaining single-pose IK through the end points of the first half's
-contours (cheap, and normally the very joint state the first half ends in), and a forked
-process (``os.fork``) draws the second half while this one draws the first; its result, or its
+far behind, as their moves and per-contour steps cost the most). A forked process
+(``os.fork``) draws the second half while this one draws the first: it first finds its seed by
+chaining single-pose IK through the end points of the first half's contours (cheap, and
+normally the very joint state the first half ends in; done there, so that this process starts
+drawing at once, and counted in the cut), then draws from it; its seed and result, or its
 planning error as itself, comes back pickled through a pipe. If the first half does end in
 another state, the second half is drawn again here from that state, so the plan is always the
 one a single process makes. Forking is only done where it is safe: ``os.fork`` exists and this
@@ -45,6 +46,9 @@ CONTOUR_WORK_MM = 25.0
 """The fixed part of one contour's work (its move, IK calls and fits), in millimetres of drawing:
 the trajectory stage's CPU time per contour fits 14 ms + 0.6 ms/mm of contour length (rms 5 ms;
 392 contours of text, scattered rings, a logo and a spiral on jaka-zu7), i.e. about 25 mm."""
+CHAIN_WORK_MM = 1.5
+"""The work of one step of the second half's seed chain (:func:`exit_seed`: one single-pose IK
+per contour of the first half, about 0.8 ms of CPU), in the same millimetres."""
 MIN_WORK_TO_SPLIT_MM = 200.0
 """Below this much work in the job (:func:`work_mm`, about 0.1 s of CPU), forking the second
 half costs more than it saves."""
@@ -135,6 +139,15 @@ def exit_seed(drawer: ContourDrawer, drawn: Sequence[np.ndarray], q_seed: np.nda
     return q
 
 
+def seeded_run(planners: JobPlanners, first: Sequence[np.ndarray], first_ids: Sequence[int], q_home: np.ndarray,
+               drawn: Sequence[np.ndarray], closed: Sequence[bool], contour_ids: Sequence[int]) -> tuple[np.ndarray, list[DrawnContour]]:
+    """The second half of a split tour: its seed (rad) by :func:`exit_seed` through the ``first``
+    half's contours (the job's ``first_ids``) from ``q_home``, and :func:`draw_run` of ``drawn``
+    from it, lifting off the first half's last point."""
+    seed = exit_seed(planners.drawer, first, q_home, first_ids)
+    return seed, draw_run(planners, drawn, closed, contour_ids, seed, first[-1][-1])
+
+
 def can_fork() -> bool:
     """Whether a forked worker is safe here: ``os.fork`` exists and this process runs a single
     thread (a fork copies locks other threads may hold)."""
@@ -147,11 +160,13 @@ def work_mm(drawn: Sequence[np.ndarray]) -> np.ndarray:
     return np.array([CONTOUR_WORK_MM + float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) for p in drawn])
 
 
-def split_index(work: Sequence[float]) -> int:
-    """Cut k (1 .. n - 1) of a run of n >= 2 contours with ``work`` each: the one where the two
-    halves ``work[:k]`` and ``work[k:]`` differ least (by at most the largest single work)."""
+def split_index(work: Sequence[float], chain_mm: float = 0.0) -> int:
+    """Cut k (1 .. n - 1) of a run of n >= 2 contours with ``work`` each: the one where this
+    process's half ``work[:k]`` and the forked one's ``chain_mm`` x k (its seed chain) plus
+    ``work[k:]`` differ least (by at most the largest single work plus ``chain_mm``)."""
     before = np.cumsum(work)[:-1]  # work of the first half for k = 1 .. n - 1
-    return int(np.argmin(np.abs(2.0 * before - np.sum(work)))) + 1
+    k = np.arange(1, len(before) + 1)
+    return int(np.argmin(np.abs(2.0 * before - np.sum(work) - chain_mm * k))) + 1
 
 
 class ForkedWorkerError(RuntimeError):
@@ -230,15 +245,15 @@ def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequenc
     work = work_mm(drawn)
     if workers < 2 or len(drawn) < 2 or work.sum() < MIN_WORK_TO_SPLIT_MM or not can_fork() or len(os.sched_getaffinity(0)) < 2:
         return draw_run(planners, drawn, closed, contour_ids, q_home, None)
-    cut = split_index(work)
-    seed = exit_seed(planners.drawer, drawn[:cut], q_home, contour_ids[:cut])
-    second = _Forked(draw_run, planners, list(drawn[cut:]), list(closed[cut:]), list(contour_ids[cut:]), seed, drawn[cut - 1][-1])
+    cut = split_index(work, CHAIN_WORK_MM)
+    second = _Forked(seeded_run, planners, list(drawn[:cut]), list(contour_ids[:cut]), q_home,
+                     list(drawn[cut:]), list(closed[cut:]), list(contour_ids[cut:]))
     try:
         first = draw_run(planners, drawn[:cut], closed[:cut], contour_ids[:cut], q_home, None)
     except BaseException:
         second.abandon()
         raise
-    rest = second.result()
+    seed, rest = second.result()
     if not np.array_equal(first[-1].q_exit, seed):
         log.info("the first half ends in another joint state than its IK chain; drawing the second half again")
         rest = draw_run(planners, drawn[cut:], closed[cut:], contour_ids[cut:], first[-1].q_exit, drawn[cut - 1][-1])
