@@ -138,6 +138,7 @@ class PlanResult:
             "transit_time_s": traj.pop("transit_time_s"),
             "planning_time_s": float(sum(self.timings_s.values())),
             "stage_times_s": dict(self.timings_s),
+            "stage_cpu_s": dict(self.cpu_s),
             "max_deviation_mm": self.validation.max_deviation_mm,
             "limit_usage": self.validation.limit_usage,
             "smoothness": traj.pop("smoothness"),
