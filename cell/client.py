@@ -107,9 +107,14 @@ class CellClient:
         return self.query(self.keys.job_speed(job_id), json.dumps({"percent": percent}))
 
     def info(self, job_id: str) -> dict[str, Any]:
-        """A job's record: state, request, events, plan summary (no contours, no trajectory
-        summary: see :meth:`plan`), execution."""
+        """A job's record: state, request without its picture payload (see :meth:`request`),
+        events, plan summary (no contours, no trajectory summary: see :meth:`plan`), execution."""
         return self.query(self.keys.job_info(job_id))
+
+    def request(self, job_id: str) -> dict[str, Any]:
+        """A job's whole request, picture payload included: ``{"id", "request"}`` (``request``
+        null for a refused payload or once retention dropped it)."""
+        return self.query(self.keys.job_request(job_id))
 
     def plan(self, job_id: str) -> dict[str, Any]:
         """A job's whole plan report: ``{"id", "plan"}`` (``plan`` null until planned)."""

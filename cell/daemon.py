@@ -25,6 +25,7 @@ import signal
 import threading
 import time
 from pathlib import Path
+from collections.abc import Callable
 from types import FrameType
 from typing import Any
 
@@ -169,7 +170,7 @@ class Daemon:
         self.executor = executor
         self.scheduler = Scheduler(board, planner, executor, lambda: self.settings)
         handlers = Handlers(
-            self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list, self._plan,
+            self._submit, self._enqueue, self.scheduler.cancel, self._info, self._list, self._plan, self._request,
             speed=lambda job_id, payload, params: speed_override(self.store, executor.set_speed, job_id, payload, params),
             calibrate=RemoteCalibration(Path(self.config_path or DEFAULT_CONFIG).resolve(), lambda: self.settings).handle,
         )
@@ -327,7 +328,9 @@ class Daemon:
             self.publish(self.keys.rejected, {**outcome.to_reply(), "at": time.time()})
 
     def _info(self, job_id: str) -> dict[str, Any]:
-        found = self.store.get_with_events(job_id)
+        """The reply of ``jobs/<id>/info``: the record with the request's brief (no picture
+        payload: that is on ``jobs/<id>/request``), read without decoding the payload."""
+        found = self.store.get_brief_with_events(job_id)
         if found is None:
             return _unknown_job(job_id)
         record, events = found
@@ -343,12 +346,12 @@ class Daemon:
     def _plan(self, job_id: str) -> str:
         """The reply of ``jobs/<id>/plan``: the stored report's text inserted as it is (never
         decoded and encoded again: a picture's report is hundreds of kB)."""
-        text = self.store.plan_text(job_id)
-        record = self.store.get(job_id) if text is None else None
-        if text is None and record is None:
-            return encode(_unknown_job(job_id))
-        head = encode({"id": job_id})[:-1]
-        return f'{head},"plan":{text or "null"}}}'
+        return _stored_reply(job_id, "plan", self.store.plan_text(job_id), self.store.exists)
+
+    def _request(self, job_id: str) -> str:
+        """The reply of ``jobs/<id>/request``: the whole request (picture payload included) as
+        stored, inserted as it is (a picture's is megabytes)."""
+        return _stored_reply(job_id, "request", self.store.request_text(job_id), self.store.exists)
 
     def _list(self, params: dict[str, str]) -> dict[str, Any]:
         cap = self.settings.jobs.list_limit
@@ -361,6 +364,15 @@ class Daemon:
             "jobs": [r.summary() for r in self.store.list(limit, states)],
             "counts": {state.value: self.store.count(state) for state in JobState},
         }
+
+
+def _stored_reply(job_id: str, name: str, text: str | None, exists: Callable[[str], bool]) -> str:
+    """``{"id": job_id, name: <text>}`` with the stored JSON ``text`` inserted as it is (never
+    decoded and encoded again); ``null`` if there is none; ``unknown_job`` if the job does not exist."""
+    if text is None and not exists(job_id):
+        return encode(_unknown_job(job_id))
+    head = encode({"id": job_id})[:-1]
+    return f'{head},"{name}":{text or "null"}}}'
 
 
 def _unknown_job(job_id: str) -> dict[str, Any]:

@@ -98,8 +98,13 @@ class CellKeys:
         return self.job(job_id, "speed")
 
     def job_info(self, job_id: str) -> str:
-        """Queryable: the job's record (request, events, plan summary, execution)."""
+        """Queryable: the job's record (request without its picture payload, events, plan
+        summary, execution)."""
         return self.job(job_id, "info")
+
+    def job_request(self, job_id: str) -> str:
+        """Queryable: the job's whole request (picture payload included)."""
+        return self.job(job_id, "request")
 
     def job_plan(self, job_id: str) -> str:
         """Queryable: the job's whole plan report (contours, trajectory summary, ...)."""

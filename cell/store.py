@@ -1,6 +1,7 @@
 """The durable job queue: one SQLite database (WAL) in the cell's state directory.
 
-It holds each job's full request, its current state, every state change with its time (UNIX
+It holds each job's full request (and its brief without the picture payload,
+:mod:`cell.request_brief`, which every read for ``jobs/<id>/info`` decodes instead), its current state, every state change with its time (UNIX
 time, s), the plan report, the execution summary and errors. Every change is committed before
 the call returns, so callers publish only what is already on disk. A plan report is kept twice:
 its summary (:func:`plan_summary`: no contour points, no per-segment trajectory summary, a few
@@ -26,6 +27,7 @@ read-only) is rolled back and raises :class:`StorageError`; the store stays usab
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sqlite3
 import threading
@@ -38,6 +40,7 @@ from typing import Any
 
 from cell import jsontext
 from cell.jobs import FINAL_STATES, ErrorCode, JobState
+from cell.request_brief import request_brief
 from cell.store_schema import AUTO_VACUUM_INCREMENTAL, SchemaError, SchemaTooNew, open_schema
 from cell.wal_checkpoint import WalCheckpointer
 
@@ -86,6 +89,12 @@ def _dumps(value: Any) -> str | None:
     return None if value is None else json.dumps(value, separators=(",", ":"))
 
 
+def _standard(value: Any) -> str | None:
+    """Standard JSON text (NaN and infinities as null: a refused submission may hold them), so
+    the stored text can be served as it is."""
+    return None if value is None else jsontext.dumps(value)
+
+
 def _loads(text: str | None) -> Any:
     return None if text is None else json.loads(text)
 
@@ -131,6 +140,8 @@ class JobRecord:
 _COLUMNS = "seq, id, priority, dry_run, state, request, submitted_at, updated_at, error, plan, execution, pruned_at, pruned"
 #: The same columns with the request, plan and execution left out (None): a job's summary only.
 _SUMMARY_COLUMNS = "seq, id, priority, dry_run, state, NULL, submitted_at, updated_at, error, NULL, NULL, pruned_at, pruned"
+#: The same columns with the request's brief as the request.
+_BRIEF_COLUMNS = _COLUMNS.replace("request", "request_brief", 1)
 
 
 def _record(row: tuple[Any, ...]) -> JobRecord:
@@ -230,9 +241,10 @@ class JobStore:
             try:
                 with self._write():
                     self._db.execute(
-                        "INSERT INTO jobs (id, priority, dry_run, state, request, submitted_at, updated_at, error)"
-                        " VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                        (job_id, priority, int(dry_run), state.value, _dumps(request), now, now, _dumps(error)),
+                        "INSERT INTO jobs (id, priority, dry_run, state, request, request_brief, submitted_at,"
+                        " updated_at, error) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                        (job_id, priority, int(dry_run), state.value, _standard(request),
+                         _standard(None if request is None else request_brief(request)), now, now, _dumps(error)),
                     )
                     self._db.execute(
                         "INSERT INTO events (job_id, state, at, detail) VALUES (?, ?, ?, ?)",
@@ -341,12 +353,35 @@ class JobStore:
         with self._lock:
             return self._events(job_id)
 
-    def get_with_events(self, job_id: str) -> tuple[JobRecord, list[dict[str, Any]]] | None:
-        """The job and its state changes (as :meth:`events`) read together, so that retention
-        cannot delete the events between the two reads; None if there is no such job."""
+    def get_brief_with_events(self, job_id: str) -> tuple[JobRecord, list[dict[str, Any]]] | None:
+        """The job with its request's brief (:func:`~cell.request_brief.request_brief`) as
+        ``request`` and its state changes (as :meth:`events`), read together so that retention
+        cannot delete the events between the two reads; None if there is no such job. The whole
+        request is not read (only for a job stored before briefs were, which is made from it)."""
         with self._lock:
-            record = self._get(job_id)
-            return None if record is None else (record, self._events(job_id))
+            row = self._db.execute(
+                f"SELECT {_BRIEF_COLUMNS}, CASE WHEN request_brief IS NULL THEN request END FROM jobs WHERE id = ?",
+                (job_id,),
+            ).fetchone()
+            if row is None:
+                return None
+            events = self._events(job_id)
+        record = _record(row[:-1])
+        if record.request is None and row[-1] is not None:
+            record = dataclasses.replace(record, request=request_brief(json.loads(row[-1])))
+        return record, events
+
+    def request_text(self, job_id: str) -> str | None:
+        """The job's whole request as the stored JSON text (not decoded), or None: no such job, no
+        request stored (a refused payload), or retention dropped it (see :meth:`exists`)."""
+        with self._lock:
+            row = self._db.execute("SELECT request FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return None if row is None else row[0]
+
+    def exists(self, job_id: str) -> bool:
+        """Whether the job is stored (nothing of it is decoded)."""
+        with self._lock:
+            return self._db.execute("SELECT 1 FROM jobs WHERE id = ?", (job_id,)).fetchone() is not None
 
     def _events(self, job_id: str) -> list[dict[str, Any]]:
         rows = self._db.execute(
@@ -394,7 +429,8 @@ class JobStore:
                     kept = None if plan is None else {k: v for k, v in json.loads(plan).items() if k in PLAN_KEPT}
                     dropped = ["request"] + ([] if plan is None else ["plan"])
                     self._db.execute(
-                        "UPDATE jobs SET request = NULL, plan = ?, pruned_at = ?, pruned = ? WHERE id = ?",
+                        "UPDATE jobs SET request = NULL, request_brief = NULL, plan = ?, pruned_at = ?, pruned = ?"
+                        " WHERE id = ?",
                         (_dumps(kept), now, _dumps(dropped), job_id),
                     )
                     self._db.execute("DELETE FROM plans WHERE job_id = ?", (job_id,))

@@ -25,7 +25,7 @@ from pathlib import Path
 
 log = logging.getLogger(__name__)
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 """The version this release reads and writes."""
 
 AUTO_VACUUM_INCREMENTAL = 2
@@ -45,7 +45,8 @@ CREATE TABLE jobs (
     plan TEXT,
     execution TEXT,
     pruned_at REAL,
-    pruned TEXT
+    pruned TEXT,
+    request_brief TEXT
 );
 CREATE INDEX jobs_queue ON jobs (state, priority DESC, seq);
 CREATE INDEX jobs_age ON jobs (updated_at);
@@ -67,7 +68,10 @@ CREATE TABLE plans (
 retention dropped), the ``plans`` table (a job's whole plan report as JSON text, read only by
 ``jobs/<id>/plan``; ``jobs.plan`` holds its summary; jobs planned before it keep their whole
 report in ``jobs.plan``), and indexes on the finishing time of all rows (deletion) and of the rows
-not yet pruned (pruning), so a retention step never scans the rows it has already handled."""
+not yet pruned (pruning), so a retention step never scans the rows it has already handled.
+Version 3: ``request_brief``, the request without its picture payload (:mod:`cell.request_brief`),
+written with the request, so ``jobs/<id>/info`` never reads the payload; NULL for jobs stored
+before it (their brief is made from the request when read)."""
 
 MIGRATIONS: dict[int, tuple[str, ...]] = {
     1: (
@@ -77,6 +81,7 @@ MIGRATIONS: dict[int, tuple[str, ...]] = {
         "CREATE INDEX jobs_unpruned ON jobs (updated_at) WHERE pruned_at IS NULL",
         "CREATE TABLE plans (job_id TEXT PRIMARY KEY REFERENCES jobs (id), report TEXT NOT NULL)",
     ),
+    2: ("ALTER TABLE jobs ADD COLUMN request_brief TEXT",),
 }
 """Statements taking version ``k`` to ``k + 1``."""
 

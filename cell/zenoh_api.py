@@ -89,6 +89,8 @@ class Handlers:
     list_jobs: Callable[[dict[str, str]], dict[str, Any]]
     #: the JSON text of a job's full plan reply, built from stored text (no parsing)
     plan: Callable[[str], str]
+    #: the JSON text of a job's whole request (picture payload included), from stored text
+    request: Callable[[str], str]
     #: the speed override: job id, payload, parameters
     speed: Callable[[str, bytes, dict[str, str]], dict[str, Any]]
     #: calibration: target (plane, tool), payload
@@ -150,6 +152,7 @@ class CellApi:
             s.declare_queryable(k.job_cancel("*"), self._queryable(lambda q: h.cancel(k.job_id_of(str(q.key_expr))))),
             s.declare_queryable(k.job_info("*"), self._queryable(lambda q: h.info(k.job_id_of(str(q.key_expr))))),
             s.declare_queryable(k.job_plan("*"), self._queryable(lambda q: h.plan(k.job_id_of(str(q.key_expr))))),
+            s.declare_queryable(k.job_request("*"), self._queryable(lambda q: h.request(k.job_id_of(str(q.key_expr))))),
             s.declare_queryable(k.job_speed("*"), self._queryable(
                 lambda q: h.speed(k.job_id_of(str(q.key_expr)), decode(q.payload), dict(q.parameters)))),
             s.declare_queryable(k.calibrate("*"), self._queryable(

@@ -165,7 +165,7 @@ def test_settings_defaults_fractions_and_validation(tmp_path: Path) -> None:
 
 
 def test_a_job_read_during_deletion_comes_with_its_events_or_not_at_all(store: JobStore) -> None:
-    """``get_with_events`` (what ``jobs/<id>/info`` replies from) never pairs a job with the empty
+    """``get_brief_with_events`` (what ``jobs/<id>/info`` replies from) never pairs a job with the empty
     event list a deletion between two reads would leave."""
     ids = [f"race-{k}" for k in range(150)]
     for job_id in ids:
@@ -175,7 +175,7 @@ def test_a_job_read_during_deletion_comes_with_its_events_or_not_at_all(store: J
     deleter.start()
     while deleter.is_alive():
         for job_id in ids:
-            found = store.get_with_events(job_id)
+            found = store.get_brief_with_events(job_id)
             if found is None:
                 continue
             record, events = found
@@ -183,4 +183,4 @@ def test_a_job_read_during_deletion_comes_with_its_events_or_not_at_all(store: J
             assert record.state == JobState.DONE
             seen_with_events += 1
     deleter.join()
-    assert seen_with_events > 0 and all(store.get_with_events(j) is None for j in ids)
+    assert seen_with_events > 0 and all(store.get_brief_with_events(j) is None for j in ids)

@@ -103,6 +103,9 @@ def test_a_version_1_database_is_migrated_after_a_backup(tmp_path: Path) -> None
         assert store.get("failed-1").error == {"error": "unreachable", "message": "m"}
         assert [e["state"] for e in store.events("done-1")] == ["queued", "done"]
         assert store.next_queued().id == "queued-high"
+        # a job stored before briefs were: its brief is made from the request when read
+        brief, _events = store.get_brief_with_events("done-1")
+        assert brief.request == {"picture": {"omitted": {"contours": {"bytes": 21, "contours": 1, "points": 3}}}}
         store.insert("new-1", {"picture": {}})
         # retention works on the migrated rows
         report = retention_pass(store, lambda: RetentionSection(keep_full_days=1, keep_row_days=10, pause_s=0),
@@ -125,7 +128,7 @@ def test_a_version_1_database_is_migrated_after_a_backup(tmp_path: Path) -> None
 def test_a_failing_migration_changes_nothing(tmp_path: Path) -> None:
     # an index already named like one the migration creates makes its third statement fail
     db = make_v1(tmp_path, "CREATE INDEX jobs_age ON jobs (seq);")
-    with pytest.raises(StorageError, match="from schema version 1 to 2 failed .*already exists.*rolled back"):
+    with pytest.raises(StorageError, match=f"from schema version 1 to {SCHEMA_VERSION} failed .*already exists.*rolled back"):
         JobStore(tmp_path)
     assert _pragma(db, "user_version") == 0
     with sqlite3.connect(db) as check:
@@ -170,4 +173,4 @@ def test_the_daemon_migrates_and_runs_the_old_queue(tmp_path: Path) -> None:
                 assert client.follow(job_id, timeout_s=60)["state"] == "done"
     finally:
         assert daemon.stop() == 0, daemon.log.read_text()
-    assert "migrated to schema version 2" in daemon.log.read_text()
+    assert f"migrated to schema version {SCHEMA_VERSION}" in daemon.log.read_text()

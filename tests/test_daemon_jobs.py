@@ -87,6 +87,41 @@ def test_bad_jobs_fail_with_their_error_and_the_next_job_completes(daemons):
     assert d.alive()
 
 
+def test_info_stays_small_whatever_the_picture_and_the_whole_request_is_on_its_own_key(daemons):
+    """Two picture jobs 1000x apart in size (bytes that are no picture: the planner fails them at
+    once, so both records end alike): their info replies are a few hundred bytes and as long as
+    each other; jobs/<id>/request returns each picture byte for byte."""
+    d = daemons()
+    pictures = {"small": os.urandom(3_000), "large": os.urandom(3_000_000)}
+    info_text: dict[str, str] = {}
+    with d.client(timeout_s=30) as c:
+        for name, data in pictures.items():
+            doc = {"id": name, "picture": {"format": "png", "data_base64": base64.b64encode(data).decode()},
+                   "placement": {"width_mm": 40.0}, "priority": 7}
+            assert c.submit(doc)["state"] == "queued"
+            assert c.follow(name, timeout_s=60)["error"]["error"] == "unreadable_picture"
+            info = c.info(name)
+            info_text[name] = json.dumps(info, separators=(",", ":"))
+            assert info["request"]["picture"] == {
+                "format": "png", "mode": "outline", "fill_spacing_mm": 1.0, "fill_angle_deg": 45.0,
+                "omitted": {"data_base64": {"bytes": len(doc["picture"]["data_base64"]) + 2, "picture_bytes": len(data)}},
+            }
+            assert info["request"]["placement"]["width_mm"] == 40.0 and info["request"]["priority"] == 7
+            whole = c.request(name)
+            assert whole["id"] == name and base64.b64decode(whole["request"]["picture"]["data_base64"]) == data
+            assert {k: v for k, v in whole["request"].items() if k != "picture"} == \
+                {k: v for k, v in info["request"].items() if k != "picture"}
+        assert c.request("no-such-job") == {"error": "unknown_job", "details": "no job 'no-such-job'", "id": "no-such-job"}
+        assert c.info("no-such-job")["error"] == "unknown_job"
+        # a refused payload stored no request: null on the key, not unknown_job
+        too_big = c.submit_raw("x" * 8_000_001)
+        assert too_big["error"] == "payload_too_large" and c.request(too_big["id"]) == {"id": too_big["id"], "request": None}
+    sizes = {name: len(text) for name, text in info_text.items()}
+    assert max(sizes.values()) < 2_000, sizes
+    # the same record but for the times' and the sizes' digits (the whole request differs by 4 MB)
+    assert abs(sizes["large"] - sizes["small"]) <= 16, sizes
+
+
 def test_cancel_while_planning_drops_the_plan(daemons, arm):
     d = daemons(arm)
     logo = base64.b64encode((ROOT / "config" / "samples" / "logo.png").read_bytes()).decode()

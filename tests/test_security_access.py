@@ -122,8 +122,14 @@ def test_viewer_reads_status_list_and_info_but_not_the_wildcard(cell: Cell) -> N
         first = beats.get(timeout=5)
         second = beats.get(timeout=5)
         assert first["cell"] == "cell1" and second["seq"] > first["seq"]
-        assert "counts" in viewer.list(5)  # viewers may query jobs/list and jobs/<id>/info
+        assert "counts" in viewer.list(5)  # viewers may query jobs/list, jobs/<id>/info and .../request
         assert viewer.info("no-such-job")["error"] == "unknown_job"
+        assert viewer.request("no-such-job")["error"] == "unknown_job"
+        with cell.client("operator") as op:
+            doc = job(id="viewer-reads", dry_run=True)
+            assert op.submit(doc)["state"] == "queued"
+        # the whole request, picture included
+        assert viewer.request("viewer-reads")["request"]["picture"] == doc["picture"]
         alive = list(viewer.session.liveliness().get(KEYS.alive, timeout=2))
         assert len(alive) == 1
     assert everything == []
