@@ -7,22 +7,41 @@ session, load the daemon:
 
 - a poller asks ``jobs/<id>/info`` of the streaming job at 10 Hz;
 - one more asks ``jobs/<id>/plan`` (the whole plan, ~0.4 MB: as large as the old ``info``) at
-  10 Hz, where the daemon has that key (not on the base commit);
+  10 Hz, in every tree that has that key (not the base commit a942963);
 - a flood: 12 submissions of a ~3.5 MB picture (random noise PNG, base64 ~4.7 MB: parsed,
   validated, stored, then refused by the planner) one after the other, and 600 small dry-run
   jobs enqueued in bursts of 50;
 - a dashboard-like subscriber follows ``robot/joints`` and every job's status.
 
-Send timing is measured twice: by the stream's own send log (the job's ``execution``: intervals
-between sends, lateness past each deadline) and at the arm (arrival time of every accepted
-servo_j, recorded by the fake robot: ``--record``): intervals, and lateness against the 8 ms
-grid that fits the arrivals best (the earliest arrival sets the grid). A late cycle is a setpoint
-more than 4 ms late. Next to them, the machine's own pause floor (``bench.pauses``, measured
-right before each variant for ``--floor-seconds``: pauses of at least 4 ms), scaled to the
-stream's length.
+Send timing is measured twice, and the two say different things:
 
-"before" is the base commit (in-process streaming thread), checked out in a temporary
-``git worktree`` and run by the same bench (same fake robot, same load); "after" is this tree.
+- the *send log* is the stream process's own: ``time.monotonic()`` taken by the send thread right
+  after each ``send()`` returned, against that setpoint's deadline (the job's ``execution``). A
+  late cycle there is the sender's: its thread did not run, or did not hold the interpreter lock,
+  in time;
+- *at the arm* is the time the fake robot's reader thread got the bytes back from ``recv()``
+  (``--record``; a Python process of its own under SCHED_FIFO 40), against the 8 ms grid that fits
+  the arrivals best (the earliest arrival sets the grid). It adds the loopback's delivery and the
+  fake robot's own scheduling: a cycle late here but not in the send log is the measuring side's.
+
+A late cycle is a setpoint more than 4 ms late. Next to them, the machine's own pauses, twice:
+
+- the *floor*: ``bench.pauses`` spinning right before each variant for ``--floor-seconds``
+  (pauses of at least 4 ms, scaled to the stream's length): the machine before the load;
+- the *probe beside*: ``bench.pauses --sleep 0.008`` in a process of its own for the whole stream,
+  a thread sleeping to 8 ms deadlines at the send thread's SCHED_FIFO priority, so under the
+  same load as the stream: its wake-ups more than 4 ms late, the steal time meanwhile, and how
+  many of the stream's late cycles at the arm fall on one of its late wake-ups (within 16 ms);
+  those are the machine's pauses, met by any thread, not something the stream process did.
+
+The send log also says why each of its late cycles was late (the job's ``execution.late_causes``:
+waiting for a CPU, on a CPU, waiting for the interpreter lock, or asleep and woken late). And
+what the processes got: the stream process's scheduling as it logs it at start, and the policies
+of the fake robot's threads.
+
+"before" is another commit (default: the base commit, in-process streaming thread), checked out
+in a temporary ``git worktree`` and run by the same bench (same fake robot, same load); "after" is
+this tree.
 
 Run from the repository root:
     python -m bench.isolation [--quick] [--before a942963 | --no-before] [--json PATH]
@@ -37,6 +56,7 @@ import json
 import logging
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -52,6 +72,8 @@ import numpy as np
 
 from bench.stream import start_fake_robot
 from cell.client import CellClient, CellClientError
+from drivers.jaka import JakaConfig
+from drivers.realtime import thread_policies
 from tests.support_daemon import KEYS, Daemon
 
 log = logging.getLogger("bench.isolation")
@@ -218,6 +240,7 @@ def own_timing(execution: dict[str, Any]) -> dict[str, Any]:
 
     return {
         "late_cycles": execution.get("late_cycles"),
+        "late_causes": execution.get("late_causes"),
         "interval_p50_ms": ms("interval_p50_s"),
         "interval_p99_ms": ms("interval_p99_s"),
         "interval_max_ms": ms("interval_max_s"),
@@ -225,8 +248,59 @@ def own_timing(execution: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def run_variant(name: str, root: Path, tmp: Path, poll_plan: bool, floor_s: float) -> dict[str, Any]:
+def start_probe_beside(out: Path) -> subprocess.Popen[str]:
+    """``bench.pauses --sleep`` at the send thread's priority, until :func:`stop_probe_beside`."""
+    probe = subprocess.Popen(
+        [sys.executable, "-m", "bench.pauses", "--sleep", str(PERIOD_S), "--seconds", "3600", "--cpu", "-1",
+         "--priority", str(JakaConfig().realtime_priority or 0), "--json", str(out)],
+        cwd=ROOT, stdout=subprocess.PIPE, text=True,
+    )
+    assert probe.stdout is not None and probe.stdout.readline().strip() == "probing", "the probe did not start"
+    return probe
+
+
+def stop_probe_beside(probe: subprocess.Popen[str], out: Path) -> dict[str, Any]:
+    """Stop the probe (SIGTERM: it writes its figures); its figures."""
+    probe.send_signal(signal.SIGTERM)
+    try:
+        probe.wait(30)
+    except subprocess.TimeoutExpired:
+        probe.kill()
+        probe.wait()
+        raise
+    return json.loads(out.read_text())
+
+
+def arm_late_times(times_s: np.ndarray) -> np.ndarray:
+    """Arrival times (monotonic s) of the setpoints more than 4 ms late at the arm (see :func:`arm_timing`)."""
+    offsets = times_s - np.arange(len(times_s)) * PERIOD_S
+    return times_s[(offsets - offsets.min()) > LATE_S]
+
+
+def beside_figures(probe: dict[str, Any], late_arrivals_s: np.ndarray) -> dict[str, Any]:
+    """The probe's late wake-ups and how many late arrivals at the arm fall on one of them
+    (an arrival within 16 ms of a wake-up at least 1 ms late: during it, or the cycle after)."""
+    wakes = [(w["at_s"], w["late_ms"] / 1e3) for w in probe["late_wakes"] if w["late_ms"] >= 1.0]
+    shared = sum(any(at - 2 * PERIOD_S <= t <= at + late + 2 * PERIOD_S for at, late in wakes) for t in late_arrivals_s)
+    return {
+        "seconds": probe["seconds_slept"],
+        "late_wakes_4ms": probe["late_at_least_ms"]["4.0"],
+        "max_late_ms": probe["max_late_ms"],
+        "steal_s": probe["steal_s"],
+        "arm_late_cycles_on_a_probe_pause": int(shared),
+        "arm_late_cycles": int(len(late_arrivals_s)),
+    }
+
+
+def stream_scheduling(daemon_log: Path) -> str:
+    """What the stream process logged it got at start (the last start in ``daemon_log``)."""
+    lines = [line for line in daemon_log.read_text(errors="replace").splitlines() if re.search(r"stream process \d+ up", line)]
+    return lines[-1].split(" up ", 1)[1] if lines else "not logged (tree without that log line)"
+
+
+def run_variant(name: str, root: Path, tmp: Path, floor_s: float) -> dict[str, Any]:
     """The pause floor, then the logo streamed under load by the daemon of ``root``; the figures."""
+    poll_plan = "def job_plan" in (root / "cell" / "keys.py").read_text()
     folder = tmp / name
     folder.mkdir()
     floor = pause_floor(floor_s, folder)
@@ -240,9 +314,14 @@ def run_variant(name: str, root: Path, tmp: Path, poll_plan: bool, floor_s: floa
                 reply = client.submit(logo_job())
                 assert reply.get("state") == "queued", reply
                 load = Load(daemon, poll_plan)
-                load.start()
-                final = client.follow(JOB_ID, timeout_s=600)
-                load_figures = load.stop()
+                probe = start_probe_beside(folder / "beside.json")
+                try:
+                    load.start()
+                    final = client.follow(JOB_ID, timeout_s=600)
+                    load_figures = load.stop()
+                finally:
+                    beside = stop_probe_beside(probe, folder / "beside.json")
+                arm_threads = thread_policies(robot.pid)
                 info = client.info(JOB_ID)
                 plan = info["plan"] if "trajectory" in (info.get("plan") or {}) else client.plan(JOB_ID)["plan"]
         finally:
@@ -269,6 +348,9 @@ def run_variant(name: str, root: Path, tmp: Path, poll_plan: bool, floor_s: floa
         "loadavg_1min_after": os.getloadavg()[0],
         "floor": floor,
         "floor_late_cycles": floor["gaps_at_least_ms"]["4.0"] * sent * PERIOD_S / floor["seconds_spun"],
+        "beside": beside_figures(beside, arm_late_times(arrivals[-sent:]) if sent > 1 else np.array([])),
+        "stream_process": stream_scheduling(daemon.log),
+        "fake_robot_threads": arm_threads,
     }
     return figures
 
@@ -288,6 +370,13 @@ def checkout(rev: str, where: Path) -> Path:
     return where
 
 
+def _causes(own: dict[str, Any]) -> str:
+    c = own.get("late_causes")
+    if not c:
+        return "-"
+    return f"{c['run_queue']} / {c['on_cpu']} / {c['lock']} / {c['wake']}; {c['run_queue_max_s'] * 1e3:.1f}"
+
+
 def print_table(figures: dict[str, Any]) -> None:
     """The comparison as a table."""
     variants = [v for v in ("before", "after") if v in figures]
@@ -303,6 +392,15 @@ def print_table(figures: dict[str, Any]) -> None:
         row(f"{label}: interval p50/p99/max ms",
             lambda f, w=where: f"{f[w].get('interval_p50_ms', float('nan')):.2f} / {f[w].get('interval_p99_ms', float('nan')):.2f} / {f[w].get('interval_max_ms', float('nan')):.1f}")
         row(f"{label}: max lateness ms", lambda f, w=where: f"{f[w].get('lateness_max_ms', float('nan')):.1f}")
+        if where == "own":
+            row("send log: why late: run queue / on CPU / lock / wake; longest CPU wait ms", lambda f: _causes(f["own"]))
+    row("probe beside (sleeper, same priority): wakes > 4 ms late, latest ms, steal s",
+        lambda f: f"{f['beside']['late_wakes_4ms']} in {f['beside']['seconds']:.0f} s, {f['beside']['max_late_ms']:.1f}, "
+                  f"{f['beside']['steal_s'] if f['beside']['steal_s'] is None else round(f['beside']['steal_s'], 2)}")
+    row("late cycles at the arm on a pause the probe saw too",
+        lambda f: f"{f['beside']['arm_late_cycles_on_a_probe_pause']} of {f['beside']['arm_late_cycles']}")
+    row("stream process got", lambda f: f["stream_process"])
+    row("fake robot's threads", lambda f: ", ".join(f"{n} x {p}" for p, n in f["fake_robot_threads"].items()))
     row("floor: pauses >= 4 ms in a stream this long",
         lambda f: f"{f['floor_late_cycles']:.1f} ({f['floor']['gaps_at_least_ms']['4.0']} in "
                   f"{f['floor']['seconds_spun']:.0f} s, largest {f['floor']['max_gap_ms']:.1f} ms)")
@@ -324,7 +422,9 @@ def print_table(figures: dict[str, Any]) -> None:
     for label, values in rows:
         print(f"{label:<{width}}  " + "  ".join(f"{value:<{c}}" for value, c in zip(values, cols)))
     print(f"targets (after): p99 interval <= {TARGET_P99_S * 1e3:.1f} ms at the arm and in the send log, "
-          f"late cycles <= the floor: {'met' if figures.get('targets_met') else 'NOT met'}")
+          f"late cycles <= the floor: {'met' if figures.get('targets_met') else 'NOT met'}; "
+          f"with the probe beside (the same run's pauses under its load) as the floor: "
+          f"{'met' if figures.get('targets_met_beside') else 'NOT met'}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -345,17 +445,19 @@ def main(argv: list[str] | None = None) -> int:
         if not args.no_before:
             base = checkout(args.before, tmp / "base-tree")
             try:
-                figures["before"] = run_variant("before", base, tmp, False, floor_s)
+                figures["before"] = run_variant("before", base, tmp, floor_s)
             finally:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
-        figures["after"] = run_variant("after", ROOT, tmp, True, floor_s)
+        figures["after"] = run_variant("after", ROOT, tmp, floor_s)
     after = figures["after"]
-    figures["targets_met"] = bool(
+    p99_met = bool(
         after["every_contour_drawn"]
         and after["arm"].get("interval_p99_ms", 1e9) <= TARGET_P99_S * 1e3
         and after["own"].get("interval_p99_ms", 1e9) <= TARGET_P99_S * 1e3
-        and after["arm"].get("late_cycles", 1e9) <= math.ceil(after["floor_late_cycles"])
     )
+    late = after["arm"].get("late_cycles", 1e9)
+    figures["targets_met"] = p99_met and late <= math.ceil(after["floor_late_cycles"])
+    figures["targets_met_beside"] = p99_met and late <= after["beside"]["late_wakes_4ms"]
     print_table(figures)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(figures, indent=2) + "\n")

@@ -7,8 +7,17 @@ with no context switch was not the guest's scheduler: the whole virtual CPU was 
 time, read from /proc/stat before and after). Such pauses delay any setpoint sent in them, and no
 user-space code can remove them; they set the floor of ``bench/stream.py``'s late-cycle count.
 
+``--sleep PERIOD`` probes the other way a stream meets the machine: a thread that sleeps to
+absolute deadlines every PERIOD s (as the send thread does; unpinned unless ``--cpu``) and
+records how late each wake-up was, with its own run-queue wait and wake-ups over the cycle
+(:class:`drivers.realtime.ThreadClock`). A spinning thread keeps its virtual CPU busy; a sleeping
+one lets it go idle, and a pause of the machine (the host stopping the VM's CPUs, e.g. a CPU
+quota hit while the guest is saturated) delays its timer. Run beside a stream, under the same
+load, it shows the pauses that stream meets that no code of the stream causes. It stops after
+``--seconds`` or at SIGTERM, and writes its figures then.
+
 Run from the repository root:
-    python -m bench.pauses [--seconds 60] [--cpu 0] [--priority 90] [--json out.json]
+    python -m bench.pauses [--seconds 60] [--cpu 0] [--priority 90] [--sleep PERIOD] [--json out.json]
 """
 
 from __future__ import annotations
@@ -19,11 +28,13 @@ import json
 import logging
 import os
 import resource
+import signal
 import time
 from pathlib import Path
 from typing import Any
 
-from drivers.realtime import set_thread_realtime
+from drivers.clock import PeriodicClock
+from drivers.realtime import ThreadClock, set_thread_realtime
 
 log = logging.getLogger("bench.pauses")
 ROOT = Path(__file__).resolve().parent.parent
@@ -77,19 +88,66 @@ def spin(seconds: float) -> tuple[float, list[tuple[float, float, int]]]:
     return covered / 1e9, gaps
 
 
-def run(seconds: float, cpu: int | None, priority: int | None) -> dict[str, Any]:
+def sleep_probe(seconds: float, period_s: float, stop: list[bool]) -> dict[str, Any]:
+    """Sleep to absolute deadlines every ``period_s`` for ``seconds`` (or until ``stop[0]``);
+    every wake-up later than ``GAP_NS``: monotonic time of the deadline s, lateness ms, the
+    thread's run-queue wait over the cycle ms, its wake-ups over it."""
+    clock, thread_clock = PeriodicClock(period_s), ThreadClock()
+    started = time.monotonic()
+    last = thread_clock.read()
+    wakes = 0
+    late: list[dict[str, float]] = []
+    try:
+        while not stop[0] and time.monotonic() - started < seconds:
+            deadline = clock.wait()
+            lateness = time.monotonic() - deadline
+            now = thread_clock.read()
+            wakes += 1
+            if lateness * 1e9 > GAP_NS:
+                row = {"at_s": deadline, "late_ms": lateness * 1e3}
+                if now is not None and last is not None:
+                    row.update(run_queue_ms=(now[1] - last[1]) * 1e3, wakeups=now[2] - last[2])
+                late.append(row)
+            last = now
+    finally:
+        thread_clock.close()
+    return {"seconds_slept": time.monotonic() - started, "period_s": period_s, "wakes": wakes, "late_wakes": late}
+
+
+def run(seconds: float, cpu: int | None, priority: int | None, sleep_s: float | None = None) -> dict[str, Any]:
     """The probe (see the module docstring); returns the figures."""
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})
     realtime = set_thread_realtime(priority)
     steal_before = steal_s()
     gc.disable()
+    if sleep_s is not None:
+        stop = [False]
+        signal.signal(signal.SIGTERM, lambda _sig, _frame: stop.__setitem__(0, True))
+        print("probing", flush=True)  # (SIGTERM now stops it with its figures)
+        try:
+            probe = sleep_probe(seconds, sleep_s, stop)
+        finally:
+            gc.enable()
+        steal_after = steal_s()
+        lates = [w["late_ms"] for w in probe["late_wakes"]]
+        return {
+            "mode": "sleep",
+            **{k: v for k, v in probe.items() if k != "late_wakes"},
+            "cpu": cpu,
+            "sched_fifo": realtime,
+            "max_late_ms": max(lates, default=0.0),
+            "late_at_least_ms": {str(e): sum(g >= e for g in lates) for e in EDGES_MS},
+            "late_wakes": probe["late_wakes"],
+            "steal_s": None if steal_before is None or steal_after is None else steal_after - steal_before,
+        }
     try:
         covered, gaps = spin(seconds)
     finally:
         gc.enable()
     steal_after = steal_s()
     return {
+        "mode": "spin",
         "seconds_spun": covered,
         "cpu": cpu,
         "sched_fifo": realtime,
@@ -103,6 +161,14 @@ def run(seconds: float, cpu: int | None, priority: int | None) -> dict[str, Any]
 
 def print_table(f: dict[str, Any]) -> None:
     """The figures as a table."""
+    if f["mode"] == "sleep":
+        print(f"slept {f['seconds_slept']:.1f} s in {f['wakes']} periods of {f['period_s'] * 1e3:.1f} ms, "
+              f"SCHED_FIFO {'on' if f['sched_fifo'] else 'off'}")
+        print(f"latest wake-up       {f['max_late_ms']:.3f} ms (0: none later than {GAP_NS / 1e6} ms)")
+        for edge, count in f["late_at_least_ms"].items():
+            print(f"late >= {float(edge):4.1f} ms      {count}")
+        print(f"steal time           {'n/a' if f['steal_s'] is None else format(f['steal_s'], '.2f') + ' s'}")
+        return
     print(f"spun {f['seconds_spun']:.1f} s on cpu {f['cpu']}, SCHED_FIFO {'on' if f['sched_fifo'] else 'off'}")
     print(f"largest gap          {f['max_gap_ms']:.3f} ms")
     for edge, count in f["gaps_at_least_ms"].items():
@@ -117,10 +183,11 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--cpu", type=int, default=0, help="CPU to pin the probe to (-1: no pinning)")
     ap.add_argument("--priority", type=int, default=90, help="SCHED_FIFO priority (0: normal scheduling)")
+    ap.add_argument("--sleep", type=float, metavar="PERIOD", help="probe wake-ups of a periodic sleeper (period s) instead")
     ap.add_argument("--json", default=str(ROOT / "bench" / "results" / "pauses.json"))
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
-    figures = run(args.seconds, None if args.cpu < 0 else args.cpu, args.priority or None)
+    figures = run(args.seconds, None if args.cpu < 0 else args.cpu, args.priority or None, args.sleep)
     print_table(figures)
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -34,6 +34,7 @@ the daemon then exits with a non-zero status so that systemd restarts it (docs/r
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 import time
@@ -112,6 +113,7 @@ def execution_doc(result: StreamResult, started_at: float, kind: str) -> dict[st
         "interval_p99_s": s.interval_p99_s,
         "interval_max_s": s.interval_max_s,
         "lateness_max_s": s.lateness_max_s,
+        "late_causes": None if s.late_causes is None else dataclasses.asdict(s.late_causes),
     }
 
 

@@ -87,6 +87,36 @@ class RobotState:
 
 
 @dataclass(frozen=True)
+class LateCauses:
+    """Why the late sends of a stream were late, from the send thread's own scheduler accounting
+    over each late cycle (from the send before it to this send; :class:`~drivers.realtime.ThreadClock`).
+
+    :param run_queue: late cycles in which the thread waited, runnable, for a CPU at least half
+        its lateness: the CPU went to other work of equal or higher priority (other real-time
+        threads, interrupts) or real-time throttling.
+    :param on_cpu: late cycles in which it was on a CPU at least half its lateness (a cycle's own
+        work is ~0.1 ms): its virtual CPU was stopped by the host (steal), or it computed.
+    :param lock: the others in which it was woken :data:`LOCK_WAKES` times or more: asleep,
+        waiting for the interpreter lock (each wait for it wakes the thread at least twice more
+        than the one wake-up from its sleep); another thread of its process ran Python.
+    :param wake: the rest: asleep the whole time and woken once or twice, late: its timer fired
+        late, or the host stopped its virtual CPU while it slept.
+    :param run_queue_max_s: the longest wait for a CPU in any one cycle, late or not, s.
+    """
+
+    run_queue: int
+    on_cpu: int
+    lock: int
+    wake: int
+    run_queue_max_s: float
+
+
+#: Wake-ups in one cycle from which a late cycle that was neither queued nor on a CPU counts as a
+#: wait for the interpreter lock (:class:`LateCauses`).
+LOCK_WAKES = 3
+
+
+@dataclass(frozen=True)
 class SendStats:
     """Timing of the setpoints sent by one stream.
 
@@ -97,6 +127,7 @@ class SendStats:
     :param lateness_max_s: largest delay of a send past its deadline, s.
     :param late_cycles: sends later than the late threshold.
     :param late_threshold_s: that threshold, s.
+    :param late_causes: why they were late, or None where the thread's accounting is unavailable.
     """
 
     sent: int
@@ -106,10 +137,16 @@ class SendStats:
     lateness_max_s: float
     late_cycles: int
     late_threshold_s: float
+    late_causes: LateCauses | None = None
 
     @classmethod
-    def from_times(cls, send_times: np.ndarray, lateness: np.ndarray, late_threshold_s: float) -> SendStats:
-        """Stats from send instants (s) and per-send lateness (s)."""
+    def from_times(
+        cls, send_times: np.ndarray, lateness: np.ndarray, late_threshold_s: float,
+        cycle_clock: np.ndarray | None = None,
+    ) -> SendStats:
+        """Stats from send instants (s) and per-send lateness (s); ``cycle_clock``, one row per
+        send, is the send thread's ``(on_cpu_s, run_queue_s, runs)`` over the cycle that ended
+        with it (see :class:`LateCauses`), None if unavailable."""
         intervals = np.diff(send_times)
         if len(intervals):
             p50, p99, top = (float(x) for x in np.percentile(intervals, [50, 99, 100]))
@@ -123,7 +160,23 @@ class SendStats:
             lateness_max_s=float(lateness.max()) if len(lateness) else 0.0,
             late_cycles=int(np.count_nonzero(lateness > late_threshold_s)),
             late_threshold_s=late_threshold_s,
+            late_causes=None if cycle_clock is None else _late_causes(lateness, late_threshold_s, cycle_clock),
         )
+
+
+def _late_causes(lateness: np.ndarray, late_threshold_s: float, cycle_clock: np.ndarray) -> LateCauses:
+    late = lateness > late_threshold_s
+    on_cpu, run_queue, runs = cycle_clock[:, 0], cycle_clock[:, 1], cycle_clock[:, 2]
+    queued = late & (run_queue >= lateness / 2)
+    running = late & ~queued & (on_cpu >= lateness / 2)
+    asleep = late & ~queued & ~running
+    return LateCauses(
+        run_queue=int(np.count_nonzero(queued)),
+        on_cpu=int(np.count_nonzero(running)),
+        lock=int(np.count_nonzero(asleep & (runs >= LOCK_WAKES))),
+        wake=int(np.count_nonzero(asleep & (runs < LOCK_WAKES))),
+        run_queue_max_s=float(run_queue.max()) if len(run_queue) else 0.0,
+    )
 
 
 @dataclass(frozen=True)

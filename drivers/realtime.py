@@ -8,6 +8,7 @@ import gc
 import logging
 import os
 import resource
+import sys
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,6 +16,34 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 _refused = threading.Event()  # SCHED_FIFO was refused once: later refusals are logged at debug
+
+GIL_SWITCH_INTERVAL_S = 0.0005
+"""The interpreter's switch interval in the stream process, s (Python's default is 5 ms).
+
+A thread that wants the interpreter lock while another runs Python code waits this long before
+asking it to let go: with the default, the send thread waking behind any busy thread of its
+process could be 5 ms late, above the 4 ms late-cycle threshold."""
+
+
+def helper_priority(priority: int | None) -> int | None:
+    """SCHED_FIFO priority of the threads that serve a stream (reply and status readers, the
+    stream process's other threads): one below the send thread's ``priority``, so that a send
+    thread woken on a CPU where one of them runs preempts it at once (threads of equal FIFO
+    priority do not preempt each other), while ordinary load still never preempts them."""
+    return None if priority is None else max(1, priority - 1)
+
+
+def describe_scheduling() -> str:
+    """The calling thread's scheduling as one line: policy and priority, CPUs it may run on,
+    the interpreter's switch interval (what the stream process got, for its log)."""
+    try:
+        policy = os.sched_getscheduler(0)
+        name = {os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR"}.get(policy, "normal")
+        priority = f" {os.sched_getparam(0).sched_priority}" if name != "normal" else ""
+        cpus = ",".join(str(c) for c in sorted(os.sched_getaffinity(0)))
+    except (AttributeError, OSError) as exc:  # not Linux
+        return f"unknown ({exc})"
+    return f"{name}{priority} on CPUs {cpus}, switch interval {sys.getswitchinterval() * 1e3:.1f} ms"
 
 
 def set_thread_realtime(priority: int | None) -> bool:
@@ -34,6 +63,55 @@ def set_thread_realtime(priority: int | None) -> bool:
         log.log(level, "cannot give thread real-time priority %d (normal scheduling kept): %s", priority, exc)
         return False
     return True
+
+
+def thread_policies(pid: int) -> dict[str, int]:
+    """How many threads of process ``pid`` run under each scheduling policy, e.g.
+    ``{"SCHED_FIFO 49": 4, "SCHED_FIFO 50": 1}`` (read from ``/proc``: Linux only)."""
+    names = {0: "normal", 1: "SCHED_FIFO", 2: "SCHED_RR", 3: "batch", 5: "idle"}
+    out: dict[str, int] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            fields = task.joinpath("stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the thread ended meanwhile
+            continue
+        # after the name: field 3 is the state; rt_priority and policy are fields 40 and 41
+        priority, policy = int(fields[37]), int(fields[38])
+        label = names.get(policy, str(policy)) + (f" {priority}" if policy in (1, 2) else "")
+        out[label] = out.get(label, 0) + 1
+    return out
+
+
+class ThreadClock:
+    """The calling thread's own scheduler accounting (``/proc/thread-self/schedstat``, Linux):
+    time it spent on a CPU and time it waited, runnable, for one (cumulative, s), and how many
+    times it was put on a CPU (each wake-up is one).
+
+    Open it on the thread to watch (the file names the thread that opens it); one
+    :meth:`read` costs a few microseconds. Where the file is missing every read is None.
+    """
+
+    def __init__(self) -> None:
+        try:
+            self._fd: int | None = os.open("/proc/thread-self/schedstat", os.O_RDONLY)
+        except OSError:
+            self._fd = None
+
+    def read(self) -> tuple[float, float, int] | None:
+        """``(on_cpu_s, run_queue_s, runs)`` so far, or None if unavailable."""
+        if self._fd is None:
+            return None
+        try:
+            on_cpu_ns, waited_ns, runs = os.pread(self._fd, 96, 0).split()
+        except (OSError, ValueError):
+            return None
+        return int(on_cpu_ns) * 1e-9, int(waited_ns) * 1e-9, int(runs)
+
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
 
 @contextlib.contextmanager

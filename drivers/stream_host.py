@@ -6,9 +6,12 @@ It imports only :mod:`drivers` (numpy, ruckig): no Zenoh, no SQLite, no job docu
 nothing a client does to the daemon can take this interpreter's lock or its CPU time. At start
 it freezes what the imports left to the garbage collector, locks its memory
 (:func:`~drivers.realtime.lock_memory`) and keeps thread stacks small (locked pages are
-resident); every one of its threads runs under SCHED_FIFO at ``JakaConfig.realtime_priority``
-where allowed (see :func:`main`), so none holding the interpreter lock is preempted by ordinary
-load while the send thread waits for it.
+resident); every one of its threads runs under SCHED_FIFO where allowed (see :func:`main`): the
+send thread at ``JakaConfig.realtime_priority``, the others one below
+(:func:`~drivers.realtime.helper_priority`), so none holding the interpreter lock is preempted
+by ordinary load while the send thread waits for it, and the send thread preempts them. The
+interpreter's switch interval is :data:`~drivers.realtime.GIL_SWITCH_INTERVAL_S` (0.5 ms, not
+5 ms): the longest the send thread waits for the lock behind another busy thread of this process.
 
 Threads: the *command reader* reads the command pipe (a :class:`~drivers.stream_messages.Cancel`
 or :class:`~drivers.stream_messages.Stop` sets the stream's cancel token at once, even while the
@@ -46,7 +49,13 @@ import time
 
 from drivers.base import StreamProgress
 from drivers.jaka import JakaDriver
-from drivers.realtime import lock_memory, set_thread_realtime
+from drivers.realtime import (
+    GIL_SWITCH_INTERVAL_S,
+    describe_scheduling,
+    helper_priority,
+    lock_memory,
+    set_thread_realtime,
+)
 from drivers.stream_messages import (
     ATOMIC_FRAME_BYTES,
     BEAT_S,
@@ -169,7 +178,7 @@ class StreamHost:
         reporter = threading.Thread(target=self._report_state, name="stream-state")
         reader.start()
         reporter.start()
-        self._reports.deliver(Hello(os.getpid(), memory_lock))
+        self._reports.deliver(Hello(os.getpid(), memory_lock, describe_scheduling()))
         try:
             while (command := self._queue.get()) is not None and not isinstance(command, Exit):
                 self._execute(command)
@@ -316,8 +325,10 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, signal.SIG_IGN)
     # every thread of this process runs under SCHED_FIFO (threads inherit it from this one): a
     # thread of normal priority holding the interpreter lock could be preempted by ordinary load
-    # while the send thread waits for that lock (priority inversion)
-    set_thread_realtime(configure.config.realtime_priority)
+    # while the send thread waits for that lock (priority inversion); one below the send thread
+    # (which sets its own when a stream starts), so that it preempts them
+    set_thread_realtime(helper_priority(configure.config.realtime_priority))
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     threading.stack_size(_STACK_BYTES)
     gc.collect()
     gc.freeze()  # what the imports left is never scanned again

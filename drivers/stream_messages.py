@@ -158,10 +158,13 @@ class Hello:
     :param pid: its process id.
     :param memory_lock: what of its memory is locked in RAM: ``"all"``, ``"current"`` or ``"none"``
         (see :func:`drivers.realtime.lock_memory`).
+    :param scheduling: what its threads got (:func:`drivers.realtime.describe_scheduling`; the
+        send thread runs one priority above).
     """
 
     pid: int
     memory_lock: str
+    scheduling: str
 
 
 @dataclass(frozen=True)

@@ -201,6 +201,7 @@ class ProcessDriver(Driver):
         self._streaming: int | None = None  # seq of the running stream
         self._connected = False
         self.memory_lock = "none"
+        self.scheduling = "not started"
 
     # -- Driver interface ---------------------------------------------------------------------
 
@@ -352,7 +353,9 @@ class ProcessDriver(Driver):
         while not isinstance(hello := self._next_report(deadline), Hello):
             pass
         self.memory_lock = hello.memory_lock
-        log.info("stream process %d up (memory locked: %s)", child.pid, hello.memory_lock)
+        self.scheduling = hello.scheduling
+        log.info("stream process %d up (memory locked: %s; threads: %s; send thread priority %s)",
+                 child.pid, hello.memory_lock, hello.scheduling, self.config.realtime_priority)
 
     def _send(self, command: Configure | Command) -> None:
         assert self._child is not None

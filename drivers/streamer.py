@@ -25,7 +25,7 @@ from drivers.clock import PeriodicClock
 from drivers.errors import CommandTimeoutError, DriverError, LimitViolationError, ProducerLateError
 from drivers.guard import LimitViolation, SetpointGuard
 from drivers.limits import ArmLimits
-from drivers.realtime import frozen_gc, set_thread_realtime
+from drivers.realtime import ThreadClock, frozen_gc, set_thread_realtime
 from drivers.stop_profile import deceleration_setpoints, estimate_motion
 
 log = logging.getLogger(__name__)
@@ -127,6 +127,17 @@ class Streamer:
         """
         if not start:
             raise ValueError("start needs at least one position")
+        with contextlib.closing(ThreadClock()) as thread_clock:  # this (the send) thread's
+            return self._run(setpoints, start, cancels, progress, thread_clock)
+
+    def _run(
+        self,
+        setpoints: Setpoints,
+        start: Mapping[str, np.ndarray],
+        cancels: Sequence[CancelToken],
+        progress: Callable[[StreamProgress], None],
+        thread_clock: ThreadClock,
+    ) -> StreamResult:
         n = self._limits.n_joints
         rows = _as_rows(setpoints, n)
         item = next(rows, None)
@@ -136,6 +147,8 @@ class Streamer:
         history: deque[np.ndarray] = deque([previous[0]], maxlen=3)
         send_times: list[float] = []
         lateness: list[float] = []
+        last_clock = thread_clock.read()  # CPU and run-queue time, per cycle
+        cycle_clock: list[tuple[float, float, int]] | None = None if last_clock is None else []
         sent = decel_sent = late_cycles = 0
         decel: Iterator[np.ndarray] | None = None
         reason: StopReason | None = None
@@ -175,6 +188,11 @@ class Streamer:
             late = max(0.0, sent_at - deadline)
             send_times.append(sent_at)
             lateness.append(late)
+            if cycle_clock is not None and last_clock is not None and (now_clock := thread_clock.read()) is not None:
+                cycle_clock.append((now_clock[0] - last_clock[0], now_clock[1] - last_clock[1], now_clock[2] - last_clock[2]))
+                last_clock = now_clock
+            else:
+                cycle_clock = None
             late_cycles += late > settings.late_threshold_s
             previous, previous_names = wire, (PREVIOUS_SETPOINT,)
             history.append(wire)
@@ -207,7 +225,8 @@ class Streamer:
             sent=sent,
             decel_sent=decel_sent,
             stats=SendStats.from_times(
-                np.asarray(send_times), np.asarray(lateness), settings.late_threshold_s
+                np.asarray(send_times), np.asarray(lateness), settings.late_threshold_s,
+                None if cycle_clock is None else np.asarray(cycle_clock, dtype=float).reshape(-1, 3),
             ),
             error=error,
             violation=violation,

@@ -60,6 +60,8 @@ def test_submit_to_done_streams_exactly_the_validated_plan(daemons, arm):
     progress = [s["progress"] for s in statuses if "progress" in s]
     assert progress and progress[-1]["fraction"] == pytest.approx(1.0)
     assert info["plan"]["validation"]["passed"] and info["execution"]["sent"] == len(expected.trajectory.q)
+    causes = info["execution"]["late_causes"]  # every late cycle has one cause
+    assert sum(causes[k] for k in ("run_queue", "on_cpu", "lock", "wake")) == info["execution"]["late_cycles"]
     # info carries the plan's summary; the contours and the trajectory summary are on jobs/<id>/plan
     assert "contours" not in info["plan"] and "trajectory" not in info["plan"]
     report = expected.to_dict()

@@ -21,6 +21,7 @@ from drivers.base import StopReason, StreamProgress
 from drivers.errors import CommandTimeoutError, DriverError, LimitViolationError, NotReadyError
 from drivers.jaka import JakaConfig
 from drivers.jaka.protocol import wire_rad
+from drivers.realtime import GIL_SWITCH_INTERVAL_S, set_thread_realtime, thread_policies
 from drivers.sim import SimulatedArm
 from drivers.stream_host import ReportWriter
 from drivers.stream_messages import FrameReader, ProgressReport, WireError
@@ -199,3 +200,32 @@ def test_a_caller_holding_the_interpreter_for_a_second_delays_no_setpoint(tmp_pa
     assert len(arrivals) == 500
     during = np.count_nonzero((arrivals > held[0]) & (arrivals < held[1]))
     assert during >= 60, f"only {during} of ~125 setpoints reached the arm while the caller held its interpreter"
+
+
+def _fifo_allowed() -> bool:
+    """Whether this machine lets a thread of ours run under SCHED_FIFO (tried on a thread of its own)."""
+    outcome: list[bool] = []
+    probe = threading.Thread(target=lambda: outcome.append(set_thread_realtime(1)))
+    probe.start()
+    probe.join()
+    return outcome[0]
+
+
+def test_the_send_thread_runs_one_priority_above_the_stream_processs_other_threads(driver: ProcessDriver) -> None:
+    """What the stream process got is what it says it got (read back from /proc while it streams)."""
+    seen: list[dict[str, int]] = []
+
+    def on_progress(_p: StreamProgress) -> None:
+        if not seen:
+            seen.append(thread_policies(driver.pid))
+
+    assert driver.stream(motion(50), on_progress=on_progress).reason is StopReason.COMPLETED
+    priority = JakaConfig().realtime_priority
+    if _fifo_allowed():
+        assert driver.scheduling.startswith(f"SCHED_FIFO {priority - 1} on CPUs "), driver.scheduling
+        assert seen[0].get(f"SCHED_FIFO {priority}") == 1, seen  # the send thread
+        assert set(seen[0]) == {f"SCHED_FIFO {priority}", f"SCHED_FIFO {priority - 1}"}, seen
+    else:  # refused: every thread kept normal scheduling (and a warning was logged)
+        assert driver.scheduling.startswith("normal on CPUs "), driver.scheduling
+        assert set(seen[0]) == {"normal"}, seen
+    assert driver.scheduling.endswith(f"switch interval {GIL_SWITCH_INTERVAL_S * 1e3:.1f} ms"), driver.scheduling

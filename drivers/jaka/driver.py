@@ -37,6 +37,7 @@ from drivers.jaka import protocol
 from drivers.jaka.command_channel import CommandChannel
 from drivers.jaka.status import StatusChannel, state_from_status
 from drivers.limits import ArmLimits
+from drivers.realtime import helper_priority
 from drivers.streamer import StreamSettings, Streamer, run_on_thread
 
 log = logging.getLogger(__name__)
@@ -63,9 +64,10 @@ class JakaConfig:
     :param status_timeout_s: a status stream silent this long is a fault.
     :param reply_timeout_s: a servo_j unanswered this long means the robot stopped answering.
     :param late_threshold_s: a send this late is counted as a late cycle.
-    :param realtime_priority: SCHED_FIFO priority (1-99) of the streaming and reader threads (the
-        readers too, so that none of them is preempted by ordinary work while holding the GIL the
-        sender needs), or None (normal scheduling). Needs root or CAP_SYS_NICE; without it the
+    :param realtime_priority: SCHED_FIFO priority (1-99) of the streaming thread; the reader
+        threads run one below (:func:`~drivers.realtime.helper_priority`: real-time too, so that
+        none of them is preempted by ordinary work while holding the GIL the sender needs, but
+        preempted by the sender), or None (normal scheduling). Needs root or CAP_SYS_NICE; without it the
         threads keep normal scheduling and one warning is logged.
     :param freeze_gc: hold the process's cyclic garbage collector off while streaming (a full
         collection holds the GIL for milliseconds); cyclic garbage made meanwhile is collected
@@ -106,11 +108,12 @@ class JakaDriver(Driver):
         c = self.config
         self._in_servo = False
         self._commands = CommandChannel(
-            c.host, c.command_port, c.connect_timeout_s, c.io_timeout_s, c.request_terminator, c.realtime_priority
+            c.host, c.command_port, c.connect_timeout_s, c.io_timeout_s, c.request_terminator,
+            helper_priority(c.realtime_priority),
         )
         self._status = StatusChannel(
             c.host, c.status_port, c.connect_timeout_s, c.io_timeout_s, lambda: self._in_servo, limits.n_joints,
-            c.realtime_priority,
+            helper_priority(c.realtime_priority),
         )
         self._connected = False
         self._stream_lock = threading.Lock()
