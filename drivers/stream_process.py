@@ -354,7 +354,7 @@ class ProcessDriver(Driver):
             pass
         self.memory_lock = hello.memory_lock
         self.scheduling = hello.scheduling
-        log.info("stream process %d up (memory locked: %s; threads: %s; send thread priority %s)",
+        log.info("stream process %d up (memory locked: %s; threads: %s; the send thread asks for priority %s)",
                  child.pid, hello.memory_lock, hello.scheduling, self.config.realtime_priority)
 
     def _send(self, command: Configure | Command) -> None:

@@ -127,7 +127,8 @@ class Streamer:
         """
         if not start:
             raise ValueError("start needs at least one position")
-        with contextlib.closing(ThreadClock()) as thread_clock:  # this (the send) thread's
+        # opened here, on the send thread: its own CPU and run-queue time, for the late causes
+        with contextlib.closing(ThreadClock()) as thread_clock:
             return self._run(setpoints, start, cancels, progress, thread_clock)
 
     def _run(
@@ -147,7 +148,7 @@ class Streamer:
         history: deque[np.ndarray] = deque([previous[0]], maxlen=3)
         send_times: list[float] = []
         lateness: list[float] = []
-        last_clock = thread_clock.read()  # CPU and run-queue time, per cycle
+        last_clock = thread_clock.read()
         cycle_clock: list[tuple[float, float, int]] | None = None if last_clock is None else []
         sent = decel_sent = late_cycles = 0
         decel: Iterator[np.ndarray] | None = None
