@@ -111,11 +111,12 @@ def test_a_thread_holding_the_interpreter_lock_makes_late_cycles_spent_waiting_f
     assert causes.run_queue + causes.on_cpu + causes.lock + causes.wake == result.stats.late_cycles
 
 
-def _fifo_allowed() -> bool:
+def fifo_allowed() -> bool:
+    """Whether this machine lets a thread of ours run under SCHED_FIFO (tried on a thread of its own)."""
     return bool(_on_thread(lambda: set_thread_realtime(1)))
 
 
-@pytest.mark.skipif(not _fifo_allowed(), reason="needs SCHED_FIFO (root or CAP_SYS_NICE) to out-rank the send thread")
+@pytest.mark.skipif(not fifo_allowed(), reason="needs SCHED_FIFO (root or CAP_SYS_NICE) to out-rank the send thread")
 def test_a_real_time_process_on_the_send_threads_cpu_makes_late_cycles_spent_on_the_run_queue(
     ready: tuple[np.ndarray, JakaDriver],
 ) -> None:

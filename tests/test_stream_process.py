@@ -21,13 +21,14 @@ from drivers.base import StopReason, StreamProgress
 from drivers.errors import CommandTimeoutError, DriverError, LimitViolationError, NotReadyError
 from drivers.jaka import JakaConfig
 from drivers.jaka.protocol import wire_rad
-from drivers.realtime import GIL_SWITCH_INTERVAL_S, set_thread_realtime, thread_policies
+from drivers.realtime import GIL_SWITCH_INTERVAL_S, thread_policies
 from drivers.sim import SimulatedArm
 from drivers.stream_host import ReportWriter
 from drivers.stream_messages import FrameReader, ProgressReport, WireError
 from drivers.stream_process import ProcessDriver, describe_exit
 from support_daemon import process_gone
 from test_driver_conformance import HOME, LIMITS, motion
+from test_late_causes import fifo_allowed
 
 
 @pytest.fixture
@@ -202,15 +203,6 @@ def test_a_caller_holding_the_interpreter_for_a_second_delays_no_setpoint(tmp_pa
     assert during >= 60, f"only {during} of ~125 setpoints reached the arm while the caller held its interpreter"
 
 
-def _fifo_allowed() -> bool:
-    """Whether this machine lets a thread of ours run under SCHED_FIFO (tried on a thread of its own)."""
-    outcome: list[bool] = []
-    probe = threading.Thread(target=lambda: outcome.append(set_thread_realtime(1)))
-    probe.start()
-    probe.join()
-    return outcome[0]
-
-
 def test_the_send_thread_runs_one_priority_above_the_stream_processs_other_threads(driver: ProcessDriver) -> None:
     """What the stream process got is what it says it got (read back from /proc while it streams)."""
     seen: list[dict[str, int]] = []
@@ -221,7 +213,7 @@ def test_the_send_thread_runs_one_priority_above_the_stream_processs_other_threa
 
     assert driver.stream(motion(50), on_progress=on_progress).reason is StopReason.COMPLETED
     priority = JakaConfig().realtime_priority
-    if _fifo_allowed():
+    if fifo_allowed():
         assert driver.scheduling.startswith(f"SCHED_FIFO {priority - 1} on CPUs "), driver.scheduling
         assert seen[0].get(f"SCHED_FIFO {priority}") == 1, seen  # the send thread
         assert set(seen[0]) == {f"SCHED_FIFO {priority}", f"SCHED_FIFO {priority - 1}"}, seen
