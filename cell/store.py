@@ -1,9 +1,10 @@
 """The durable job queue: one SQLite database (WAL) in the cell's state directory.
 
 It holds each job's full request (and its brief without the picture payload,
-:mod:`cell.request_brief`, which every read for ``jobs/<id>/info`` decodes instead), its current state, every state change with its time (UNIX
-time, s), the plan report, the execution summary and errors. Every change is committed before
-the call returns, so callers publish only what is already on disk. A plan report is kept twice:
+:mod:`cell.request_brief`, which every read for ``jobs/<id>/info`` decodes instead), its current
+state, every state change with its time (UNIX time, s), the plan report, the execution summary
+and errors. Every change is committed before the call returns, so callers publish only what is
+already on disk. A plan report is kept twice:
 its summary (:func:`plan_summary`: no contour points, no per-segment trajectory summary, a few
 kB) with the job, which every read of a job decodes, and the whole report as standard JSON text
 in a table of its own, read only by :meth:`JobStore.plan_text` (hundreds of kB for a picture).
