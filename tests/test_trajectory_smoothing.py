@@ -77,3 +77,15 @@ def test_sample_ratios_are_the_worst_joint_per_difference_order() -> None:
     np.testing.assert_allclose(r[:, 0], [max(2 / 2, 4 / 8), 0.0, 6 / 2, 0.0])
     np.testing.assert_allclose(r[:, 1], [max(4 / 2, 8 / 8), 12 / 2, 0.0, 0.0])
     np.testing.assert_allclose(r[:, 2], [max(32 / 2, 16 / 8), 0.0, 0.0, 0.0])
+
+
+def test_contours_too_short_for_a_third_difference_give_zero_not_nan() -> None:
+    """Three raw samples have no jerk (third difference): the table says 0, finite and JSON-safe,
+    while the acceleration rows still measure the one second difference there is."""
+    t_raw = np.array([0.0, 0.01, 0.03])
+    q_raw = np.column_stack([[0.0, 0.2, 0.1], np.zeros(3)])
+    smooth = np.column_stack([np.linspace(0.0, 0.1, 3), np.zeros(3)])
+    (row1, _) = smoothness_table([(t_raw, q_raw)], [smooth], 0.008)
+    assert row1.raw_jerk_std == 0.0 and row1.smooth_jerk_std == 0.0 and row1.jerk_improvement_pct == 0.0
+    assert row1.raw_accel_std == 0.0  # a single second difference: no spread
+    assert all(np.isfinite(v) for v in row1.to_dict().values() if isinstance(v, float))

@@ -74,6 +74,12 @@ def _improvement(raw: float, smooth: float) -> float:
     return 100.0 * (raw - smooth) / raw if raw > 0 else 0.0
 
 
+def _spread(values: np.ndarray) -> float:
+    """Standard deviation of ``values``; 0.0 for none (contours too short to have a third
+    difference: nothing to measure, and never a NaN in the plan report's JSON)."""
+    return float(values.std()) if values.size else 0.0
+
+
 def smoothness_table(
     raw: Sequence[tuple[np.ndarray, np.ndarray]], smoothed: Sequence[np.ndarray], period_s: float
 ) -> tuple[SmoothnessRow, ...]:
@@ -90,7 +96,7 @@ def smoothness_table(
     span = np.max([np.ptp(q, axis=0) for _, q in raw], axis=0)
     rows = []
     for k in range(ra.shape[1]):
-        r_a, s_a, r_j, s_j = (float(x[:, k].std()) for x in (ra, sa, rj, sj))
+        r_a, s_a, r_j, s_j = (_spread(x[:, k]) for x in (ra, sa, rj, sj))
         moving = bool(span[k] >= MOVING_RANGE_RAD)
         rows.append(SmoothnessRow(
             k + 1, moving, r_a, s_a, _improvement(r_a, s_a) if moving else 0.0,
