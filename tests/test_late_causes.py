@@ -116,10 +116,10 @@ def fifo_allowed() -> bool:
     return bool(_on_thread(lambda: set_thread_realtime(1)))
 
 
-@pytest.mark.skipif(not fifo_allowed(), reason="needs SCHED_FIFO (root or CAP_SYS_NICE) to out-rank the send thread")
 def test_a_real_time_process_on_the_send_threads_cpu_makes_late_cycles_spent_on_the_run_queue(
     ready: tuple[np.ndarray, JakaDriver],
 ) -> None:
+    assert fifo_allowed(), "SCHED_FIFO refused: the suite runs as root or with CAP_SYS_NICE (as the README's command in CI)"
     home, driver = ready
     cpu = min(os.sched_getaffinity(0))
     spinner: list[subprocess.Popen[bytes]] = []
