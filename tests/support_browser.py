@@ -1,5 +1,5 @@
 """Helpers for the dashboard's browser tests: headless Chromium (the system's ``chromium`` and
-``chromedriver``) driven by Selenium, its console errors, waiting on a page. The session fixture
+``chromedriver``) driven by Selenium, its console errors. The session fixture
 :func:`system_browser` installs the browser on a machine that lacks it (scripts/browser_setup.py);
 a browser that cannot be installed is a test error, never a skip."""
 
@@ -7,10 +7,8 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import pytest
 from selenium import webdriver
@@ -21,7 +19,6 @@ SCREENSHOTS = ROOT / "bench" / "results" / "dashboard"
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
 SETUP = ROOT / "scripts" / "browser_setup.py"
-T = TypeVar("T")
 
 
 def ensure_browser(binaries: tuple[str, ...] = (CHROMIUM, CHROMEDRIVER), setup: Path = SETUP) -> None:
@@ -59,14 +56,3 @@ def chrome() -> webdriver.Chrome:
 def console_errors(driver: webdriver.Chrome) -> list[dict[str, Any]]:
     """The browser log's errors (SEVERE) since the last call."""
     return [entry for entry in driver.get_log("browser") if entry["level"] == "SEVERE"]
-
-
-def until(probe: Callable[[], T | None], timeout_s: float, what: str, poll_s: float = 0.05) -> T:
-    """``probe()``'s first truthy value within ``timeout_s``; AssertionError naming ``what`` if none."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = probe()
-        if value:
-            return value
-        assert time.monotonic() < deadline, f"not within {timeout_s} s: {what}"
-        time.sleep(poll_s)

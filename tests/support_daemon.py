@@ -18,7 +18,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 import pytest
@@ -269,6 +269,20 @@ def daemons(tmp_path: Path) -> Iterator[DaemonFactory]:
 def planned(doc: dict[str, Any]) -> PlanResult:
     """The plan the daemon makes for ``doc`` (planning is deterministic)."""
     return plan(plan_request(JobSpec.model_validate(doc), PlanningSection(), ROBOT))
+
+
+T = TypeVar("T")
+
+
+def until(probe: Callable[[], T | None], timeout_s: float, what: str, poll_s: float = 0.05) -> T:
+    """``probe()``'s first truthy value within ``timeout_s``; AssertionError naming ``what`` if none."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = probe()
+        if value:
+            return value
+        assert time.monotonic() < deadline, f"not within {timeout_s} s: {what}"
+        time.sleep(poll_s)
 
 
 def wait_state(client: CellClient, job_id: str, states: set[str], timeout_s: float = 30.0) -> dict[str, Any]:

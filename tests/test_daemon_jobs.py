@@ -31,6 +31,8 @@ from support_daemon import (  # noqa: F401  (arm, daemons: fixtures)
     job,
     planned,
     submit_until_drawing,
+    until,
+    wait_accepted,
     wait_state,
 )
 
@@ -180,7 +182,7 @@ def test_kill_9_with_jobs_queued_and_one_running_then_restart(daemons, arm, tmp_
         for i in range(3):
             c.submit(job(id=f"queued-{i}", dry_run=i > 0))
         wait_state(c, "running", {"running"})
-        time.sleep(0.5)
+        wait_accepted(arm, arm.accepted_setpoints + 50)  # streaming, not only marked running
     d.process.kill()
     d.process.wait(10)
     store = JobStore(d.tmp / "state")
@@ -244,11 +246,8 @@ def test_plain_zenoh_clients_can_use_the_api(daemons):
         reply = json.loads(replies[0].ok.payload.to_string())
         assert reply["error"] == "invalid_job" and reply["state"] == "failed"
         session.put(KEYS.enqueue, '{"id": "plain-put", "picture": {"format": "png", "data_base64": "AAAA"}}')
-        deadline = time.monotonic() + 20
-        while not any(s["id"] == "plain-put" and s["state"] == "failed" for s in statuses):
-            assert time.monotonic() < deadline, statuses
-            time.sleep(0.05)
-        time.sleep(1.0)
+        until(lambda: any(s["id"] == "plain-put" and s["state"] == "failed" for s in statuses), 20, "plain-put failed")
+        until(lambda: len(beats) >= 3, 20, "three heartbeats")
         listed = json.loads(list(session.get(KEYS.list + "?limit=5", timeout=10))[0].ok.payload.to_string())
         alive = list(session.liveliness().get(KEYS.alive, timeout=5))
     assert [j["id"] for j in listed["jobs"]][0] == "plain-put"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from bench.soak import Retention
 from bench.soak import run as soak
-from support_daemon import Daemon, job
+from support_daemon import Daemon, job, until
 
 
 def test_short_soak_loses_nothing_keeps_the_heartbeat_and_prunes() -> None:
@@ -52,7 +52,7 @@ def test_sighup_reloads_cell_toml_and_a_bad_file_keeps_the_running_config(tmp_pa
 
             daemon.config.write_text(good + "[jobs]\nno_such_key = 1\n")
             daemon.process.send_signal(signal.SIGHUP)
-            time.sleep(1.0)
+            until(lambda: "keeping the current configuration" in daemon.log.read_text(), 10, "the reload refused")
             assert daemon.alive()
             assert client.submit(job(dry_run=True)).get("error") == "payload_too_large"  # still the last good config
     finally:

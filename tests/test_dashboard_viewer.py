@@ -13,8 +13,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from support_browser import chrome, console_errors, system_browser, until  # noqa: F401 (fixture)
-from support_daemon import free_port, job, wait_state
+from support_browser import chrome, console_errors, system_browser  # noqa: F401 (fixture)
+from support_daemon import free_port, job, until, wait_state
 from support_dashboard import DashboardProcess
 from support_security import Router, SecureDaemon, make_cell_folder
 

@@ -12,7 +12,6 @@ exactly once. The table is in docs/reliability.md.
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections.abc import Iterator
 from typing import Literal
 
@@ -20,7 +19,7 @@ import pytest
 
 from drivers.sim import SimFaults, SimulatedArm
 from support_daemon import ArmCell as Cell
-from support_daemon import at_rest, job, wait_state
+from support_daemon import at_rest, job, until, wait_accepted, wait_state
 
 TINY = [[-3.0, -3.0], [3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]]  # ~300 setpoints (2.4 s) per job
 MID = 60  # mid-stream: this many setpoints into the job's stream (~0.5 s)
@@ -108,7 +107,7 @@ def test_protective_stop_twice_in_a_row(cell: Cell) -> None:
 def test_reply_delay_mid_stream_fails_the_job(cell: Cell) -> None:
     cell.submit("reply-delay-mid")
     wait_state(cell.client, "reply-delay-mid", {"running"})
-    time.sleep(0.3)
+    wait_accepted(cell.arm, cell.arm.accepted_setpoints + 30)  # mid-stream
     cell.arm.faults.reply_delay_s = 1.0  # beyond the driver's 0.5 s servo_j reply timeout
     final = cell.client.follow("reply-delay-mid", timeout_s=FOLLOW_S)
     assert final["state"] == "failed", final
@@ -124,6 +123,13 @@ def test_small_reply_delay_is_tolerated(cell: Cell) -> None:
         assert cell.run("reply-delay-small")["state"] == "done"
     finally:
         cell.arm.faults.reply_delay_s = 0.0
+
+
+def _arm_attempts_refused(cell: Cell) -> int:
+    """How often the executor found the arm not ready (refused, timed out, or its status stale)
+    so far, from the daemon's log."""
+    log = cell.daemon.log.read_text()
+    return log.count("arm not ready") + log.count("resetting the arm connection: the robot's status is stale")
 
 
 @pytest.mark.parametrize(
@@ -142,7 +148,8 @@ def test_arm_coming_back_faulty_holds_the_job_ready_until_cleared(
     name = f"{switch}-start-up"
     cell.submit(name)
     wait_state(cell.client, name, {"ready"})
-    time.sleep(1.0)
+    attempts = _arm_attempts_refused(cell)
+    until(lambda: _arm_attempts_refused(cell) >= attempts + 2, 20, "two more attempts to ready the arm refused")
     assert cell.client.info(name)["state"] == "ready"  # waits for the arm, does not fail
     assert cell.arm.accepted_setpoints == 0
     if clear == "switch":

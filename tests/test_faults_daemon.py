@@ -10,7 +10,6 @@ from __future__ import annotations
 import base64
 import errno
 import subprocess
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -27,6 +26,7 @@ from support_daemon import (  # noqa: F401  (daemons: fixture)
     daemons,
     job,
     make_arm,
+    wait_accepted,
     wait_state,
 )
 
@@ -72,7 +72,7 @@ def test_kill_9_at_every_job_state_then_restart(daemons) -> None:
             assert _ran_once(ready_events)
             c.submit(job(id="was-running", drawing_speed_mm_s=SLOW_MM_S))
             wait_state(c, "was-running", {"running"})
-            time.sleep(0.5)
+            wait_accepted(arm, arm.accepted_setpoints + 50)  # streaming
         d.kill()
         assert at_rest(arm)  # the connection dropped with the process: the arm stopped
         n_after_kill = arm.accepted_setpoints

@@ -18,7 +18,7 @@ import zenoh
 from cell.client import CellClientError
 from cell.store import JobStore
 from drivers.sim import SimulatedArm
-from support_daemon import KEYS, free_port, job, make_arm, planned, wait_state
+from support_daemon import KEYS, free_port, job, make_arm, planned, until, wait_state
 from support_security import Router, SecureClient, SecureDaemon, client_config, make_cell_folder, make_certs
 
 
@@ -163,6 +163,7 @@ def test_others_get_nothing(cell: Cell, who: str, mode: str) -> None:
         "unknown role": lambda: cell.config("guest", cert="guest", mode=mode),
     }[who]()
     before = cell.job_ids()
+    no_policy = len(cell.router.refusals()["no_policy"])
     try:
         session = zenoh.open(config)
     except zenoh.ZError:
@@ -178,8 +179,10 @@ def test_others_get_nothing(cell: Cell, who: str, mode: str) -> None:
         replies = list(session.get(KEYS.submit, payload='{"picture": {"contours": [[[0,0],[9,0],[9,9]]]}}', timeout=2))
         replies += list(session.get(KEYS.list, timeout=2))
         assert replies == [] and time.monotonic() - started < 1.0
+        if who == "unknown role":  # connected: the router denies every message of this session, and says so
+            until(lambda: len(cell.router.refusals()["no_policy"]) > no_policy, 10, "the router's default deny")
+        # else no router and no peer (asserted above): nothing this session sends goes anywhere
         session.put(KEYS.enqueue, '{"id": "intruder", "picture": {"contours": [[[0,0],[9,0],[9,9]]]}}')
-        time.sleep(0.2)
     assert cell.job_ids() == before
 
 

@@ -11,6 +11,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from support_daemon import until
 
 from drivers.framing import JsonStreamDecoder
 from drivers.limits import ArmLimits
@@ -152,8 +153,8 @@ def test_status_lag_reports_an_old_actual_position_until_at_rest() -> None:
             np.testing.assert_allclose(packet["joint_actual_position"], np.degrees(START), atol=1e-9)
             np.testing.assert_allclose(c.call("get_joint_pos")["joint_pos"], np.degrees(START), atol=1e-9)
             np.testing.assert_allclose(packet["joint_position"], np.degrees(target), atol=1e-9)
-            time.sleep(2 * lag * 0.008)
-            np.testing.assert_allclose(sim.status_packet()["joint_actual_position"], np.degrees(target), atol=1e-9)
+            until(lambda: np.allclose(sim.status_packet()["joint_actual_position"], np.degrees(target), rtol=0, atol=1e-9),
+                  2 * lag * 0.008, "the lagged report reaching the target")
         finally:
             c.close()
 
