@@ -11,6 +11,8 @@ among *all* its points given its neighbours' exit/entry (coordinate descent, nev
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.spatial.distance import cdist
 
@@ -26,15 +28,27 @@ def candidate_entries(contour: Contour, max_candidates: int, keep: int | None = 
     n = contour.n_points
     if not contour.closed:
         return np.unique([0, n - 1])
-    idx = np.unique(np.linspace(0, n, num=min(n, max_candidates), endpoint=False).astype(np.int64))
+    idx = _spread(n, max_candidates)
     if keep is not None:
-        idx = np.union1d(idx, [keep])
+        at = int(np.searchsorted(idx, keep))
+        if at == len(idx) or idx[at] != keep:
+            return np.insert(idx, at, keep)
+    return idx
+
+
+@lru_cache(maxsize=256)
+def _spread(n_points: int, max_candidates: int) -> np.ndarray:
+    """min(n_points, max_candidates) evenly spread indices of a closed contour's n_points points,
+    sorted and unique (shared: read-only)."""
+    idx = np.unique(np.linspace(0, n_points, num=min(n_points, max_candidates), endpoint=False).astype(np.int64))
+    idx.setflags(write=False)
     return idx
 
 
 def _states(contour: Contour, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Entry and exit coordinates (k, 2) of the candidate entry indices ``idx``."""
-    exits = np.array([exit_index(contour, int(e)) for e in idx])
+    """Entry and exit coordinates (k, 2) of the candidate entry indices ``idx`` (a closed contour
+    is left where it is entered; an open one at its other end)."""
+    exits = idx if contour.closed else (contour.n_points - 1) - idx
     return contour.points[idx], contour.points[exits]
 
 
@@ -87,11 +101,11 @@ def refine_closed_entries(
             if not c.closed:
                 continue
             prev = problem.start if k == 0 else contours[k - 1].points[exit_index(contours[k - 1], int(entries[k - 1]))]
-            d = np.linalg.norm(c.points - prev, axis=1)
+            d = _distances(c.points, prev)
             if k + 1 < n:
-                d += np.linalg.norm(c.points - contours[k + 1].points[int(entries[k + 1])], axis=1)
+                d += _distances(c.points, contours[k + 1].points[int(entries[k + 1])])
             elif problem.return_to_start:
-                d += np.linalg.norm(c.points - problem.start, axis=1)
+                d += _distances(c.points, problem.start)
             best = int(np.argmin(d))
             if d[best] < d[int(entries[k])] - 1e-12:
                 entries[k] = best
@@ -99,6 +113,13 @@ def refine_closed_entries(
         if not changed:
             break
     return entries
+
+
+def _distances(points: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(m,) distances (mm) of ``points`` (m, 2) from ``p`` (2,): ``np.linalg.norm(points - p,
+    axis=1)`` to the last bit, without its per-call overhead (the refinement's hot loop)."""
+    diff = points - p
+    return np.sqrt(np.add.reduce(diff * diff, axis=1))
 
 
 def improve_entries(
