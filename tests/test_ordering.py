@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -303,3 +304,58 @@ def test_the_default_aco_repeats_exactly_with_its_default_parameters() -> None:
     assert a.method == "aco"
     assert a.order.tolist() == b.order.tolist() and a.entries.tolist() == b.entries.tolist()
     assert a.reversed.tolist() == b.reversed.tolist() and a.history == b.history
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_neighbour_lists_against_brute_force(seed: int) -> None:
+    """Each node's k nearest other nodes by the distance between their nearest ends, against a
+    plain double loop over every pair of ends (a duplicated layout makes ties)."""
+    from planning.ordering.greedy import greedy_order
+    from planning.ordering.local_search import build_local_tour, neighbour_lists
+
+    problem = mixed_problem(40, seed=seed)
+    twins = OrderingProblem(problem.contours + problem.contours[:5], problem.start, True)
+    order, entries, rev = greedy_order(twins)
+    lt = build_local_tour(twins, order, entries, rev)
+    ends = [e for e in range(2 * lt.size) if e != lt.phantom]
+    for k in (1, 4, 9):
+        near = neighbour_lists(lt, k)
+        for a in range(lt.size):
+            gap = {}
+            for u in ends:
+                for v in ends:
+                    if u // 2 == a and v // 2 != a:
+                        d = math.hypot(lt.x[u] - lt.x[v], lt.y[u] - lt.y[v])
+                        gap[v // 2] = min(gap.get(v // 2, math.inf), d)
+            want = sorted(gap.values())[:k]
+            got = [gap[b] for b in near[a]]
+            assert len(set(near[a])) == len(near[a]) == min(k, len(gap)), (a, near[a])
+            assert got == pytest.approx(want, abs=1e-9), (a, k)
+
+
+def test_entry_candidates_and_the_entry_dp_against_brute_force() -> None:
+    """The spread candidates (plus the kept entry) of closed contours, both ends of open ones, and
+    the DP's free travel against every combination of candidate entries on a tiny problem."""
+    from planning.ordering.entry_dp import candidate_entries, optimal_entries
+    from planning.ordering.problem import free_travel_length
+
+    problem = mixed_problem(5, seed=4)
+    for c in problem.contours:
+        n = c.n_points
+        for keep in (None, 0, n - 1, n // 3):
+            got = candidate_entries(c, 4, keep)
+            if not c.closed:
+                assert got.tolist() == sorted({0, n - 1})
+                continue
+            spread = {int(i) for i in np.linspace(0, n, num=min(n, 4), endpoint=False).astype(int)}
+            assert got.tolist() == sorted(spread | ({keep} if keep is not None else set()))
+    order = np.arange(problem.n)
+    cands = [candidate_entries(problem.contours[i], 4) for i in order]
+    entries, rev, best = optimal_entries(problem, order, cands)
+    assert free_travel_length(problem, order, entries, rev) == pytest.approx(best, abs=1e-9)
+    brute = min(
+        plain_free_travel(problem, SimpleNamespace(order=order, entries=combo, reversed=[
+            not problem.contours[i].closed and e != 0 for i, e in zip(order, combo)]))
+        for combo in itertools.product(*[c.tolist() for c in cands])
+    )
+    assert best == pytest.approx(brute, abs=1e-9)

@@ -228,12 +228,17 @@ def neighbour_lists(lt: LocalTour, k: int) -> list[list[int]]:
     keep = rows != cols
     rows, cols, dist = rows[keep], cols[keep], dist[keep]
     sort = np.lexsort((dist, rows))
-    near: list[list[int]] = [[] for _ in range(size)]
-    for r, c in zip(rows[sort].tolist(), cols[sort].tolist()):
-        lst = near[r]
-        if len(lst) < k and c not in lst:
-            lst.append(c)
-    return near
+    rows, cols = rows[sort], cols[sort]
+    # each other node once per row, at its nearest end (the first of its pair in this order)
+    first = np.zeros(len(rows), dtype=bool)
+    first[np.unique(rows * size + cols, return_index=True)[1]] = True
+    rows, cols = rows[first], cols[first]
+    # then the k nearest of each row
+    rank = np.arange(len(rows)) - np.searchsorted(rows, rows, side="left")
+    rows, cols = rows[rank < k], cols[rank < k]
+    bounds = np.searchsorted(rows, np.arange(size + 1), side="left")
+    flat = cols.tolist()
+    return [flat[bounds[r]: bounds[r + 1]] for r in range(size)]
 
 
 def local_search(lt: LocalTour, neighbours: list[list[int]], active: Iterable[int] | None = None) -> float:
