@@ -3,7 +3,7 @@
 Scope, stated exactly: each bound holds for THIS tour (the plan's order, entries and directions),
 THIS arm configuration (the plan's joint states at the ends of each part) and THIS Cartesian
 spline of each contour, under the planner's own tangential limits (the job's draw_accel_mm_s2 /
-draw_jerk_mm_s3) and its move rule; it is NOT a lower bound for any plan of the picture (another
+draw_jerk_mm_s3, where it sets them) and its move rule; it is NOT a lower bound for any plan of the picture (another
 tour, configuration or curve within the deviation budget can be faster).
 
 Two bounds, both independent of the planner's time laws (only the job, the robot, the contours'
@@ -125,7 +125,7 @@ from planning.trajectory.clearance import job_rule
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import plan_segment
 from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETURN, Trajectory
-from planning.trajectory.timing import rest_to_rest_law
+from planning.trajectory.timing import nominal_duration_s
 from planning.trajectory.topp import interval_times, topp_profile
 from planning.workplane import WorkPlane
 
@@ -341,18 +341,22 @@ def draw_time(path: PathFn, length: float, params: TrajectoryParams, limits: Joi
     n = max(int(math.ceil(length / ds)), 4)
     s = np.linspace(0.0, length, n + 1)
     step = s[1] - s[0]
-    v_req, a_tan, j_tan = params.draw_speed_mm_s, params.draw_accel_mm_s2, params.draw_jerk_mm_s3
+    v_req = params.draw_speed_mm_s
+    a_tan, j_tan = params.tangential_limits()
     sdot = topp_profile(path(s, 1), path(s, 2), step, limits.v_max, limits.a_max, v_req, a_tan)
     dt = interval_times(sdot, step)
     topp = float(dt.sum())
     # jerk envelope at the pinned ends: time to reach s_i from rest >= rest_start_time(s_i)
-    half = n // 2
-    env = rest_start_time(s[1:half + 1], v_req, a_tan, j_tan)
-    head = np.cumsum(dt[:half])
-    tail = np.cumsum(dt[::-1][:half])
-    gain = max(float(np.max(env - head)), 0.0) + max(float(np.max(env - tail)), 0.0)
+    # (only under a job's tangential acceleration and jerk: without them nothing is added)
+    gain = 0.0
+    if math.isfinite(a_tan) and math.isfinite(j_tan):
+        half = n // 2
+        env = rest_start_time(s[1:half + 1], v_req, a_tan, j_tan)
+        head = np.cumsum(dt[:half])
+        tail = np.cumsum(dt[::-1][:half])
+        gain = max(float(np.max(env - head)), 0.0) + max(float(np.max(env - tail)), 0.0)
     if literal_s is None:
-        literal_s = rest_to_rest_law(length, v_req, a_tan, j_tan, params.period_s).duration_s
+        literal_s = nominal_duration_s(length, v_req, a_tan, j_tan, params.period_s)
     return DrawBound(float(literal_s), topp, topp + gain)
 
 
@@ -381,8 +385,8 @@ def contour_paths(drawn: list[np.ndarray], closed: list[bool], params: Trajector
 def literal_bound(traj: Trajectory, paths: list[ContourPath], params: TrajectoryParams,
                   limits: JointLimits) -> dict[str, Any]:
     """The literal bound (module docstring), s; also per-part values under ``per_contour`` / ``per_move``."""
-    draw = [rest_to_rest_law(p.length_mm, params.draw_speed_mm_s, params.draw_accel_mm_s2,
-                             params.draw_jerk_mm_s3, params.period_s).duration_s for p in paths]
+    draw = [nominal_duration_s(p.length_mm, params.draw_speed_mm_s, *params.tangential_limits(), params.period_s)
+            for p in paths]
     moves = []
     for seg in traj.segments:
         if seg.kind != KIND_DRAW:

@@ -46,4 +46,6 @@ def test_sleep_probe_stops_at_sigterm_with_its_figures(tmp_path: Path) -> None:
             probe.kill()
             probe.wait()
     figures = json.loads(out.read_text())
-    assert figures["mode"] == "sleep" and figures["seconds_slept"] < 600 and figures["wakes"] >= 1
+    # (SIGTERM may arrive before the first 8 ms wake-up: zero wakes is a correct count then)
+    assert figures["mode"] == "sleep" and figures["seconds_slept"] < 600
+    assert 0 <= figures["wakes"] <= figures["seconds_slept"] / 0.008 + 1

@@ -188,3 +188,29 @@ def test_curvature_jerk_cap_gives_the_constant_speed_jerk_of_the_samples() -> No
     assert jerk.max() <= 1.1  # (1.03)^3: the ladder's box widths are whole grid steps
     assert jerk.max() > 0.85  # not slow by margin
 
+
+
+@pytest.mark.parametrize("robot", ["paper-arm", "jaka-zu7"])
+def test_a_tangential_limit_applies_only_where_the_job_sets_one(robot: str) -> None:
+    """A straight 30 mm stroke: with no tangential limit (the default) the tool speeds up faster
+    than a gentle process limit, bound by the joints alone; with the job's limit set, the tool's
+    acceleration along the stroke (FK of the samples, second differences) stays inside it."""
+    model = load_robot(robot)
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    points = np.column_stack([np.linspace(-15.0, 15.0, 31), np.full(31, 5.0)])
+    gentle = 400.0  # mm/s^2
+
+    def tool_accel(params: TrajectoryParams) -> tuple[float, float]:
+        drawer = ContourDrawer(kin, plane, model.limits, params)
+        fitted = fit_contour(drawer, drawer.prepare(points, False, model.home_q), model.limits, params, "stroke")
+        x = plane.to_plane(kin.fk(fitted.sampled.q)[:, :3, 3])[:, 0]
+        x = np.r_[x[0], x[0], x, x[-1], x[-1]]
+        return float(np.abs(np.diff(x, 2)).max() / DT**2), fitted.sampled.duration_s
+
+    assert TrajectoryParams().tangential_limits() == (np.inf, np.inf)
+    free_accel, free_s = tool_accel(TrajectoryParams())
+    limited_accel, limited_s = tool_accel(TrajectoryParams(draw_accel_mm_s2=gentle, draw_jerk_mm_s3=20000.0))
+    assert free_accel > 2.0 * gentle, free_accel
+    assert limited_accel <= gentle * 1.02, limited_accel
+    assert limited_s > free_s

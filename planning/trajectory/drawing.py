@@ -30,7 +30,7 @@ from planning.trajectory.cartesian import ContourPath
 from planning.trajectory.joint_smoothing import clamped_quintic
 from planning.trajectory.params import DRAW_LAW_TOPP, TrajectoryParams
 from planning.trajectory.speed_limits import path_derivatives, path_speed_limit, tangential_limits, window_maxima
-from planning.trajectory.timing import TimeLaw, capped_law, rest_to_rest_law, sample_times, window_caps
+from planning.trajectory.timing import TimeLaw, capped_law, nominal_duration_s, sample_times, window_caps
 from planning.trajectory.topp import (
     PathLaw, curvature_jerk_cap, envelope_zone, max_velocity_curve, rest_envelope, smooth_in_time, topp_passes,
 )
@@ -213,10 +213,11 @@ class ContourDrawer:
         p, lim = self.params, self.limits
         s = np.linspace(0.0, length_mm, max(int(np.ceil(length_mm / p.topp_grid_mm)), 8) + 1)
         d1, d2 = free(s, 1), free(s, 2)
+        a_tan, j_tan = p.tangential_limits()
         x_max, alpha, beta = max_velocity_curve(d1, d2, lim.v_max, p.topp_accel_share * lim.a_max,
-                                                p.draw_speed_mm_s, p.draw_accel_mm_s2)
+                                                p.draw_speed_mm_s, a_tan)
         x_jerk = self._jerk_cap(s, free) ** 2
-        end_jerk = min(p.draw_jerk_mm_s3, float(np.min(0.5 * lim.j_max / (np.abs(d1).max(axis=0) + 1e-12))))
+        end_jerk = min(j_tan, float(np.min(0.5 * lim.j_max / (np.abs(d1).max(axis=0) + 1e-12))))
         envelope = rest_envelope(s, length_mm, end_jerk)
         x_max = np.minimum(np.minimum(x_max, x_jerk), envelope**2)
         edges = np.linspace(0.0, length_mm, max(int(np.ceil(length_mm / p.fit_window_mm)), 1) + 1)
@@ -265,8 +266,7 @@ class ContourDrawer:
         """Rest-to-rest time over the contour at the requested speed and the job's tangential
         limits, no caps (the lower bound the benchmark uses), s."""
         p = self.params
-        return rest_to_rest_law(prepared.path.length_mm, p.draw_speed_mm_s, p.draw_accel_mm_s2,
-                                p.draw_jerk_mm_s3, p.period_s).duration_s
+        return nominal_duration_s(prepared.path.length_mm, p.draw_speed_mm_s, *p.tangential_limits(), p.period_s)
 
     def sample(self, prepared: PreparedContour, scale: np.ndarray, accel_scale: np.ndarray | None = None) -> SampledContour:
         """Samples q(s(t_k)) every period, each window's speed cap and tangential limits
@@ -282,7 +282,7 @@ class ContourDrawer:
             s[-1] = length
             return SampledContour(law, caps, s, prepared.joint_path(s))
         accel, jerk = tangential_limits(prepared.g1, prepared.g2, caps, self.limits, p.curve_margin,
-                                        p.draw_accel_mm_s2, p.draw_jerk_mm_s3)
+                                        *p.tangential_limits())
         accel, jerk = accel * scale, jerk * scale
         law = capped_law(prepared.edges, caps, accel, jerk, p.period_s)
         s = np.clip(law.arc_length(sample_times(law.duration_s, p.period_s)), 0.0, length)
@@ -299,7 +299,7 @@ class ContourDrawer:
         # reversal scales with the acceleration, not the speed); x_max min(f^2, fa) stays
         # feasible under it (every acceleration bound on x is linear in alpha)
         x_scale = np.minimum(f**2, fa)
-        sdot = topp_passes(grid.x_max * x_scale, grid.alpha * fa[:, None], grid.beta, step, p.draw_accel_mm_s2)
+        sdot = topp_passes(grid.x_max * x_scale, grid.alpha * fa[:, None], grid.beta, step, p.tangential_limits()[0])
         keep = envelope_zone(sdot, grid.envelope * np.sqrt(x_scale))
         width = max(p.period_s, p.topp_ramp_share * float(np.max(self.limits.a_max / self.limits.j_max)))
         smooth = smooth_in_time(sdot, step, width, keep)

@@ -9,6 +9,7 @@ the key.
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, ClassVar, Literal
 
 from pydantic import Field, model_validator
@@ -37,11 +38,11 @@ class TrajectoryParams(SettingsModel):
             periods, s.
         draw_speed_mm_s: the job's drawing speed along the contour, mm/s.
         draw_accel_mm_s2: limit on the tangential (arc-length) acceleration of the drawing time
-            law, mm/s^2. 2000 mm/s^2 (0.2 g) with ``draw_jerk_mm_s3`` 100000 mm/s^3 reaches
-            50 mm/s in 45 ms: every start, stop and corner slow-down costs several times less
-            than at 500 / 5000 (the bench logo draws in 80 s instead of 99 s); the joint limits
-            still cap both wherever the arm cannot follow (:mod:`.speed_limits`).
-        draw_jerk_mm_s3: limit on the tangential jerk of the drawing time law, mm/s^3.
+            law, mm/s^2, for a process that needs one (e.g. an even spray deposit); None (the
+            default): none, the joint limits alone bound how fast the tool speeds up and slows
+            down (:meth:`tangential_limits`).
+        draw_jerk_mm_s3: limit on the tangential jerk of the drawing time law, mm/s^3; None (the
+            default): none, as above.
         draw_height_mm: tool contact height above the work plane while drawing, mm.
         clearance_mm: height above the plane the tool keeps while travelling between contours
             (only the lift and lower legs are below it), mm. 5 mm by default: a pen lifted 5 mm
@@ -108,8 +109,10 @@ class TrajectoryParams(SettingsModel):
 
     period_s: float = Field(default=0.008, gt=0, description="servo period, s")
     draw_speed_mm_s: float = Field(default=50.0, gt=0, description="drawing speed along the contour, mm/s")
-    draw_accel_mm_s2: float = Field(default=2000.0, gt=0, description="tangential acceleration limit of drawing, mm/s^2")
-    draw_jerk_mm_s3: float = Field(default=100000.0, gt=0, description="tangential jerk limit of drawing, mm/s^3")
+    draw_accel_mm_s2: float | None = Field(
+        default=None, gt=0, description="tangential acceleration limit of drawing, mm/s^2 (none: the joint limits alone)")
+    draw_jerk_mm_s3: float | None = Field(
+        default=None, gt=0, description="tangential jerk limit of drawing, mm/s^3 (none: the joint limits alone)")
     draw_height_mm: float = Field(default=0.0, ge=0, description="tool contact height above the plane, mm")
     clearance_mm: float = Field(default=5.0, ge=0, description="travel height above the plane, mm (> draw_height_mm)")
     smoothing_mm: float = Field(default=0.6, ge=0, description="widest contour smoothing, mm")
@@ -152,3 +155,9 @@ class TrajectoryParams(SettingsModel):
                 f"clearance_mm ({self.clearance_mm}) must be above draw_height_mm ({self.draw_height_mm})"
             )
         return self
+
+    def tangential_limits(self) -> tuple[float, float]:
+        """The drawing law's tangential (acceleration mm/s^2, jerk mm/s^3) limits: the job's, or
+        ``math.inf`` for one it does not set (the joint limits alone bound it)."""
+        return (math.inf if self.draw_accel_mm_s2 is None else self.draw_accel_mm_s2,
+                math.inf if self.draw_jerk_mm_s3 is None else self.draw_jerk_mm_s3)

@@ -169,6 +169,16 @@ def rest_to_rest_law(
     return TimeLaw(float(length_mm), float(speed_mm_s), (seg,), np.zeros(1))
 
 
+def nominal_duration_s(length_mm: float, speed_mm_s: float, accel_mm_s2: float, jerk_mm_s3: float,
+                       period_s: float) -> float:
+    """Rest-to-rest time (s, whole periods) over ``length_mm`` at ``speed_mm_s`` under tangential
+    limits that may be ``math.inf`` (none): :func:`rest_to_rest_law`'s duration when both are
+    finite, else the cruise time length / speed (a lower bound of any law under those limits)."""
+    if math.isfinite(accel_mm_s2) and math.isfinite(jerk_mm_s3):
+        return rest_to_rest_law(length_mm, speed_mm_s, accel_mm_s2, jerk_mm_s3, period_s).duration_s
+    return max(math.ceil(length_mm / speed_mm_s / period_s - 1e-9), 1) * period_s
+
+
 def sample_times(duration_s: float, period_s: float) -> np.ndarray:
     """t_k = k * period for k = 0..n, n = duration / period (a whole number), s."""
     return np.arange(int(round(duration_s / period_s)) + 1) * period_s
