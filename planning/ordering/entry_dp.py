@@ -11,6 +11,7 @@ among *all* its points given its neighbours' exit/entry (coordinate descent, nev
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from functools import lru_cache
 
 import numpy as np
@@ -27,12 +28,21 @@ def candidate_entries(contour: Contour, max_candidates: int, keep: int | None = 
     """Candidate entry indices: both ends (open) or <= max_candidates spread points (+ keep)."""
     n = contour.n_points
     if not contour.closed:
-        return np.unique([0, n - 1])
+        return _ends(n)
     idx = _spread(n, max_candidates)
     if keep is not None:
-        at = int(np.searchsorted(idx, keep))
+        at = bisect_left(idx, keep)
         if at == len(idx) or idx[at] != keep:
             return np.insert(idx, at, keep)
+    return idx
+
+
+@lru_cache(maxsize=256)
+def _ends(n_points: int) -> np.ndarray:
+    """Both end indices of an open contour of n_points points (one if it has one point; shared:
+    read-only)."""
+    idx = np.unique([0, n_points - 1])
+    idx.setflags(write=False)
     return idx
 
 
@@ -71,7 +81,7 @@ def optimal_entries(
         contour = problem.contours[int(order[k])]
         new_ins, new_outs = _states(contour, candidates[k])
         total = cost[:, None] + cdist(outs, new_ins)  # (prev states, states)
-        arg = np.argmin(total, axis=0)
+        arg = total.argmin(axis=0)
         back.append(arg)
         cost = total[arg, np.arange(total.shape[1])]
         outs = new_outs
@@ -106,7 +116,7 @@ def refine_closed_entries(
                 d += _distances(c.points, contours[k + 1].points[int(entries[k + 1])])
             elif problem.return_to_start:
                 d += _distances(c.points, problem.start)
-            best = int(np.argmin(d))
+            best = int(d.argmin())
             if d[best] < d[int(entries[k])] - 1e-12:
                 entries[k] = best
                 changed = True

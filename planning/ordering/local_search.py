@@ -415,7 +415,7 @@ def _entry_move(
 ) -> tuple[float, list[int]] | None:
     """Re-enter closed contour a at its best point between its tour neighbours, if shorter."""
     cost = _legs(lt, lt.points[a], [pred_out, succ_in]).sum(axis=0)
-    best = int(np.argmin(cost))
+    best = int(cost.argmin())
     if cost[best] >= current - EPS:
         return None
     lt.set_entry(a, best)
@@ -459,7 +459,7 @@ def _reinsert(
     index = np.append(np.arange(0, count, -(-count // REINSERT_POINTS)), lt.entry[a])
     pts = lt.points[a][:, index]
     cost = _legs(lt, pts, u) + _legs(lt, pts, v) - np.array(base)[:, None]
-    e, k = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    e, k = np.unravel_index(int(cost.argmin()), cost.shape)
     if cost[e, k] >= removed - EPS:
         return None
     p = places[e]
