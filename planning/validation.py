@@ -16,6 +16,9 @@ the value and the limit):
   samples joined as a polyline), so no part of a contour or stroke is left undrawn. Corner
   blends cut a sharp corner by up to the deviation budget over the sine of half its angle,
   hence the looser default (:data:`DEFAULT_COVERAGE_TOL_MM`).
+- ``tool_speed``: while drawing, the tool's speed between consecutive samples (FK, mm per
+  period) is at most the job's drawing speed plus :data:`TOOL_SPEED_TOL` of it: a time law
+  never draws faster than asked.
 - ``transit_height``: on every move (approach, transits, return, boundary states included) the
   tool keeps the move rule of :mod:`planning.trajectory.clearance`: it leaves a contour exit and
   meets an entry straight along the plane normal for ``leg_height_mm``, stays above that
@@ -168,6 +171,12 @@ def point_polyline_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndar
     return out
 
 
+TOOL_SPEED_TOL = 0.01
+"""Relative tolerance of the ``tool_speed`` check: a chord between samples of a law capped at
+the drawing speed is at most that fast, and the law's cubic interpolation may overshoot its
+grid values by a hair (measured on the logo: 0.004 %)."""
+
+
 def validate(
     traj: Trajectory,
     kinematics: Kinematics,
@@ -211,6 +220,10 @@ def validate(
             bad = np.flatnonzero(dev > deviation_tol_mm)
             out.add("deviation", idx[bad], dev[bad], deviation_tol_mm)
             gaps.append(_coverage(out, poly, local[idx], idx, coverage_tol_mm))
+            speed = np.linalg.norm(np.diff(local[idx], axis=0), axis=1) / dt
+            cap = params.draw_speed_mm_s * (1.0 + TOOL_SPEED_TOL)
+            bad = np.flatnonzero(speed > cap)
+            out.add("tool_speed", idx[bad], speed[bad], cap)
         else:
             bad = move_violations(local[idx], rule, seg.kind != KIND_APPROACH, seg.kind != KIND_RETURN)
             out.add("transit_height", idx[bad], local[idx[bad], 2], params.clearance_mm)

@@ -13,7 +13,9 @@ from planning.kinematics import Kinematics, load_robot
 from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.limits_fit import fit_contour
 from planning.trajectory.params import DRAW_LAW_WINDOWS, TrajectoryParams
-from planning.trajectory.topp import PathLaw, curvature_jerk_cap, interval_times, smooth_in_time, topp_profile
+from planning.trajectory.topp import (
+    PathLaw, curvature_jerk_cap, interval_times, rest_envelope, smooth_in_time, topp_profile,
+)
 
 DT = 0.008
 
@@ -54,9 +56,7 @@ def test_jerk_limited_pass_stays_below_and_makes_the_acceleration_continuous() -
     s = np.arange(0.0, 20.0 + step / 2, step)
     a = 800.0  # a bang-bang triangle: accelerate to the middle, then brake at once
     sdot = np.sqrt(2.0 * a * np.minimum(s, s[-1] - s))
-    keep = np.zeros(len(s), dtype=bool)
-    keep[[0, -1]] = True
-    smooth = smooth_in_time(sdot, step, 3 * DT, keep)
+    smooth = smooth_in_time(sdot, step, 3 * DT)
     assert np.all(smooth <= sdot + 1e-12)
     assert smooth[0] == 0.0 and smooth[-1] == 0.0
     t = np.r_[0.0, np.cumsum(interval_times(smooth, step))]
@@ -66,6 +66,39 @@ def test_jerk_limited_pass_stays_below_and_makes_the_acceleration_continuous() -
     assert np.abs(np.diff(raw_accel[mid])).max() > a  # the triangle's apex: a jump of 2 a
     # the smoothed acceleration changes gradually: no step above a tenth of that jump
     assert np.abs(np.diff(accel[mid])).max() < 0.2 * a
+
+
+def test_jerk_limited_pass_keeps_the_bottom_of_a_slow_down() -> None:
+    """A V-shaped dip (brake at 800 mm/s^2 into a 10 mm/s bottom, then speed up): the average
+    would rise above a convex profile, so the pass returns the profile's own bottom there and
+    never anything above it; away from the dip (the flat 40 mm/s runs) it is unchanged."""
+    step = 0.01
+    s = np.arange(0.0, 30.0 + step / 2, step)
+    a, bottom, top = 800.0, 10.0, 40.0
+    sdot = np.minimum(np.sqrt(bottom**2 + 2.0 * a * np.abs(s - 15.0)), top)
+    smooth = smooth_in_time(sdot, step, 3 * DT)
+    assert np.all(smooth <= sdot + 1e-12)
+    at = int(np.argmin(sdot))
+    assert smooth[at] == pytest.approx(bottom, rel=1e-9)
+    flat = (np.abs(s - 15.0) > 10.0) & (s > 3.0) & (s < 27.0)
+    assert np.allclose(smooth[flat], top)
+
+
+def test_rest_envelope_is_the_jerk_then_acceleration_limited_start() -> None:
+    """Against a plain time stepping of the start (jerk j until the acceleration reaches a, then
+    a): the envelope's speed at each distance from the nearer end, both ends alike."""
+    j, a, length = 20000.0, 400.0, 10.0
+    s = np.linspace(0.0, length, 2001)
+    env = rest_envelope(s, length, j, a)
+    dt = 1e-6
+    t = np.arange(0.0, 0.2, dt)
+    acc = np.minimum(j * t, a)
+    vel = np.cumsum(acc) * dt
+    pos = np.cumsum(vel) * dt
+    half = s <= length / 2
+    assert env[half] == pytest.approx(np.interp(s[half], pos, vel), abs=0.05)
+    assert env[::-1][half] == pytest.approx(env[half], abs=1e-9)
+    assert rest_envelope(s, length, j)[half][5] == pytest.approx(0.5 * j * np.cbrt(6 * s[5] / j) ** 2)
 
 
 def test_path_law_is_rest_to_rest_on_whole_periods() -> None:
@@ -194,7 +227,8 @@ def test_curvature_jerk_cap_gives_the_constant_speed_jerk_of_the_samples() -> No
 def test_a_tangential_limit_applies_only_where_the_job_sets_one(robot: str) -> None:
     """A straight 30 mm stroke: with no tangential limit (the default) the tool speeds up faster
     than a gentle process limit, bound by the joints alone; with the job's limit set, the tool's
-    acceleration along the stroke (FK of the samples, second differences) stays inside it."""
+    acceleration along the stroke (FK of the samples, second differences, rest before and after)
+    stays inside it."""
     model = load_robot(robot)
     kin = Kinematics(model)
     plane = model.default_work_plane
@@ -212,5 +246,5 @@ def test_a_tangential_limit_applies_only_where_the_job_sets_one(robot: str) -> N
     free_accel, free_s = tool_accel(TrajectoryParams())
     limited_accel, limited_s = tool_accel(TrajectoryParams(draw_accel_mm_s2=gentle, draw_jerk_mm_s3=20000.0))
     assert free_accel > 2.0 * gentle, free_accel
-    assert limited_accel <= gentle * 1.02, limited_accel
+    assert limited_accel <= gentle * (1 + 1e-6), limited_accel
     assert limited_s > free_s

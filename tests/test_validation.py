@@ -95,6 +95,23 @@ def test_tool_off_the_contour_while_drawing(job) -> None:
     assert not failures(rep, "acceleration") and not failures(rep, "jerk")
 
 
+def test_drawing_faster_than_the_job_asked(job) -> None:
+    """The plan draws at up to 50 mm/s; checked against a job that asked for 40 mm/s it fails
+    ``tool_speed`` on drawing samples only, each over 40 mm/s + 1 % by FK recomputed here."""
+    kin, plane, contours, params, traj = job
+    slower = params.with_(draw_speed_mm_s=40.0)
+    rep = validate(traj, kin, kin.model.limits, contours, in_order(2), plane, slower)
+    fast = failures(rep, "tool_speed")
+    assert fast and rep.failure_counts["tool_speed"] >= len(fast)
+    xyz = kin.fk(traj.q)[:, :3, 3]
+    draws = [s for s in traj.segments if s.kind == "draw"]
+    for f in fast:
+        assert any(s.start - 1 <= f.index < s.end for s in draws)
+        speed = float(np.linalg.norm(xyz[f.index + 1] - xyz[f.index]) / traj.period_s)
+        assert speed == pytest.approx(f.value, rel=1e-9) and f.value > f.limit == pytest.approx(40.4)
+    assert not failures(check(job), "tool_speed")
+
+
 def test_tool_below_the_clearance_during_a_transit(job) -> None:
     _, _, _, params, traj = job
     seg = next(s for s in traj.segments if s.kind == "transit")

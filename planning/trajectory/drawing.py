@@ -32,7 +32,7 @@ from planning.trajectory.params import DRAW_LAW_TOPP, TrajectoryParams
 from planning.trajectory.speed_limits import path_derivatives, path_speed_limit, tangential_limits, window_maxima
 from planning.trajectory.timing import TimeLaw, capped_law, nominal_duration_s, sample_times, window_caps
 from planning.trajectory.topp import (
-    PathLaw, curvature_jerk_cap, envelope_zone, max_velocity_curve, rest_envelope, smooth_in_time, topp_passes,
+    PathLaw, curvature_jerk_cap, max_velocity_curve, rest_envelope, smooth_in_time, topp_passes,
 )
 from planning.workplane import WorkPlane
 
@@ -95,8 +95,6 @@ class ToppGrid:
             speed), mm^2/s^2.
         alpha, beta: (N, 6) acceleration bound coefficients (:func:`.topp.max_velocity_curve`).
         window: (N,) index of the fit window each grid point falls in.
-        envelope: (N,) the rest envelope at both ends (:func:`.topp.rest_envelope`; it also caps
-            ``x_max``), mm/s.
     """
 
     s: np.ndarray
@@ -104,7 +102,6 @@ class ToppGrid:
     alpha: np.ndarray
     beta: np.ndarray
     window: np.ndarray
-    envelope: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -218,13 +215,13 @@ class ContourDrawer:
                                                 p.draw_speed_mm_s, a_tan)
         x_jerk = self._jerk_cap(s, free) ** 2
         end_jerk = min(j_tan, float(np.min(0.5 * lim.j_max / (np.abs(d1).max(axis=0) + 1e-12))))
-        envelope = rest_envelope(s, length_mm, end_jerk)
+        envelope = rest_envelope(s, length_mm, end_jerk, a_tan)
         x_max = np.minimum(np.minimum(x_max, x_jerk), envelope**2)
         edges = np.linspace(0.0, length_mm, max(int(np.ceil(length_mm / p.fit_window_mm)), 1) + 1)
         window = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(edges) - 2)
         caps = np.zeros(len(edges) - 1)
         np.maximum.at(caps, window, np.sqrt(x_max))
-        return edges, caps, ToppGrid(s, x_max, alpha, beta, window, envelope)
+        return edges, caps, ToppGrid(s, x_max, alpha, beta, window)
 
     def _jerk_cap(self, s: np.ndarray, free: BSpline) -> np.ndarray:
         """(N,) curvature jerk speed cap (mm/s) at the ``topp`` grid ``s`` (mm) along the joint
@@ -300,7 +297,6 @@ class ContourDrawer:
         # feasible under it (every acceleration bound on x is linear in alpha)
         x_scale = np.minimum(f**2, fa)
         sdot = topp_passes(grid.x_max * x_scale, grid.alpha * fa[:, None], grid.beta, step, p.tangential_limits()[0])
-        keep = envelope_zone(sdot, grid.envelope * np.sqrt(x_scale))
         width = max(p.period_s, p.topp_ramp_share * float(np.max(self.limits.a_max / self.limits.j_max)))
-        smooth = smooth_in_time(sdot, step, width, keep)
+        smooth = smooth_in_time(sdot, step, width)
         return PathLaw(grid.s, smooth, p.period_s)

@@ -3,7 +3,9 @@
 The speed-limit curve already caps the windows of the time law at corners; what it cannot
 predict (the tangential and cross terms, the 8 ms sampling) is caught here. Each iteration
 samples the contour, takes the finite-difference ratios |v|/v_max, |a|/a_max, |j|/j_max per
-sample (the validator's definition; rest states padded at both ends), finds the windows the offending samples (and their
+sample (the validator's definition; rest states padded at both ends; the arc length's own
+second differences against the job's tangential acceleration count as acceleration, where it
+sets one), finds the windows the offending samples (and their
 difference stencils) fall in, with one neighbour on each side, and scales those windows' speed caps and tangential limits by
 ``limit_margin * min(1 / r_v, 1 / sqrt(r_a), 1 / cbrt(r_j))`` (at least by the margin), and,
 for the ``topp`` law, their joint acceleration budget by ``limit_margin * min(1 / r_a, 1 / r_j)``
@@ -54,6 +56,19 @@ class FittedContour:
     usage: np.ndarray
 
 
+def _tangential_ratios(ratio: np.ndarray, s: np.ndarray, params: TrajectoryParams) -> None:
+    """Fold the samples' tangential acceleration (second differences of the arc lengths ``s``
+    (n,) mm, rest padded as the joints are) into the acceleration column of ``ratio``
+    (n + 2 pad, 3), as a fraction of the job's tangential acceleration limit, where it sets one.
+    (The job's tangential jerk shapes the law's starts and stops, :func:`.topp.rest_envelope`;
+    along the contour the joint jerk limits bound it.)"""
+    a_tan = params.tangential_limits()[0]
+    if np.isfinite(a_tan):
+        padded = np.r_[np.full(_REST_PAD, s[0]), s, np.full(_REST_PAD, s[-1])]
+        d = np.abs(np.diff(padded, 2)) / params.period_s**2 / a_tan
+        ratio[: len(d), 1] = np.maximum(ratio[: len(d), 1], d)
+
+
 def fit_contour(
     drawer: ContourDrawer, prepared: PreparedContour, limits: JointLimits, params: TrajectoryParams, label: str
 ) -> FittedContour:
@@ -74,6 +89,7 @@ def fit_contour(
         padded = np.vstack([np.repeat(sampled.q[:1], _REST_PAD, axis=0), sampled.q,
                             np.repeat(sampled.q[-1:], _REST_PAD, axis=0)])
         ratio = sample_ratios(padded, params.period_s, limits.v_max, limits.a_max, limits.j_max)
+        _tangential_ratios(ratio, sampled.s, params)
         over_padded = np.flatnonzero(ratio.max(axis=1) > 1.0)
         over = np.clip(over_padded - _REST_PAD, 0, len(sampled.s) - 1)
         if over.size == 0:

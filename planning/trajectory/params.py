@@ -41,8 +41,10 @@ class TrajectoryParams(SettingsModel):
             law, mm/s^2, for a process that needs one (e.g. an even spray deposit); None (the
             default): none, the joint limits alone bound how fast the tool speeds up and slows
             down (:meth:`tangential_limits`).
-        draw_jerk_mm_s3: limit on the tangential jerk of the drawing time law, mm/s^3; None (the
-            default): none, as above.
+        draw_jerk_mm_s3: limit on the tangential jerk of the drawing law's starts and stops
+            (its rest envelope), mm/s^3; None (the default): none, the joint jerk limits alone.
+            The acceleration limit is checked on the samples by the limit fit; along the contour
+            the joint jerk limits bound the jerk.
         draw_height_mm: tool contact height above the work plane while drawing, mm.
         clearance_mm: height above the plane the tool keeps while travelling between contours
             (only the lift and lower legs are below it), mm. 5 mm by default: a pen lifted 5 mm
@@ -127,7 +129,7 @@ class TrajectoryParams(SettingsModel):
     topp_grid_mm: float = Field(default=0.2, gt=0, description="grid of the topp law's path profile, mm")
     topp_accel_share: float = Field(default=0.8, gt=0, le=1, description="share of the joint acceleration the topp profile uses")
     topp_jerk_share: float = Field(default=0.7, gt=0, le=1, description="share of the joint jerk the topp profile uses")
-    topp_ramp_share: float = Field(default=0.5, gt=0, description="jerk pass filter length, as a share of a/j")
+    topp_ramp_share: float = Field(default=1.0, gt=0, description="jerk pass filter length, as a share of a/j")
     fit_window_mm: float = Field(default=0.25, gt=0, description="window of the limit fit's local slow-down, mm")
     limit_margin: float = Field(default=0.98, gt=0, le=1, description="fraction of each joint limit a contour may use")
     min_speed_factor: float = Field(default=0.005, gt=0, le=1, description="slowest fraction of the requested speed")

@@ -17,20 +17,22 @@ s is arc length along the contour's Cartesian spline, q(s) its joint path):
    largest feasible deceleration; the pointwise minimum is the jerk-free time-optimal profile
    (the classic numerical-integration TOPP, which TOPP-RA's reachability sets reproduce).
 3. **Jerk-limited pass** (:func:`smooth_in_time`): the profile has bang-bang path
-   accelerations (infinite jerk). It is eroded (running minimum) and then averaged over
-   windows of a fixed DURATION (``topp_ramp_share`` x the slowest joint's a_max / j_max, at
-   least a servo period) centred on each grid
-   point, measured in the profile's own time: an average of eroded values over the same
-   symmetric windows never exceeds the original at the window's centre, so the smoothed profile
-   stays below the time-optimal one (hence inside its constraints) while its path acceleration,
-   the difference of the eroded profile across the window over its width, becomes continuous
-   and ramps over about one window (the joint jerk the validator sees is
-   a change of acceleration over a few periods). Windows in time, not in arc length, keep the
-   ramps as short at a slow corner as on a straight.
+   accelerations (infinite jerk). It is averaged over windows of a fixed DURATION
+   (``topp_ramp_share`` x the slowest joint's a_max / j_max, at least a servo period) centred
+   on each grid point, measured in the profile's own time, and capped by the profile itself:
+   where the profile is concave (a speed-up that turns into a slow-down, the apex of a
+   bang-bang triangle) the average lies below it and its path acceleration ramps over about one
+   window instead of jumping (the joint jerk the validator sees is a change of acceleration
+   over a few periods); at the bottom of a slow-down, where the average would rise above the
+   profile, the profile's own bottom is kept. That bottom keeps its acceleration reversal,
+   which the limit fit then slows only where the 8 ms samples say so: cheaper than eroding
+   every window first so that the average stays below everywhere (measured on the logo:
+   the erosion cost 0.9 s of drawing on paper-arm and 1.0 s on jaka-zu7, with the same limit
+   usage). Windows in time, not in arc length, keep the ramps as short at a slow corner as on
+   a straight.
 4. **Rest ends**: a profile from rest whose acceleration also starts at zero needs
-   sdot ~ s^(2/3) (s = j t^3 / 6): that jerk envelope (:func:`rest_envelope`) caps x at both
-   ends before the passes, and where the time-optimal profile rides on it
-   (:func:`envelope_zone`) it is kept out of the erosion of step 3.
+   sdot ~ s^(2/3) (s = j t^3 / 6), and then no more than the job's tangential acceleration, if
+   it sets one: that envelope (:func:`rest_envelope`) caps x at both ends before the passes.
 
 :class:`PathLaw` turns the profile into s(t) (cubic Hermite in t through the grid, each
 interval's time from the trapezoid rule 2 h / (sdot_i + sdot_i+1), the two end intervals the
@@ -46,7 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
-from scipy.ndimage import minimum_filter1d, uniform_filter1d
+from scipy.ndimage import uniform_filter1d
 
 _TINY = 1e-12
 _SMOOTH_STEP_S = 5e-4
@@ -156,43 +158,35 @@ def interval_times(sdot: np.ndarray, step: float) -> np.ndarray:
     return 2.0 * step / np.maximum(sdot[1:] + sdot[:-1], _TINY)
 
 
-def smooth_in_time(sdot: np.ndarray, step: float, width_s: float, keep: np.ndarray | None = None) -> np.ndarray:
+def smooth_in_time(sdot: np.ndarray, step: float, width_s: float) -> np.ndarray:
     """The jerk-limited pass (module docstring, 3): ``sdot`` (N,) mm/s on a uniform grid (step
-    mm) eroded (running minimum) and then averaged over windows of ``width_s`` (s) in the
-    profile's own time, never above sdot.
+    mm) averaged over windows of ``width_s`` (s) in the profile's own time, never above sdot.
 
     The profile is resampled every ``_SMOOTH_STEP_S`` of its own time (t(s) from the trapezoid
     rule), filtered there with fixed windows, and each filtered value is put back at the arc
     length it was taken at: the windows are exact durations, so the filtered acceleration
-    changes evenly. ``keep`` (N,) bool marks points whose sdot is already jerk-limited (the rest
-    envelope at the ends): they are left out of the erosion (else the rest at t = 0 would erode
-    the whole first window to 0, from which no motion starts) and enter the average as they are."""
+    changes evenly."""
     s = np.arange(len(sdot)) * step
     t = np.r_[0.0, np.cumsum(interval_times(sdot, step))]
     tau = np.linspace(0.0, t[-1], max(int(math.ceil(t[-1] / _SMOOTH_STEP_S)), 2) + 1)
     s_tau, v_tau = np.interp(tau, t, s), np.interp(tau, t, sdot)
     width = max(int(round(width_s / (tau[1] - tau[0]))), 1)
-    kept = np.zeros(len(tau), dtype=bool) if keep is None else np.interp(tau, t, keep.astype(np.float64)) > 0.5
-    eroded = minimum_filter1d(np.where(kept, np.inf, v_tau), width, mode="nearest")
-    eroded = np.where(kept | ~np.isfinite(eroded), v_tau, eroded)
-    smooth = uniform_filter1d(eroded, width, mode="nearest")
+    smooth = uniform_filter1d(v_tau, width, mode="nearest")
     return np.minimum(np.interp(s, s_tau, smooth), sdot)
 
 
-def envelope_zone(sdot: np.ndarray, envelope: np.ndarray) -> np.ndarray:
-    """(N,) bool: the runs from each end over which ``sdot`` rides on the rest ``envelope``
-    (both mm/s; within 1e-6 relative)."""
-    on = sdot >= envelope * (1.0 - 1e-6)
-    head = np.cumprod(on).astype(bool)
-    tail = np.cumprod(on[::-1]).astype(bool)[::-1]
-    return head | tail
-
-
-def rest_envelope(s: np.ndarray, length_mm: float, jerk_mm_s3: float) -> np.ndarray:
-    """sdot (mm/s) of a motion from rest with zero acceleration at constant path jerk j, at arc
-    length s from the nearer end (s = j t^3 / 6, sdot = j t^2 / 2): (j / 2) (6 d / j)^(2/3)."""
+def rest_envelope(s: np.ndarray, length_mm: float, jerk_mm_s3: float, accel_mm_s2: float = math.inf) -> np.ndarray:
+    """sdot (mm/s) of a motion from rest with zero acceleration at constant path jerk j until its
+    acceleration reaches a, then at constant acceleration a, at arc length s from the nearer end
+    (first s = j t^3 / 6, sdot = j t^2 / 2, i.e. (j / 2) (6 d / j)^(2/3); from d1 = a^3 / (6 j^2)
+    on, sdot^2 = (a^2 / 2 j)^2 + 2 a (d - d1)); a = inf: the jerk phase only."""
     d = np.minimum(s, length_mm - s).clip(0.0)
-    return 0.5 * jerk_mm_s3 * np.cbrt(6.0 * d / jerk_mm_s3) ** 2
+    sdot = 0.5 * jerk_mm_s3 * np.cbrt(6.0 * d / jerk_mm_s3) ** 2
+    if math.isfinite(accel_mm_s2):
+        d1 = accel_mm_s2**3 / (6.0 * jerk_mm_s3**2)
+        v1 = accel_mm_s2**2 / (2.0 * jerk_mm_s3)
+        sdot = np.where(d > d1, np.sqrt(v1 * v1 + 2.0 * accel_mm_s2 * np.maximum(d - d1, 0.0)), sdot)
+    return sdot
 
 
 @dataclass(frozen=True)
