@@ -211,6 +211,7 @@ def run(args: argparse.Namespace, robot: str) -> dict[str, Any]:
     result = {
         "picture": str(args.picture), "robot": robot, "method": args.method, "draw_law": params.draw_law,
         "speed_mm_s": params.draw_speed_mm_s,
+        "draw_accel_mm_s2": params.draw_accel_mm_s2, "draw_jerk_mm_s3": params.draw_jerk_mm_s3,
         "contours": len(contours), "points": report.total_points, "samples": int(traj.t.size),
         "timings_s": timings, "timings_warm_s": timings_warm, "repeat": repeats,
         "reference_s": reference, "draw_over_reference": traj.draw_time_s / reference["draw_s"],
@@ -261,8 +262,11 @@ def print_table(r: dict[str, Any]) -> None:
         print(f"  {name:<14} {plan:8.2f}  {b[key]:8.2f}  {c[key]:11.2f}   {ratio['literal'][rk]:12.3f}  "
               f"{ratio['constrained'][rk]:16.3f}")
     d, m = c["draw"], c["moves"]
-    print(f"  constrained draw: per contour max(literal law {d['literal_s']:.2f}, TOPP joint v/a + tangential a "
-          f"{d['topp_s']:.2f} -> {d['topp_jerk_ends_s']:.2f} with the tangential jerk at the rest ends); "
+    accel = "the job's tangential a" if r["draw_accel_mm_s2"] is not None else "no tangential a (none set)"
+    ends = ("the tangential jerk at the rest ends" if r["draw_accel_mm_s2"] is not None and r["draw_jerk_mm_s3"] is not None
+            else "no tangential jerk envelope (none set)")
+    print(f"  constrained draw: per contour max(literal law {d['literal_s']:.2f}, TOPP joint v/a + {accel} "
+          f"{d['topp_s']:.2f} -> {d['topp_jerk_ends_s']:.2f} with {ends}); "
           f"TOPP wins on {d['contours_topp_binds']} contours")
     print(f"  constrained moves: per move max(direct rest-to-rest {m['direct_s']:.2f}, lift + reversal + lower "
           f"legs {m['legs_reversal_s']:.2f}); legs win on {m['moves_legs_reversal_bind']}; "
