@@ -14,27 +14,31 @@ FLANGE_FRAME = "flange"
 MM_TO_M = 1e-3
 
 
+def link_basis(dh: np.ndarray) -> np.ndarray:
+    """(3, n, 4, 4) constant matrices B with A_i = cos(theta_i) B[0, i] + sin(theta_i) B[1, i] +
+    B[2, i] for the n rows of a D-H table (every entry of A_i is linear in cos and sin of
+    theta_i), mm. Build once per arm: :func:`link_transforms_from` then costs a few array ops."""
+    a, d, alpha, _ = np.asarray(dh, dtype=np.float64).T
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    basis = np.zeros((3, len(a), 4, 4))
+    cos_part, sin_part, const = basis
+    cos_part[:, 0, 0], cos_part[:, 1, 1], cos_part[:, 1, 2], cos_part[:, 0, 3] = 1.0, ca, -sa, a
+    sin_part[:, 1, 0], sin_part[:, 0, 1], sin_part[:, 0, 2], sin_part[:, 1, 3] = 1.0, -ca, sa, a
+    const[:, 2, 1], const[:, 2, 2], const[:, 2, 3], const[:, 3, 3] = sa, ca, d, 1.0
+    return basis
+
+
+def link_transforms_from(basis: np.ndarray, offset: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """A_i for every sample from a :func:`link_basis` (3, n, 4, 4) and the table's theta
+    offsets (n,) rad: q (N, n) rad -> (N, n, 4, 4), mm."""
+    th = q + offset
+    return np.cos(th)[..., None, None] * basis[0] + np.sin(th)[..., None, None] * basis[1] + basis[2]
+
+
 def link_transforms(dh: np.ndarray, q: np.ndarray) -> np.ndarray:
     """A_i for every sample: q (N, 6) rad -> (N, 6, 4, 4), mm."""
     q = np.atleast_2d(np.asarray(q, dtype=np.float64))
-    a, d, alpha, offset = dh.T
-    th = q + offset
-    ct, st = np.cos(th), np.sin(th)
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    out = np.zeros(q.shape + (4, 4))
-    out[..., 0, 0] = ct
-    out[..., 0, 1] = -st * ca
-    out[..., 0, 2] = st * sa
-    out[..., 0, 3] = a * ct
-    out[..., 1, 0] = st
-    out[..., 1, 1] = ct * ca
-    out[..., 1, 2] = -ct * sa
-    out[..., 1, 3] = a * st
-    out[..., 2, 1] = sa
-    out[..., 2, 2] = ca
-    out[..., 2, 3] = d
-    out[..., 3, 3] = 1.0
-    return out
+    return link_transforms_from(link_basis(dh), dh[:, 3], q)
 
 
 def chain_frames(dh: np.ndarray, q: np.ndarray, upto: int = 6) -> np.ndarray:
@@ -49,6 +53,15 @@ def chain_frames(dh: np.ndarray, q: np.ndarray, upto: int = 6) -> np.ndarray:
     for i in range(upto):
         frames[:, i + 1] = frames[:, i] @ links[:, i]
     return frames
+
+
+def chain_product(links: np.ndarray) -> np.ndarray:
+    """A_1 ... A_n of link transforms (N, n, 4, 4): (N, 4, 4), mm (the last of
+    :func:`chain_frames`, without the intermediate frames)."""
+    out = links[:, 0]
+    for i in range(1, links.shape[1]):
+        out = out @ links[:, i]
+    return out
 
 
 def _offset_link(row: np.ndarray) -> pin.SE3:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from planning.kinematics.dh import chain_frames, dh_to_pinocchio
+from planning.kinematics.dh import chain_frames, chain_product, dh_to_pinocchio, link_basis, link_transforms_from
 from planning.kinematics.model import RobotModel
 from planning.kinematics.urdf import urdf_chain_mm
 
@@ -46,6 +46,7 @@ class ForwardKinematics:
     def __init__(self, model: RobotModel) -> None:
         self._dh = model.dh
         self._tool = model.tool_offset_mm
+        self._basis = None if model.dh is None else link_basis(model.dh)
         self.pin_model, self.tcp_frame_id = _build(model)
         self.pin_data = self.pin_model.createData()
         placements = [self.pin_model.jointPlacements[j].translation for j in range(2, self.pin_model.njoints)]
@@ -57,7 +58,7 @@ class ForwardKinematics:
         q = np.asarray(q, dtype=np.float64)
         qs = np.atleast_2d(q)
         if self._dh is not None:
-            out = chain_frames(self._dh, qs)[:, 6] @ self._tool
+            out = chain_product(link_transforms_from(self._basis, self._dh[:, 3], qs)) @ self._tool
         else:
             out = np.empty((qs.shape[0], 4, 4))
             for i, qi in enumerate(qs):

@@ -74,6 +74,12 @@ class IKResult:
 def _unwrap(q: np.ndarray) -> np.ndarray:
     """Unwrap (N, ..., 6) along axis 0, tolerating NaN rows (filled from the last finite row)."""
     finite = np.isfinite(q)
+    if np.array_equal(finite.any(axis=0), finite.all(axis=0)):
+        # every column all finite or all NaN (the common case): NaN needs no filling, and
+        # where no step reaches pi, unwrapping changes nothing
+        if not (np.abs(np.diff(q, axis=0)) >= np.pi).any():
+            return q
+        return np.unwrap(q, axis=0)
     idx = np.where(finite, np.arange(q.shape[0]).reshape((-1,) + (1,) * (q.ndim - 1)), 0)
     np.maximum.accumulate(idx, axis=0, out=idx)
     filled = np.take_along_axis(np.where(finite, q, 0.0), idx, axis=0)
@@ -199,16 +205,19 @@ class Kinematics:
         return np.lexsort((dist, -valid.sum(axis=0), ~valid.all(axis=0)))
 
     def _check(self, poses: np.ndarray, q: np.ndarray, configuration: str, max_step_rad: float | None) -> IKResult:
-        finite = np.all(np.isfinite(q), axis=1)
-        t = self.fk(np.where(finite[:, None], q, 0.0))
-        pos_err = np.linalg.norm(t[:, :3, 3] - poses[:, :3, 3], axis=1)
+        finite = np.isfinite(q).all(axis=1)
+        all_finite = bool(finite.all())
+        t = self.fk(q if all_finite else np.where(finite[:, None], q, 0.0))
+        d = t[:, :3, 3] - poses[:, :3, 3]
+        pos_err = np.sqrt(np.add.reduce(d * d, axis=1))
         rel = np.swapaxes(t[:, :3, :3], 1, 2) @ poses[:, :3, :3]
-        cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        cos = np.minimum(np.maximum((rel[:, 0, 0] + rel[:, 1, 1] + rel[:, 2, 2] - 1.0) / 2.0, -1.0), 1.0)
         # arccos loses precision near 0: use the skew part for the small-angle magnitude.
-        skew = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]], 1)
-        ori_err = np.arctan2(np.linalg.norm(skew, axis=1) / 2.0, cos)
-        pos_err = np.where(finite, pos_err, np.inf)
-        ori_err = np.where(finite, ori_err, np.inf)
+        sx, sy, sz = rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]
+        ori_err = np.arctan2(np.sqrt(sx * sx + sy * sy + sz * sz) / 2.0, cos)
+        if not all_finite:
+            pos_err = np.where(finite, pos_err, np.inf)
+            ori_err = np.where(finite, ori_err, np.inf)
         ok = finite & (pos_err <= POSITION_TOL_MM) & (ori_err <= ORIENTATION_TOL_RAD) & self._limits.contains(q)
         if max_step_rad is not None and q.shape[0] > 1:
             steps = np.abs(np.diff(q, axis=0)).max(axis=1)

@@ -47,6 +47,8 @@ WRIST_SINGULAR = 1e-10
 held theta_6 changes the reproduced orientation by at most pi * this, rad."""
 _REACH_EPS = 1e-12
 _RIGHT = np.pi / 2
+_BOTH = np.array([0, 1])
+_BITS = (np.array([0]), np.array([1]))
 
 
 def is_ur_type(dh: np.ndarray | None, tol: float = 1e-9) -> bool:
@@ -65,6 +67,11 @@ def is_ur_type(dh: np.ndarray | None, tol: float = 1e-9) -> bool:
 def _unit_or_nan(c: np.ndarray) -> np.ndarray:
     """A cosine/sine clipped to [-1, 1] if within rounding of it, NaN if out of reach."""
     return np.where(np.abs(c) <= 1 + _REACH_EPS, np.clip(c, -1.0, 1.0), np.nan)
+
+
+def _wrap(x: np.ndarray) -> np.ndarray:
+    """Angles (rad) wrapped to (-pi, pi] (the angle of exp(i x): atan2 of its sine and cosine)."""
+    return np.arctan2(np.sin(x), np.cos(x))
 
 
 def _hold(values: np.ndarray, free: np.ndarray, default: float) -> np.ndarray:
@@ -105,37 +112,41 @@ class URTypeIK:
         callers unwrap and shift by 2 pi as needed. Solving one branch costs about a fifth
         of all 8 (0.7 us per pose on jaka-zu7).
         """
-        both = np.array([0, 1])
-        shoulder, elbow, wrist = (both,) * 3 if branch is None else (
-            np.array([(branch >> 2) & 1]), np.array([(branch >> 1) & 1]), np.array([branch & 1]))
+        if branch is None:
+            shoulder, elbow, wrist = _BOTH, _BOTH, _BOTH
+        else:
+            shoulder, elbow, wrist = (_BITS[(branch >> k) & 1] for k in (2, 1, 0))
         flange = np.asarray(poses, dtype=np.float64) @ self._tool_inv
         n = flange.shape[0]
-        # (N, 1, 1, 3) axes and points, broadcast against (N, S, W) branch arrays below.
-        x6, y6, z6 = (flange[:, None, None, :3, k] for k in range(3))
-        p5 = flange[:, :3, 3] - self._d6 * flange[:, :3, 2]
+        rot = flange[:, :3, :3]  # columns x6, y6, z6 in the base frame
+        p5 = flange[:, :3, 3] - self._d6 * rot[:, :, 2]
 
         # Joint 1 (N, S): r sin(t1 - phi) = D s_1.
         r = np.hypot(p5[:, 0], p5[:, 1])
         with np.errstate(divide="ignore", invalid="ignore"):
-            beta = np.arcsin(_unit_or_nan(self._lateral * self._s1 / r))
-        th1 = np.arctan2(p5[:, 1], p5[:, 0])[:, None] + np.where(shoulder == 0, beta[:, None], np.pi - beta[:, None])
-        c1, s1 = np.cos(th1)[..., None], np.sin(th1)[..., None]  # (N, S, 1)
-        z1 = self._s1 * np.stack([s1, -c1, np.zeros_like(c1)], axis=-1)  # (N, S, 1, 3)
+            beta = np.arcsin(_unit_or_nan(self._lateral * self._s1 / r))[:, None]
+        th1 = np.arctan2(p5[:, 1], p5[:, 0])[:, None] + np.where(shoulder == 0, beta, np.pi - beta)
+        c1, s1 = np.cos(th1), np.sin(th1)
 
-        # Joints 5, 6 (N, S, W) from z_1 in flange coordinates.
-        u, v, w = (np.sum(z1 * axis, axis=-1) for axis in (x6, y6, z6))
+        # Joints 5, 6 (N, S, W) from z_1 = s_1 (sin t1, -cos t1, 0) in flange coordinates
+        # (u, v, w) = z_1 . (x6, y6, z6) = s_1 (sin t1 row 0 - cos t1 row 1) of R.
+        uvw = (self._s1 * s1)[..., None] * rot[:, None, 0] - (self._s1 * c1)[..., None] * rot[:, None, 1]
+        u, v, w = uvw[..., 0, None], uvw[..., 1, None], uvw[..., 2, None]  # (N, S, 1)
         sign = 1.0 - 2.0 * wrist
         sin5 = np.hypot(u, v)
         th5 = np.arctan2(sign * sin5, -self._s4 * self._s5 * w)
         k = self._s4 * sign
-        th6 = _hold(np.arctan2(-v * k, u * k), sin5 < WRIST_SINGULAR,
-                    0.0 if q_seed is None else float(q_seed[5] + self._offset[5]))
+        th6 = np.arctan2(-v * k, u * k)
+        free = sin5 < WRIST_SINGULAR
+        if free.any():
+            th6 = _hold(th6, free, 0.0 if q_seed is None else float(q_seed[5] + self._offset[5]))
         c5, s5, c6, s6 = np.cos(th5), np.sin(th5), np.cos(th6), np.sin(th6)
 
         # Joints 2, 3 (N, S, W, E): planar two-link problem for o_4 in frame 1.
-        z4 = self._s5 * (s6[..., None] * x6 + c6[..., None] * y6)
-        o4 = p5[:, None, None] - self._d5 * z4
-        big_x = c1 * o4[..., 0] + s1 * o4[..., 1]
+        x6, y6, z6 = (rot[:, None, None, :, j] for j in range(3))  # (N, 1, 1, 3)
+        o4 = p5[:, None, None] - self._d5 * (self._s5 * (s6[..., None] * x6 + c6[..., None] * y6))
+        c1w, s1w = c1[..., None], s1[..., None]  # (N, S, 1)
+        big_x = c1w * o4[..., 0] + s1w * o4[..., 1]
         big_y = self._s1 * (o4[..., 2] - self._d1)
         a2, a3 = self._a2, self._a3
         c3 = _unit_or_nan((big_x**2 + big_y**2 - a2**2 - a3**2) / (2.0 * a2 * a3))
@@ -144,17 +155,17 @@ class URTypeIK:
 
         # Joint 4 (N, S, W, E): t2 + t3 + t4 from x_4.
         x4 = (c5 * c6)[..., None] * x6 - (c5 * s6)[..., None] * y6 + (self._s5 * s5)[..., None] * z6
-        th234 = np.arctan2(self._s1 * x4[..., 2], c1 * x4[..., 0] + s1 * x4[..., 1])
-        th4 = np.angle(np.exp(1j * (th234[..., None] - th2 - th3)))
+        th234 = np.arctan2(self._s1 * x4[..., 2], c1w * x4[..., 0] + s1w * x4[..., 1])
+        th4 = _wrap(th234[..., None] - th2 - th3)
 
         ns, ne, nw = len(shoulder), len(elbow), len(wrist)
-        q = np.empty((n, ns, nw, ne, 6))
+        q = np.empty((n, ns, ne, nw, 6))  # branch = 4 shoulder + 2 elbow + wrist
         q[..., 0] = th1[:, :, None, None]
-        q[..., 1], q[..., 2], q[..., 3] = th2, th3, th4
-        q[..., 4] = th5[..., None]
-        q[..., 5] = th6[..., None]
+        q[..., 1], q[..., 2], q[..., 3] = (np.swapaxes(t, 2, 3) for t in (th2, th3, th4))
+        q[..., 4] = th5[:, :, None]
+        q[..., 5] = th6[:, :, None]
         q -= self._offset
-        q = np.swapaxes(q, 2, 3).reshape(n, ns * ne * nw, 6)  # branch = 4 shoulder + 2 elbow + wrist
-        q[~np.all(np.isfinite(q), axis=2)] = np.nan
+        q = q.reshape(n, ns * ne * nw, 6)
+        q[np.isnan(q).any(axis=2)] = np.nan
         return q
 
