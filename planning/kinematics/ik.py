@@ -90,11 +90,18 @@ def _shift_to_seed(q: np.ndarray, q_seed: np.ndarray, q_min: np.ndarray, q_max: 
     """Shift each joint column of q (N, B, 6) by 2 pi k: the k putting its first finite value
     nearest the seed, unless a neighbouring k keeps the whole column inside the limits and that
     one does not."""
-    first = np.take_along_axis(q, np.argmax(np.isfinite(q), axis=0)[None], axis=0)[0]  # (B, 6)
-    k0 = np.nan_to_num(np.round((q_seed - first) / TWO_PI))
+    finite = np.isfinite(q)
+    all_finite = bool(finite.all())
+    first = q[0] if all_finite else np.take_along_axis(q, np.argmax(finite, axis=0)[None], axis=0)[0]  # (B, 6)
+    k0 = np.round((q_seed - first) / TWO_PI)
+    if not all_finite:
+        k0 = np.nan_to_num(k0)
     ks = np.stack([k0, k0 - 1, k0 + 1])  # (3, B, 6)
     cand = q[None] + TWO_PI * ks[:, None]  # (3, N, B, 6)
-    inside = np.all(((cand >= q_min) & (cand <= q_max)) | np.isnan(cand), axis=1)  # (3, B, 6)
+    inside = (cand >= q_min) & (cand <= q_max)
+    if not all_finite:
+        inside |= np.isnan(cand)
+    inside = inside.all(axis=1)  # (3, B, 6)
     choice = np.where(inside[0], 0, np.where(inside[1], 1, np.where(inside[2], 2, 0)))
     k = np.take_along_axis(ks, choice[None], axis=0)[0]
     return q + TWO_PI * k

@@ -111,23 +111,22 @@ def plan_segment(
     """
     start = np.asarray(start, dtype=np.float64).ravel()
     dofs = start.size
-    arrays = [np.asarray(x, dtype=np.float64).ravel() for x in (end, v_max, a_max, j_max)]
-    vels = [
-        np.zeros(dofs) if v is None else np.asarray(v, dtype=np.float64).ravel()
-        for v in (start_velocity, end_velocity, start_acceleration, end_acceleration)
-    ]
-    if any(a.size != dofs for a in arrays + vels):
+    rest = np.zeros(dofs)
+    rows = [start, *(np.asarray(x, dtype=np.float64).ravel() for x in (end, v_max, a_max, j_max)),
+            *(rest if v is None else np.asarray(v, dtype=np.float64).ravel()
+              for v in (start_velocity, end_velocity, start_acceleration, end_acceleration))]
+    if any(r.size != dofs for r in rows):
         raise TrajectoryError(f"segment inputs must all have {dofs} entries")
-    if not np.isfinite(np.concatenate([start, *arrays, *vels])).all():
+    values = np.concatenate(rows)
+    if not np.isfinite(values).all():
         raise TrajectoryError("segment inputs must be finite")
+    # rows of ``values``: start, end, v_max, a_max, j_max, the start / end velocity, the start / end acceleration
+    cur_p, tgt_p, v_lim, a_lim, j_lim, cur_v, tgt_v, cur_a, tgt_a = (
+        values[k * dofs:(k + 1) * dofs].tolist() for k in range(9))
     otg, inp, traj = _solver(dofs, float(period_s))
-    inp.current_position = start.tolist()
-    inp.current_velocity = vels[0].tolist()
-    inp.target_position = arrays[0].tolist()
-    inp.target_velocity = vels[1].tolist()
-    inp.current_acceleration = vels[2].tolist()
-    inp.target_acceleration = vels[3].tolist()
-    inp.max_velocity, inp.max_acceleration, inp.max_jerk = (a.tolist() for a in arrays[1:])
+    inp.current_position, inp.current_velocity, inp.current_acceleration = cur_p, cur_v, cur_a
+    inp.target_position, inp.target_velocity, inp.target_acceleration = tgt_p, tgt_v, tgt_a
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = v_lim, a_lim, j_lim
     inp.duration_discretization = DurationDiscretization.Discrete if discrete else DurationDiscretization.Continuous
     inp.minimum_duration = minimum_duration_s
     try:
@@ -141,8 +140,11 @@ def plan_segment(
     profiles = traj.profiles[0]
     if any(p.brake.duration > 0 for p in profiles):
         raise TrajectoryError("segment starts outside the limits (ruckig needed a brake phase)")
-    fields = [(p.t, p.p, p.v, p.a, p.j) for p in profiles]
-    durations, pos, vel, acc, jerk = (np.array(x, dtype=np.float64) for x in zip(*fields))
-    phase_start = np.zeros((dofs, durations.shape[1] + 1))
-    np.cumsum(durations, axis=1, out=phase_start[:, 1:])
-    return Segment(float(traj.duration), start, arrays[0], phase_start, np.stack([pos, vel, acc], axis=2), jerk)
+    # per DOF: the P phase durations and jerks, then position, velocity, acceleration at the P + 1 phase starts
+    timing = np.array([p.t + p.j for p in profiles], dtype=np.float64)
+    phases = timing.shape[1] // 2
+    states = np.array([p.p + p.v + p.a for p in profiles], dtype=np.float64).reshape(dofs, 3, phases + 1)
+    phase_start = np.zeros((dofs, phases + 1))
+    np.cumsum(timing[:, :phases], axis=1, out=phase_start[:, 1:])
+    return Segment(float(traj.duration), start, rows[1], phase_start, states.transpose(0, 2, 1).copy(),
+                   timing[:, phases:].copy())
