@@ -317,6 +317,8 @@ class KnotFit:
         cut_back: (c,) corner blends' cut-back along each run, mm (0 = exact corner).
         deviation: (N,) distances of the dense spline samples to the polyline, mm.
         segment: (N,) the polyline segment nearest each sample.
+        spline: :func:`natural_spline` of ``knots`` as the check used it (chord (m,) mm and the
+            spline), or None (then it is built again from the knots when needed).
     """
 
     knots: np.ndarray
@@ -324,6 +326,7 @@ class KnotFit:
     cut_back: np.ndarray
     deviation: np.ndarray
     segment: np.ndarray
+    spline: tuple[np.ndarray, CubicSpline] | None = None
 
     @property
     def worst_mm(self) -> float:
@@ -514,7 +517,7 @@ def fit_once(points: np.ndarray, corners: Corners, smoothed: SmoothedChains, lev
     knots = contour_knots(chain, points, corners, cut_back, spacing_mm)
     chord, spline = natural_spline(knots)
     dev, seg = _spline_deviation(spline, chord[-1], distance, CHECK_FLOOR_SHARE * budget_mm)
-    return KnotFit(knots, level, cut_back, dev, seg)
+    return KnotFit(knots, level, cut_back, dev, seg, (chord, spline))
 
 
 def uniform_fallback(best: KnotFit, points: np.ndarray, corners: Corners, smoothed: SmoothedChains,
@@ -602,12 +605,13 @@ class ContourPath:
         used = np.interp(best.level, np.arange(top + 1), smoothed.widths) if top > 0 else np.zeros(len(points))
         self.smoothing_profile_mm = used
         self.smoothing_mm = float(used.max())
-        self._fit(best.knots)
+        self._fit(best.knots, *(best.spline or natural_spline(best.knots)))
 
-    def _fit(self, knots: np.ndarray) -> None:
-        """Spline through ``knots`` (from :func:`contour_knots`) and its arc-length table."""
+    def _fit(self, knots: np.ndarray, chord: np.ndarray, spline: CubicSpline) -> None:
+        """The spline through ``knots`` (from :func:`contour_knots`), their chord parameter and
+        spline (:func:`natural_spline`), and its arc-length table."""
         self.knots = knots
-        self.chord, self._spline = natural_spline(knots)
+        self.chord, self._spline = chord, spline
         sub = TABLE_SUBDIVISIONS
         h = np.diff(self.chord)
         frac = np.arange(sub) / sub

@@ -79,6 +79,28 @@ def _solver(dofs: int, period_s: float) -> tuple[Ruckig, InputParameter, RuckigT
     return Ruckig(dofs, period_s), InputParameter(dofs), RuckigTrajectory(dofs)
 
 
+def _input_table(*inputs: np.ndarray | None) -> np.ndarray:
+    """(9, dofs) float64 rows: start, end, v_max, a_max, j_max, then the start / end velocity
+    and the start / end acceleration (None: 0) of :func:`plan_segment`, each flattened.
+
+    Raises:
+        TrajectoryError: the inputs do not all have the start's number of entries.
+    """
+    start = np.asarray(inputs[0], dtype=np.float64).ravel()
+    rest = np.zeros(start.size)
+    rows = [start, *inputs[1:5], *(rest if x is None else x for x in inputs[5:])]
+    try:
+        table = np.array(rows, dtype=np.float64)  # one conversion when every row is (dofs,)
+    except ValueError:
+        table = None
+    if table is None or table.shape != (9, start.size):
+        flat = [np.asarray(x, dtype=np.float64).ravel() for x in rows]
+        if any(x.size != start.size for x in flat):
+            raise TrajectoryError(f"segment inputs must all have {start.size} entries")
+        table = np.array(flat)
+    return table
+
+
 def plan_segment(
     start: np.ndarray,
     end: np.ndarray,
@@ -109,20 +131,12 @@ def plan_segment(
     Raises:
         TrajectoryError: on malformed input (sizes, non-finite values) or a ruckig failure.
     """
-    start = np.asarray(start, dtype=np.float64).ravel()
-    dofs = start.size
-    rest = np.zeros(dofs)
-    rows = [start, *(np.asarray(x, dtype=np.float64).ravel() for x in (end, v_max, a_max, j_max)),
-            *(rest if v is None else np.asarray(v, dtype=np.float64).ravel()
-              for v in (start_velocity, end_velocity, start_acceleration, end_acceleration))]
-    if any(r.size != dofs for r in rows):
-        raise TrajectoryError(f"segment inputs must all have {dofs} entries")
-    values = np.concatenate(rows)
+    values = _input_table(start, end, v_max, a_max, j_max, start_velocity, end_velocity, start_acceleration,
+                          end_acceleration)
     if not np.isfinite(values).all():
         raise TrajectoryError("segment inputs must be finite")
-    # rows of ``values``: start, end, v_max, a_max, j_max, the start / end velocity, the start / end acceleration
-    cur_p, tgt_p, v_lim, a_lim, j_lim, cur_v, tgt_v, cur_a, tgt_a = (
-        values[k * dofs:(k + 1) * dofs].tolist() for k in range(9))
+    dofs = values.shape[1]
+    cur_p, tgt_p, v_lim, a_lim, j_lim, cur_v, tgt_v, cur_a, tgt_a = values.tolist()
     otg, inp, traj = _solver(dofs, float(period_s))
     inp.current_position, inp.current_velocity, inp.current_acceleration = cur_p, cur_v, cur_a
     inp.target_position, inp.target_velocity, inp.target_acceleration = tgt_p, tgt_v, tgt_a
@@ -146,5 +160,5 @@ def plan_segment(
     states = np.array([p.p + p.v + p.a for p in profiles], dtype=np.float64).reshape(dofs, 3, phases + 1)
     phase_start = np.zeros((dofs, phases + 1))
     np.cumsum(timing[:, :phases], axis=1, out=phase_start[:, 1:])
-    return Segment(float(traj.duration), start, rows[1], phase_start, states.transpose(0, 2, 1).copy(),
+    return Segment(float(traj.duration), values[0], values[1], phase_start, states.transpose(0, 2, 1).copy(),
                    timing[:, phases:].copy())
