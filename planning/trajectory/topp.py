@@ -99,13 +99,17 @@ def curvature_jerk_cap(d3: np.ndarray, step: float, jerk: np.ndarray, period_s: 
     sampling at its worst). The limit fit checks the samples."""
     share = np.ascontiguousarray((d3 / jerk).T)  # (dofs, N): q''' per unit of each joint's budget
     cap = np.zeros(len(d3))
+    peaks: dict[int, np.ndarray] = {}  # box length (grid steps) -> the largest |avg| over joints
     for i in range(_JERK_LEVELS):
         v = v_req * _JERK_LEVEL_RATIO**i
-        avg = share
-        for _ in range(3):
-            avg = uniform_filter1d(avg, max(int(round(v * period_s / step)), 1), axis=-1, mode="nearest")
+        size = max(int(round(v * period_s / step)), 1)
+        if size not in peaks:  # the slow levels often share a box length
+            avg = share
+            for _ in range(3):
+                avg = uniform_filter1d(avg, size, axis=-1, mode="nearest")
+            peaks[size] = np.abs(avg).max(axis=0)
         # the least over joints of cbrt(jerk / |avg|): cbrt(1 / the largest |avg| / jerk)
-        cap = np.maximum(cap, np.minimum(v, np.cbrt(1.0 / (np.abs(avg).max(axis=0) + _TINY))))
+        cap = np.maximum(cap, np.minimum(v, np.cbrt(1.0 / (peaks[size] + _TINY))))
     return cap
 
 
