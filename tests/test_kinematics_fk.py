@@ -9,15 +9,16 @@ import numpy as np
 import pytest
 
 from planning.kinematics import Kinematics, available_robots, load_robot
-from planning.kinematics.dh import dh_to_urdf
+from planning.kinematics.dh import chain_frames, chain_product, dh_to_urdf, link_transforms
 from planning.kinematics.fk import ForwardKinematics
 
 PRESETS = ["paper-arm", "jaka-zu3", "jaka-zu5", "jaka-zu7", "jaka-zu12"]
 JAKA = [p for p in PRESETS if p.startswith("jaka")]
 
 
-def reference_fk(dh: np.ndarray, q: np.ndarray, tool: np.ndarray) -> np.ndarray:
-    """Plain per-link product A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha), one matrix at a time."""
+def reference_link(row: np.ndarray, q: float) -> np.ndarray:
+    """One plain D-H link A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha), theta = q + offset (mm, rad)."""
+    a, d, alpha, off = row
 
     def rz(t):
         c, s = math.cos(t), math.sin(t)
@@ -32,9 +33,14 @@ def reference_fk(dh: np.ndarray, q: np.ndarray, tool: np.ndarray) -> np.ndarray:
         m[0, 3], m[2, 3] = x, z
         return m
 
+    return rz(q + off) @ tr(0, d) @ tr(a, 0) @ rx(alpha)
+
+
+def reference_fk(dh: np.ndarray, q: np.ndarray, tool: np.ndarray) -> np.ndarray:
+    """Plain per-link product of :func:`reference_link`, one matrix at a time."""
     t = np.eye(4)
-    for (a, d, alpha, off), qi in zip(dh, q):
-        t = t @ rz(qi + off) @ tr(0, d) @ tr(a, 0) @ rx(alpha)
+    for row, qi in zip(dh, q):
+        t = t @ reference_link(row, qi)
     return t @ tool
 
 
@@ -52,6 +58,24 @@ def test_fk_matches_plain_dh_product(name):
     want = np.array([reference_fk(model.dh, qi, model.tool_offset_mm) for qi in q])
     assert np.abs(got - want).max() < 1e-9
     assert np.allclose(kin.fk(q[0]), want[0], atol=1e-9, rtol=0)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_link_transforms_and_frames_match_plain_links(name):
+    """The vectorised links (cos / sin combinations of per-arm constant matrices) and their
+    cumulative frames against the plain per-link product."""
+    dh = load_robot(name).dh
+    q = np.random.default_rng(11).uniform(-4.0, 4.0, (30, 6))
+    links, frames = link_transforms(dh, q), chain_frames(dh, q)
+    for n, qn in enumerate(q):
+        t = np.eye(4)
+        for i, (row, qi) in enumerate(zip(dh, qn)):
+            want = reference_link(row, qi)
+            assert np.abs(links[n, i] - want).max() < 1e-12
+            t = t @ want
+            assert np.abs(frames[n, i + 1] - t).max() < 1e-9
+    assert np.array_equal(frames[:, 0], np.broadcast_to(np.eye(4), (30, 4, 4)))
+    assert np.array_equal(chain_product(links), frames[:, 6])
 
 
 @pytest.mark.parametrize("name", PRESETS)

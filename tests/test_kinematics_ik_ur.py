@@ -133,6 +133,22 @@ def test_configuration_is_the_one_nearest_the_seed(name):
     assert len(followed) >= 6
 
 
+@pytest.mark.parametrize("name", ["jaka-zu3", "jaka-zu7"])
+def test_one_branch_is_that_column_of_all_eight(name):
+    """Solving one branch (what a long path follows) gives exactly that branch's column of
+    the 8-branch solve, on regular, wrist-singular and unreachable poses."""
+    kin = Kinematics(load_robot(name))
+    solver = URTypeIK(kin.model.dh, kin.model.tool_offset_mm)
+    q = _random_regular_q(kin, 60, seed=5)
+    q[20:30, 4] = -kin.model.dh[4, 3]  # theta_5 = 0: wrist singular
+    poses = kin.fk(q)
+    poses[50, :3, 3] += [3000.0, 0.0, 0.0]  # out of reach
+    every = solver.solve(poses, q_seed=q[0])
+    assert np.isnan(every[50]).all() and np.isfinite(every[:20]).all(axis=2).any(axis=1).all()
+    for branch in range(N_BRANCHES):
+        np.testing.assert_array_equal(solver.solve(poses, branch, q[0])[:, 0], every[:, branch])
+
+
 def test_unreachable_poses_are_nan_and_not_ok():
     kin = Kinematics(load_robot("jaka-zu7"))
     solver = URTypeIK(kin.model.dh, kin.model.tool_offset_mm)
