@@ -144,14 +144,17 @@ def corner_indices(points: np.ndarray, closed: bool, scale_mm: float, angle_deg:
     return np.flatnonzero(local_max & (turn > angle_deg))
 
 
-def _smooth_runs(points: np.ndarray, cuts: np.ndarray, sigma_pts: float) -> np.ndarray:
-    """Gaussian smoothing (``sigma_pts`` in points) of every run ``points[cuts[r]:cuts[r+1] + 1]``
-    of the chain ``points`` (n, 2) apart, each run's ends pinned by point reflection (the run is
-    extended past both ends by its odd reflection, repeated as often as the kernel needs, so a
-    straight run stays straight up to its ends). All runs in one filter call."""
-    if sigma_pts <= 0:
-        return points.copy()
-    pad = 2 * (int(4.0 * sigma_pts + 0.5) + 1)  # two passes of a kernel truncated at 4 sigma
+def _smooth_runs(points: np.ndarray, cuts: np.ndarray, sigmas_pts: np.ndarray) -> np.ndarray:
+    """Gaussian smoothing of every run ``points[cuts[r]:cuts[r+1] + 1]`` of the chain ``points``
+    (n, 2) apart, at each width of ``sigmas_pts`` (K,) (sigma in points; <= 0: unsmoothed), each
+    run's ends pinned by point reflection (the run is extended past both ends by its odd
+    reflection, repeated as often as the kernel needs, so a straight run stays straight up to
+    its ends): (K, n, 2). All runs of one width in one filter call; the extension is built once,
+    as long as the widest kernel needs (a narrower one sees the same values within its reach)."""
+    out = np.repeat(points[None], len(sigmas_pts), axis=0)
+    if not np.any(sigmas_pts > 0):
+        return out
+    pad = 2 * (int(4.0 * float(np.max(sigmas_pts)) + 0.5) + 1)  # two passes of a kernel truncated at 4 sigma
     starts, ends = cuts[:-1], cuts[1:]
     m = ends - starts
     size = m + 1 + 2 * pad
@@ -165,13 +168,14 @@ def _smooth_runs(points: np.ndarray, cuts: np.ndarray, sigma_pts: float) -> np.n
     x0, xm = points[starts][run], points[ends][run]
     val = points[starts[run] + np.where(back, 2 * mr - r, r)]
     val = np.where(back[:, None], 2 * xm - val, val) + (2 * q)[:, None] * (xm - x0)
-    once = gaussian_filter1d(val, sigma_pts, axis=0, mode="nearest")
-    out = 2.0 * once - gaussian_filter1d(once, sigma_pts, axis=0, mode="nearest")  # twicing
     inside = (t >= 0) & (t <= mr)
-    smoothed = np.empty_like(points)
-    smoothed[starts[run[inside]] + t[inside]] = out[inside]
-    smoothed[cuts] = points[cuts]
-    return smoothed
+    target = starts[run[inside]] + t[inside]
+    for k, sigma in enumerate(sigmas_pts):
+        if sigma > 0:
+            once = gaussian_filter1d(val, sigma, axis=0, mode="nearest")
+            out[k, target] = (2.0 * once - gaussian_filter1d(once, sigma, axis=0, mode="nearest"))[inside]  # twicing
+            out[k, cuts] = points[cuts]
+    return out
 
 
 def _assemble_knots(chain: np.ndarray, cuts: np.ndarray, corner_points: np.ndarray,
@@ -379,7 +383,7 @@ def smoothed_chains(points: np.ndarray, cuts: np.ndarray, widths: np.ndarray,
     within ``PRECHECK_SHARE`` x ``budget_mm`` of the polyline (level 0 always does)."""
     n = len(points)
     step = float(np.mean(np.linalg.norm(np.diff(points, axis=0), axis=1)))
-    chains = np.stack([_smooth_runs(points, cuts, w / step) for w in widths])  # (K + 1, n, 2)
+    chains = _smooth_runs(points, cuts, np.asarray(widths, dtype=np.float64) / step)  # (K + 1, n, 2)
     top = len(widths) - 1
     if top > 0:
         d = distance(chains[1:].reshape(-1, 2), k=4).reshape(top, n)
