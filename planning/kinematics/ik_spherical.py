@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planning.kinematics.dh import chain_frames
+from planning.kinematics.dh import chain_product, link_basis, link_transforms_from
 
 N_BRANCHES = 8
 _REACH_EPS = 1e-12
@@ -63,6 +63,7 @@ class SphericalWristIK:
         self._tool_inv = np.linalg.inv(tool_offset_mm)
         a, d, alpha, offset = self._dh.T
         self._offset = offset
+        self._basis3 = link_basis(self._dh[:3])  # links 1-3, for R03 of each branch
         self._s_alpha = np.sin(alpha)
         self._lateral = d[1] + d[2]
         self._forearm = float(np.hypot(a[2], d[3]))
@@ -116,7 +117,7 @@ class SphericalWristIK:
         q[..., :3] -= self._offset[:3]
 
         # Wrist: M = R03^T R06 Rx(alpha6)^T = Rz(t4) Rx(a4) Rz(t5) Rx(a5) Rz(t6).
-        r03 = chain_frames(self._dh, q[:, :, :, 0, :3].reshape(-1, 3), upto=3)[:, 3, :3, :3]
+        r03 = chain_product(link_transforms_from(self._basis3, self._offset[:3], q[:, :, :, 0, :3].reshape(-1, 3)))[:, :3, :3]
         r03 = r03.reshape(n, ns, ne, 3, 3)
         m = np.swapaxes(r03, -1, -2) @ (rot @ self._rx6_t)[:, None, None]
         s4a, s5a = sa[3], sa[4]
