@@ -109,8 +109,9 @@ class URTypeIK:
 
         ``q_seed`` (6,) rad gives theta_6 on a path that is wrist-singular throughout (default
         q_6 = 0). Angles are wrapped to (-pi, pi] in theta and then shifted by -theta_offset;
-        callers unwrap and shift by 2 pi as needed. Solving one branch costs about a fifth
-        of all 8 (0.7 us per pose on jaka-zu7).
+        callers unwrap and shift by 2 pi as needed. Solving one branch costs about a quarter
+        of all 8 (about 0.6 us per pose on jaka-zu7 for long paths; a short path costs mostly
+        the fixed ~60 numpy calls).
         """
         if branch is None:
             shoulder, elbow, wrist = _BOTH, _BOTH, _BOTH
