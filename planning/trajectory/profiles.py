@@ -79,6 +79,28 @@ def _solver(dofs: int, period_s: float) -> tuple[Ruckig, InputParameter, RuckigT
     return Ruckig(dofs, period_s), InputParameter(dofs), RuckigTrajectory(dofs)
 
 
+def _input_table(*inputs: np.ndarray | None) -> np.ndarray:
+    """(9, dofs) float64 rows: start, end, v_max, a_max, j_max, then the start / end velocity
+    and the start / end acceleration (None: 0) of :func:`plan_segment`, each flattened.
+
+    Raises:
+        TrajectoryError: the inputs do not all have the start's number of entries.
+    """
+    start = np.asarray(inputs[0], dtype=np.float64).ravel()
+    rest = np.zeros(start.size)
+    rows = [start, *inputs[1:5], *(rest if x is None else x for x in inputs[5:])]
+    try:
+        table = np.array(rows, dtype=np.float64)  # one conversion when every row is (dofs,)
+    except ValueError:
+        table = None
+    if table is None or table.shape != (9, start.size):
+        flat = [np.asarray(x, dtype=np.float64).ravel() for x in rows]
+        if any(x.size != start.size for x in flat):
+            raise TrajectoryError(f"segment inputs must all have {start.size} entries")
+        table = np.array(flat)
+    return table
+
+
 def plan_segment(
     start: np.ndarray,
     end: np.ndarray,
@@ -109,25 +131,16 @@ def plan_segment(
     Raises:
         TrajectoryError: on malformed input (sizes, non-finite values) or a ruckig failure.
     """
-    start = np.asarray(start, dtype=np.float64).ravel()
-    dofs = start.size
-    arrays = [np.asarray(x, dtype=np.float64).ravel() for x in (end, v_max, a_max, j_max)]
-    vels = [
-        np.zeros(dofs) if v is None else np.asarray(v, dtype=np.float64).ravel()
-        for v in (start_velocity, end_velocity, start_acceleration, end_acceleration)
-    ]
-    if any(a.size != dofs for a in arrays + vels):
-        raise TrajectoryError(f"segment inputs must all have {dofs} entries")
-    if not np.isfinite(np.concatenate([start, *arrays, *vels])).all():
+    values = _input_table(start, end, v_max, a_max, j_max, start_velocity, end_velocity, start_acceleration,
+                          end_acceleration)
+    if not np.isfinite(values).all():
         raise TrajectoryError("segment inputs must be finite")
+    dofs = values.shape[1]
+    cur_p, tgt_p, v_lim, a_lim, j_lim, cur_v, tgt_v, cur_a, tgt_a = values.tolist()
     otg, inp, traj = _solver(dofs, float(period_s))
-    inp.current_position = start.tolist()
-    inp.current_velocity = vels[0].tolist()
-    inp.target_position = arrays[0].tolist()
-    inp.target_velocity = vels[1].tolist()
-    inp.current_acceleration = vels[2].tolist()
-    inp.target_acceleration = vels[3].tolist()
-    inp.max_velocity, inp.max_acceleration, inp.max_jerk = (a.tolist() for a in arrays[1:])
+    inp.current_position, inp.current_velocity, inp.current_acceleration = cur_p, cur_v, cur_a
+    inp.target_position, inp.target_velocity, inp.target_acceleration = tgt_p, tgt_v, tgt_a
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = v_lim, a_lim, j_lim
     inp.duration_discretization = DurationDiscretization.Discrete if discrete else DurationDiscretization.Continuous
     inp.minimum_duration = minimum_duration_s
     try:
@@ -141,8 +154,11 @@ def plan_segment(
     profiles = traj.profiles[0]
     if any(p.brake.duration > 0 for p in profiles):
         raise TrajectoryError("segment starts outside the limits (ruckig needed a brake phase)")
-    fields = [(p.t, p.p, p.v, p.a, p.j) for p in profiles]
-    durations, pos, vel, acc, jerk = (np.array(x, dtype=np.float64) for x in zip(*fields))
-    phase_start = np.zeros((dofs, durations.shape[1] + 1))
-    np.cumsum(durations, axis=1, out=phase_start[:, 1:])
-    return Segment(float(traj.duration), start, arrays[0], phase_start, np.stack([pos, vel, acc], axis=2), jerk)
+    # per DOF: the P phase durations and jerks, then position, velocity, acceleration at the P + 1 phase starts
+    timing = np.array([p.t + p.j for p in profiles], dtype=np.float64)
+    phases = timing.shape[1] // 2
+    states = np.array([p.p + p.v + p.a for p in profiles], dtype=np.float64).reshape(dofs, 3, phases + 1)
+    phase_start = np.zeros((dofs, phases + 1))
+    np.cumsum(timing[:, :phases], axis=1, out=phase_start[:, 1:])
+    return Segment(float(traj.duration), values[0], values[1], phase_start, states.transpose(0, 2, 1).copy(),
+                   timing[:, phases:].copy())
