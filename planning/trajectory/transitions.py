@@ -43,6 +43,7 @@ Also the approach from home (travel, lower) and the return to home (lift, travel
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from dataclasses import dataclass
@@ -54,7 +55,7 @@ from scipy.interpolate import make_interp_spline
 
 from planning.errors import TrajectoryError, UnreachableError
 from planning.kinematics import JointLimits, Kinematics
-from planning.trajectory.clearance import job_rule, move_violations
+from planning.trajectory.clearance import MoveRule, job_rule, move_violations
 from planning.trajectory.differences import sample_ratios
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import Segment, plan_segment
@@ -72,7 +73,14 @@ the limit fit where its samples need it)."""
 _TOP_DECELERATION = 0.7
 """Deceleration at the top of a leg that arrives moving, as a fraction of its acceleration
 limit: the vertical turn-around starts in the leg, so the travel need not first ramp its
-acceleration up (on the benchmark 0.7 and 0.9 are as fast, 0.5 and 0 slower)."""
+acceleration up (on the benchmark 0.7 and 0.9 are as fast, 0.5 and 0 slower for legs to the
+clearance)."""
+_FAST_TOP_DECELERATIONS = (-1.0, -0.5, 0.0)
+"""Decelerations (fractions of the acceleration limit; negative: still accelerating upwards)
+also tried at the top of a leg arriving at the highest blend factor. A leg of the leg height is
+over before its acceleration could ramp down: handing the travel a tool still accelerating
+upwards lets the travel's own rise carry it over the clearance (on the bench's jaka-zu7 logo
+nearly every move takes one of these at both ends)."""
 _NEIGHBOURS = 2
 """A leg's own top state is searched among this many blend factors either side of the best
 common one."""
@@ -90,11 +98,10 @@ _LEG_GRID_MM = 0.5
 """Height step of the IK grid a leg's joint path q(h) interpolates, mm."""
 _HEIGHT_TOL_MM = 1e-6
 """How far a leg's height profile may leave [bottom, top] or turn back (rounding), mm."""
-_LOW_REACH = 3.0
-"""A move between contour points at most this many clearance radii apart is also tried with
-legs of the leg height only (beyond two radii the discs leave its middle, where the travel's own
-rise may reach the clearance: on the bench's paper-arm logo moves of 4.2 to 4.4 mm do, 0.18 s
-faster each, and none from 4.7 mm on), mm/mm."""
+_LONG_LOW_LEGS = 2
+"""A move longer than two clearance radii tries legs of this many leg heights below the
+clearance at most (1 and 2 mm by default; higher ones win no move of the bench's logo on either
+preset, and each costs a search)."""
 _REST_PAD = 3
 """Copies of the rest state before (and, less one, after) a move's samples in the limit check:
 every difference stencil touching the move sees its at-rest ends."""
@@ -173,6 +180,22 @@ class LegLine:
         self.top_slope, self.top_curvature = self.path(top, 1)[0], self.path(top, 2)[0]
         self.period_s = p.period_s
         self._legs: dict[tuple[float, float, float], Leg | None] = {}
+
+    def starts(self, q_bottom: np.ndarray, bottom_mm: float | None) -> bool:
+        """Whether the line starts from joint state ``q_bottom`` (rad) at ``bottom_mm`` (None:
+        any bottom height)."""
+        return np.array_equal(self.q_bottom, q_bottom) and (bottom_mm is None or self.bottom_mm == bottom_mm)
+
+    def lowered(self, top_mm: float) -> "LegLine":
+        """The same line ending at ``top_mm`` (mm, between its bottom and its top): its IK path
+        and joint gains (the worst over the whole line: a little conservative) are shared, the
+        legs are its own."""
+        line = copy.copy(self)
+        line.top_mm = top_mm
+        top = np.array([top_mm])
+        line.top_slope, line.top_curvature = self.path(top, 1)[0], self.path(top, 2)[0]
+        line._legs = {}
+        return line
 
     def cartesian_limits(self, margin: float) -> np.ndarray:
         """(3,) speed (mm/s), acceleration (mm/s^2), jerk (mm/s^3) of a leg at ``margin`` of the
@@ -292,6 +315,16 @@ def _mirrored(up: Leg, down: Leg) -> bool:
     return bool(np.any(same & (np.abs(up.top_velocity) > 0.0)))
 
 
+def _low_tops(rule: MoveRule) -> tuple[float, ...]:
+    """Leg tops (mm above the plane) tried below the clearance for a move between two contour
+    points: from the contact height + the leg height up in steps of the leg height, below the
+    clearance; none when the rule has no disc to blend in (radius 0: legs to the clearance)."""
+    if rule.radius_mm <= rule.tol_mm:
+        return ()
+    n = int(math.ceil((rule.clearance_mm - rule.draw_height_mm) / rule.leg_height_mm - 1e-9)) - 1
+    return tuple(rule.draw_height_mm + k * rule.leg_height_mm for k in range(1, n + 1))
+
+
 class TransitPlanner:
     """Plans the moves of one job (robot, plane, limits, parameters fixed)."""
 
@@ -301,8 +334,11 @@ class TransitPlanner:
         self.limits = limits
         self.params = params
         self._lines: dict[tuple[float, float, float], LegLine] = {}
-        self._tops: list[Top] = [(b, _TOP_DECELERATION if b > 0 else 0.0) for b in params.blend_factors]
+        fast = max(params.blend_factors)
+        self._tops: list[Top] = ([(fast, d) for d in _FAST_TOP_DECELERATIONS] if fast > 0 else []) + [
+            (b, _TOP_DECELERATION if b > 0 else 0.0) for b in params.blend_factors]
         self._rule = job_rule(params)
+        self._low_tops = _low_tops(self._rule)
 
     def leg_poses(self, xy: np.ndarray, heights: np.ndarray) -> np.ndarray:
         """(N, 4, 4) tool poses (mm) ``heights`` (N,) mm above plane point ``xy`` (mm) along a
@@ -321,11 +357,15 @@ class TransitPlanner:
     def line(self, xy: np.ndarray, q_bottom: np.ndarray, top_mm: float, bottom_mm: float | None = None) -> LegLine:
         """The leg line above ``xy`` (mm) from ``q_bottom`` (rad) at ``bottom_mm`` (default the
         contact height) to ``top_mm``, reused when the same point, bottom state and top come
-        again (a closed contour's exit is its entry)."""
+        again (a closed contour's exit is its entry); a top below the clearance shares the IK
+        path of the line to the clearance."""
         key = (float(xy[0]), float(xy[1]), float(top_mm))
         line = self._lines.get(key)
-        if line is None or not np.array_equal(line.q_bottom, q_bottom) or (bottom_mm is not None and line.bottom_mm != bottom_mm):
-            line = self._lines[key] = LegLine(self, xy, q_bottom, top_mm, bottom_mm)
+        if line is None or not line.starts(q_bottom, bottom_mm):
+            clearance = float(self.params.clearance_mm)
+            line = LegLine(self, xy, q_bottom, max(top_mm, clearance), bottom_mm) if top_mm >= clearance else (
+                self.line(xy, q_bottom, clearance, bottom_mm).lowered(top_mm))
+            self._lines[key] = line
         return line
 
     def _candidate(
@@ -370,12 +410,12 @@ class TransitPlanner:
 
     def _search(
         self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None],
-        margins: tuple[float, float],
+        margins: tuple[float, float], below: float,
     ) -> tuple[_Candidate, np.ndarray] | None:
         """The fastest clear candidate found with the same top state at both legs, then improved
         by changing the lift's top state alone and then the lower leg's (the two ends of a move
         differ: a different blend at each is often a few periods faster); None if none is clear."""
-        best = self._fastest_clear(q_from, q_to, lines, [(t, t) for t in self._tops], margins, math.inf)
+        best = self._fastest_clear(q_from, q_to, lines, [(t, t) for t in self._tops], margins, below)
         if best is None or lines[0] is None or lines[1] is None:
             return best
         for side in (0, 1):
@@ -387,7 +427,8 @@ class TransitPlanner:
         return best
 
     def _fit(
-        self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None], extra_mm: float
+        self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None], extra_mm: float,
+        below: float = math.inf,
     ) -> Transit | None:
         """Fastest clear move whose samples keep the joint limits, the legs' margins lowered as
         far as needed (module docstring); None if no candidate keeps the clearance.
@@ -398,7 +439,7 @@ class TransitPlanner:
         margins = (_LEG_MARGIN, _LEG_MARGIN)
         ratios = np.zeros(2)
         for _ in range(_MAX_FITS):
-            found = self._search(q_from, q_to, lines, margins)
+            found = self._search(q_from, q_to, lines, margins, below)
             if found is None:
                 return None
             cand, q = found
@@ -414,17 +455,6 @@ class TransitPlanner:
             f"a move still exceeds the joint limits (worst lift / lower usage {np.round(ratios, 3).tolist()}) "
             f"after {_MAX_FITS} slower plans of its legs"
         )
-
-    def _fit_low(self, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray, xy_to: np.ndarray,
-                 tops: tuple[float, ...]) -> Transit | None:
-        """The move between two contour points with legs below the clearance: the first of the
-        leg tops ``tops`` (mm above the plane) with which a move keeps the rule, or None."""
-        for top in tops:
-            lines = (self.line(xy_from, q_from, top), self.line(xy_to, q_to, top))
-            move = self._fit(q_from, q_to, lines, top - self.params.clearance_mm)
-            if move is not None:
-                return move
-        return None
 
     def plan(self, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray | None, xy_to: np.ndarray | None,
              lift_from_mm: float | None = None) -> Transit:
@@ -444,20 +474,37 @@ class TransitPlanner:
         p = self.params
         q_from = np.asarray(q_from, dtype=np.float64)
         q_to = np.asarray(q_to, dtype=np.float64)
-        # a hop whose ends are within twice the clearance radius of each other may stay inside
-        # the two discs: legs of the leg height, else halfway to the clearance, tried first and
-        # kept if clear; a move a little longer (up to _LOW_REACH radii) is tried with legs of
-        # the leg height too and kept if clear and faster
-        low = self._rule.draw_height_mm + self._rule.leg_height_mm
-        low_move = None
-        if xy_from is not None and xy_to is not None and low < p.clearance_mm - 1e-9:
+        move = None
+        if xy_from is not None and xy_to is not None:
+            # between two contour points legs below the clearance (from the leg height up, one
+            # leg height at a time) are tried too, each move kept only if FK keeps the rule (the
+            # travel's own rise carries the tool over the clearance away from the ends). A hop
+            # inside the two discs (ends at most two radii apart) takes the first clear one:
+            # legs to the clearance are not tried. A longer move first plans those, and then
+            # keeps a lower one only if faster (slower candidates are not evaluated).
             hop = float(np.linalg.norm(np.asarray(xy_to) - np.asarray(xy_from)))
-            if hop <= 2.0 * self._rule.radius_mm:
-                low_move = self._fit_low(q_from, q_to, xy_from, xy_to, (low, 0.5 * (low + p.clearance_mm)))
-                if low_move is not None:
-                    return low_move
-            elif hop <= _LOW_REACH * self._rule.radius_mm:
-                low_move = self._fit_low(q_from, q_to, xy_from, xy_to, (low,))
+            if hop > 2.0 * self._rule.radius_mm:
+                move = self._lifted(q_from, q_to, xy_from, xy_to, lift_from_mm)
+            for top in self._low_tops if hop <= 2.0 * self._rule.radius_mm else self._low_tops[:_LONG_LOW_LEGS]:
+                lines = (self.line(xy_from, q_from, top), self.line(xy_to, q_to, top))
+                below = math.inf if move is None else len(move.q)
+                move = self._fit(q_from, q_to, lines, top - p.clearance_mm, below) or move
+                if move is not None and hop <= 2.0 * self._rule.radius_mm:
+                    return move
+        if move is None:
+            move = self._lifted(q_from, q_to, xy_from, xy_to, lift_from_mm)
+        if move is None:
+            raise TrajectoryError(
+                f"no move keeps the tool above the {p.clearance_mm} mm clearance, even lifted "
+                f"{p.max_extra_lift_mm} mm more; raise clearance_mm or move the work plane"
+            )
+        return move
+
+    def _lifted(self, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray | None, xy_to: np.ndarray | None,
+                lift_from_mm: float | None) -> Transit | None:
+        """The move of :meth:`plan` with legs to the clearance, raised by ``clearance_step_mm``
+        until one keeps the rule (at most ``max_extra_lift_mm``); None if none does."""
+        p = self.params
         extra = 0.0
         while extra <= p.max_extra_lift_mm + 1e-9:
             top = p.clearance_mm + extra
@@ -465,10 +512,7 @@ class TransitPlanner:
                      None if xy_to is None else self.line(xy_to, q_to, top))
             move = self._fit(q_from, q_to, lines, extra)
             if move is not None:
-                return low_move if low_move is not None and low_move.duration_s < move.duration_s else move
+                return move
             extra += p.clearance_step_mm
             log.info("travel dips below the clearance; lifting %.1f mm higher", extra)
-        raise TrajectoryError(
-            f"no move keeps the tool above the {p.clearance_mm} mm clearance, even lifted "
-            f"{p.max_extra_lift_mm} mm more; raise clearance_mm or move the work plane"
-        )
+        return None
