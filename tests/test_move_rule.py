@@ -84,6 +84,7 @@ def test_validator_fails_a_move_that_dips_below_the_clearance_away_from_its_ends
     kin, plane, contours, traj = job
     assert validate(traj, kin, kin.model.limits, contours, in_order(2), plane, PARAMS).passed
     seg = next(s for s in traj.segments if s.kind == "transit")
+    assert seg.extra_lift_mm < 0.0  # a move of legs below the clearance, its travel rising over it
     idx = np.arange(seg.start - 1, seg.end + 1)
     local = plane.to_plane(kin.fk(traj.q[idx])[:, :3, 3])
     d = np.minimum(np.linalg.norm(local[:, :2] - local[0, :2], axis=1),
@@ -131,45 +132,63 @@ def keeps_rule_by_hand(local: np.ndarray, a: np.ndarray, b: np.ndarray, tol: flo
                 and np.all(h[np.minimum(d_a, d_b) > 2.0 + tol] >= 5.0 - tol))
 
 
-@pytest.mark.parametrize("length_mm", [4.2, 4.5, 5.5])
-def test_moves_a_little_longer_than_two_radii_are_tried_low_and_keep_the_rule(monkeypatch, length_mm) -> None:
-    """Just beyond twice the clearance radius, legs of the leg height are tried too: the move
-    kept is clear (checked by hand from FK) and never slower than the one with legs to the
-    clearance (the planner before, _LOW_REACH = 2); on the paper arm most are faster."""
-    import planning.trajectory.transitions as transitions
+def preset(robot: str):
     from planning.kinematics import Kinematics, load_robot
 
-    model = load_robot("paper-arm")
-    kin = Kinematics(model)
-    plane = model.default_work_plane
-    faster = 0
+    model = load_robot(robot)
+    return model, Kinematics(model), model.default_work_plane
+
+
+def legs_to_the_clearance_only(monkeypatch, kin, plane, limits) -> TransitPlanner:
+    """The planner with no leg top below the clearance (as for any move longer than three
+    radii before)."""
+    import planning.trajectory.transitions as transitions
+
+    monkeypatch.setattr(transitions, "_low_tops", lambda rule: ())
+    planner = TransitPlanner(kin, plane, limits, PARAMS)
+    monkeypatch.undo()
+    return planner
+
+
+@pytest.mark.parametrize("robot", ["jaka-zu7", "paper-arm"])
+@pytest.mark.parametrize("length_mm", [4.5, 8.0, 16.0])
+def test_moves_longer_than_two_radii_are_tried_low_and_keep_the_rule(monkeypatch, robot, length_mm) -> None:
+    """Beyond twice the clearance radius, legs below the clearance are tried too: the move kept
+    is clear (checked by hand from FK), within the joint limits at every sample (finite
+    differences, at rest before and after), and never slower than the one with legs to the
+    clearance; on the jaka-zu7, whose travel rises fast off 1 mm legs, most are faster."""
+    from planning.trajectory.differences import limit_ratios
+
+    model, kin, plane = preset(robot)
+    lim = model.limits
+    full_planner = legs_to_the_clearance_only(monkeypatch, kin, plane, lim)
+    planner = TransitPlanner(kin, plane, lim, PARAMS)
+    faster = low = 0
     for angle in np.linspace(0.0, 2.0 * np.pi, 6, endpoint=False):
         a = np.array([10.0, -20.0])
         b = a + length_mm * np.array([np.cos(angle), np.sin(angle)])
         qa, qb = (kin.ik(plane.tool_poses(p[None], 0.0)[0], model.home_q).q[0] for p in (a, b))
-        move = TransitPlanner(kin, plane, model.limits, PARAMS).plan(qa, qb, a, b)
-        monkeypatch.setattr(transitions, "_LOW_REACH", 2.0)
-        before = TransitPlanner(kin, plane, model.limits, PARAMS).plan(qa, qb, a, b)
-        monkeypatch.undo()
-        local = plane.to_plane(kin.fk(np.vstack([qa, move.q]))[:, :3, 3])
+        move = planner.plan(qa, qb, a, b)
+        full = full_planner.plan(qa, qb, a, b)
+        q = np.vstack([qa, move.q])
+        local = plane.to_plane(kin.fk(q)[:, :3, 3])
         assert keeps_rule_by_hand(local, a, b)
         assert np.linalg.norm(local[-1, :2] - b) < 1e-6 and abs(local[-1, 2]) < 1e-6
-        assert move.duration_s <= before.duration_s
-        faster += move.duration_s < before.duration_s
-    if length_mm < 5.0:
-        assert faster >= 3
+        padded = np.vstack([q[:1], q[:1], q, q[-1:], q[-1:]])
+        assert np.all(limit_ratios(padded, PARAMS.period_s, lim.v_max, lim.a_max, lim.j_max) <= 1.0)
+        assert move.duration_s <= full.duration_s
+        faster += move.duration_s < full.duration_s
+        low += move.extra_lift_mm < 0.0
+    if robot == "jaka-zu7":
+        assert faster >= 4 and low >= 4
 
 
 @pytest.mark.parametrize("robot", ["jaka-zu7", "paper-arm"])
 def test_hops_on_the_presets_stay_below_the_clearance_and_keep_the_rule(robot) -> None:
-    """A hop inside the two discs takes legs of the leg height, or halfway to the clearance
-    where the travel between 1 mm legs sags below 1 mm (the jaka-zu7's joint-space travel
-    does): never the legs to the clearance, clear by hand, faster than those."""
-    from planning.kinematics import Kinematics, load_robot
-
-    model = load_robot(robot)
-    kin = Kinematics(model)
-    plane = model.default_work_plane
+    """A hop inside the two discs takes the lowest clear legs: of the leg height, or a leg
+    height or more higher where the travel between 1 mm legs sags below 1 mm (the jaka-zu7's
+    joint-space travel can): never the legs to the clearance, clear by hand, faster than those."""
+    model, kin, plane = preset(robot)
     for angle, length_mm in zip(np.linspace(0.0, 2.0 * np.pi, 5, endpoint=False), (0.7, 1.5, 2.5, 3.3, 3.9)):
         a = np.array([-15.0, 12.0])
         b = a + length_mm * np.array([np.cos(angle), np.sin(angle)])

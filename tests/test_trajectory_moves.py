@@ -75,22 +75,40 @@ def assert_clear(kin, plane, params, q) -> np.ndarray:
     return h
 
 
-def test_transit_meets_its_boundary_states_and_keeps_clearance() -> None:
-    kin, plane, params, planner = setup()
+def assert_rule(kin, plane, params, q, a, b, tol: float = 1e-3) -> np.ndarray:
+    """The move rule over ``q`` (first = the start state on plane point ``a``, last on ``b``),
+    checked here from FK: straight along the normal up to the leg height above ``a`` and from it
+    down onto ``b``, at or above the leg height in between, at or above the clearance farther
+    than the radius from both ends, never below the contact; returns the heights, mm."""
+    local = plane.to_plane(kin.fk(q)[:, :3, 3])
+    h, xy = local[:, 2], local[:, :2]
+    d_a, d_b = np.linalg.norm(xy - a, axis=1), np.linalg.norm(xy - b, axis=1)
+    up = np.flatnonzero(h >= params.draw_height_mm + params.leg_height_mm - tol)
+    assert up.size
+    assert np.all(d_a[: up[0]] <= tol) and np.all(d_b[up[-1] + 1:] <= tol)
+    assert np.all(h[up[0]: up[-1] + 1] >= params.draw_height_mm + params.leg_height_mm - tol)
+    assert np.all(h[np.minimum(d_a, d_b) > params.clearance_radius_mm + tol] >= params.clearance_mm - tol)
+    assert h.min() >= params.draw_height_mm - 1e-6
+    return h
+
+
+@pytest.mark.parametrize("radius_mm", [0.0, 2.0])
+def test_transit_meets_its_boundary_states_and_keeps_the_rule(radius_mm: float) -> None:
+    # radius 0: legs straight up to the clearance; 2 mm (default): legs of 1 mm, the travel's
+    # own rise reaching the clearance within 2 mm of the ends
+    kin, plane, params, planner = setup(clearance_radius_mm=radius_mm)
     a, b = (0.0, 0.0), (40.0, 25.0)
     qa, qb, move, q = plan_between(kin, plane, planner, a, b)
     np.testing.assert_allclose(q[-1], qb, atol=1e-9)
     assert move.duration_s == pytest.approx(len(move.q) * DT)
     # at rest at both ends: first and last differences vanish
     assert np.abs(q[1] - q[0]).max() < 1e-4 and np.abs(q[-1] - q[-2]).max() < 1e-4
-    h = heights(kin, plane, q)
-    top = np.flatnonzero(h >= params.clearance_mm - 1e-3)
-    assert top.size and np.all(h[top[0]: top[-1] + 1] >= params.clearance_mm - 1e-3)
-    assert h.min() >= -1e-6
-    # lift and lower legs are straight along the normal above the exit / entry
-    xy = plane.to_plane(kin.fk(q)[:, :3, 3])[:, :2]
-    np.testing.assert_allclose(xy[: top[0]], np.broadcast_to(a, (top[0], 2)), atol=1e-6)
-    np.testing.assert_allclose(xy[top[-1] + 1:], np.broadcast_to(b, (len(q) - top[-1] - 1, 2)), atol=1e-6)
+    h = assert_rule(kin, plane, params, q, a, b)
+    if radius_mm == 0.0:
+        assert_clear(kin, plane, params, q)
+    else:
+        assert move.extra_lift_mm < 0.0  # legs below the clearance
+        assert h.max() >= params.clearance_mm
     assert np.all(limit_ratios(q, DT, kin.model.limits.v_max, kin.model.limits.a_max, kin.model.limits.j_max) <= 1.0)
 
 
@@ -161,12 +179,14 @@ def test_the_limit_fit_lowers_an_overshooting_leg(monkeypatch) -> None:
 
 
 @pytest.mark.parametrize("bend", [0.01, -0.03])
-def test_curved_leg_lines_keep_the_joint_limits(bend: float) -> None:
+def test_curved_leg_lines_keep_the_joint_limits(monkeypatch, bend: float) -> None:
     # a curved joint path adds q'' hdot^2 and 3 q'' hdot hddot to a leg's joint acceleration
     # and jerk: at the full margin that would overshoot, so the fit lowers the legs' margins
+    # (legs arriving decelerating only: one arriving at zero acceleration may need no fit)
+    monkeypatch.setattr(transitions, "_FAST_TOP_DECELERATIONS", ())
     kin = BentGantry(bend)
     plane = flat_plane()
-    params = TrajectoryParams()
+    params = TrajectoryParams(clearance_radius_mm=0.0)  # legs to the clearance: long enough to bend
     planner = TransitPlanner(kin, plane, kin.model.limits, params)
     a, b = (0.0, 0.0), (30.0, -10.0)
     qa, qb, move, q = plan_between(kin, plane, planner, a, b)

@@ -3,35 +3,40 @@
 Also the approach from home (travel, lower) and the return to home (lift, travel).
 
 - Lift / lower legs are straight lines along the plane normal above the exit / entry point: a
-  1-DOF ruckig profile in height from rest at the contact height to the top (clearance + any
-  extra lift), where it arrives moving up at ``v_top`` and decelerating at ``a_top``, mapped
-  through the leg's joint path q(h) (IK on a fine height grid, quintic interpolation:
-  :class:`LegLine`). The lower leg is the time reverse of a lift leg. Straight legs never drag
-  the tool sideways over the work. A leg's Cartesian limits are ``margin`` x each joint limit /
-  max |dq/dh| along it (at most the ``lift_*`` parameters; rounded down to a 0.5 % ladder so
-  that the height profiles of the job's legs are a few memoised ones).
+  1-DOF ruckig profile in height from rest at the contact height to the top (the leg height
+  and up, the clearance, or the clearance + any extra lift), where it arrives moving up at
+  ``v_top`` with acceleration ``-a_top``, mapped through the leg's joint path q(h) (IK on a
+  fine height grid up to the clearance, quintic interpolation: :class:`LegLine`; lower tops
+  share it). The lower leg is the time reverse of a lift leg. Straight legs never drag the
+  tool sideways over the work. A leg's Cartesian limits are ``margin`` x each joint limit /
+  max |dq/dh| along its line (at most the ``lift_*`` parameters; rounded down to a 0.5 %
+  ladder so that the height profiles of the job's legs are a few memoised ones).
 - The travel is one 6-DOF joint-space ruckig segment, at the joint limits, from the joint state
   at the top of the lift leg (q, qdot = q' v_top, qddot = q'' v_top^2 - q' a_top) to the joint
   state at the top of the lower leg, so the motion does not stop at the lifted points and the
   vertical turn-around continues through the travel (intermediate waypoints are not available
   offline). A joint whose end state would mirror its start exactly (ruckig cannot plan that)
-  gets a lower leg decelerating a little harder (:func:`_mirrored`).
+  gets a lower leg decelerating a little harder (:func:`_mirrored`). Legs and travel keep
+  their time-optimal durations; only the move's total is rounded up to whole periods, the
+  travel stretched to fill it and sampled off its own start (:class:`_Candidate`).
 - Candidates: each leg's top state is (blend, deceleration): v_top = ``blend`` x the highest
   speed the leg can reach within its length, a_top = ``_TOP_DECELERATION`` x its acceleration
-  limit (0 when v_top = 0: the tool must not start falling at the top), for each blend factor.
-  A candidate is accepted only if FK of its samples keeps the move rule of :mod:`.clearance`
-  (straight legs of ``leg_height_mm``, at or above the clearance farther than
-  ``clearance_radius_mm`` from both ends, never below the contact height). The fastest clear
-  one with the same top state at both legs is taken, then each leg's top state alone is
-  searched among the ``_NEIGHBOURS`` nearest blend factors (the two ends of a move differ). If
-  no candidate is clear, the tops are raised by ``clearance_step_mm`` and all are tried again,
-  up to ``max_extra_lift_mm``; a dip is never accepted. A hop between points at most
-  2 ``clearance_radius_mm`` apart (every point between them can lie within a radius of one
-  end) is first tried with legs of ``leg_height_mm`` only, then (where the joint-space travel
-  between such legs sags below the leg height, as on the jaka-zu7) with legs halfway to the
-  clearance, so it need not climb to the clearance; a move up to ``_LOW_REACH`` radii long is
-  tried with legs of ``leg_height_mm`` too, and takes them if the travel's own rise keeps the
-  rule and is faster than the legs to the clearance.
+  limit (0 when v_top = 0: the tool must not start falling at the top), for each blend factor;
+  at the highest blend factor also each of ``_FAST_TOP_DECELERATIONS`` (zero, or still
+  accelerating upwards). A candidate is accepted only if FK of its samples keeps the move rule
+  of :mod:`.clearance` (straight legs of ``leg_height_mm``, at or above it in between, at or
+  above the clearance farther than ``clearance_radius_mm`` from both ends, never below the
+  contact height). The fastest clear one with the same top state at both legs is taken, then
+  each leg's top state alone is searched among the ``_NEIGHBOURS`` nearest top states (the two
+  ends of a move differ). If no candidate is clear, the tops are raised by
+  ``clearance_step_mm`` and all are tried again, up to ``max_extra_lift_mm``; a dip is never
+  accepted. Between two contour points the legs may end below the clearance, the travel's own
+  rise carrying the tool over it away from the ends: a hop between points at most 2
+  ``clearance_radius_mm`` apart (every point between them can lie within a radius of one end)
+  takes the first clear move with legs of 1, 2, ... leg heights below the clearance (on the
+  jaka-zu7 the joint-space travel between 1 mm legs can sag below 1 mm), before legs to the
+  clearance; a longer move takes legs of ``_LONG_LOW_LEGS`` leg heights or fewer where they
+  keep the rule and are faster than the legs to the clearance.
 - Limit fit: legs start at ``_LEG_MARGIN`` of the joint limits. The leg path's curvature terms
   (q'' hdot^2, 3 q'' hdot hddot, ...) and the 8 ms sampling are not in that bound, so the
   chosen candidate's finite-difference v, a, j (the validator's definition, with the rest states
@@ -59,7 +64,7 @@ from planning.trajectory.clearance import MoveRule, job_rule, move_violations
 from planning.trajectory.differences import sample_ratios
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import Segment, plan_segment
-from planning.trajectory.timing import reachable_speed, sample_times
+from planning.trajectory.timing import reachable_speed
 from planning.workplane import WorkPlane
 
 log = logging.getLogger(__name__)
@@ -96,12 +101,14 @@ _LIMIT_LADDER = 1.005
 profiles of most legs of a job are the same few (memoised)."""
 _LEG_GRID_MM = 0.5
 """Height step of the IK grid a leg's joint path q(h) interpolates, mm."""
+_GRID_TOL = 1e-9
+"""Durations within this many periods of a whole number of periods count as whole."""
 _HEIGHT_TOL_MM = 1e-6
 """How far a leg's height profile may leave [bottom, top] or turn back (rounding), mm."""
 _LONG_LOW_LEGS = 2
-"""A move longer than two clearance radii tries legs of this many leg heights below the
-clearance at most (1 and 2 mm by default; higher ones win no move of the bench's logo on either
-preset, and each costs a search)."""
+"""A move longer than two clearance radii tries legs of at most this many leg heights below the
+clearance (2 mm by default: on the bench's logo legs of 3 and 4 mm win no move on the jaka-zu7
+and 0.5 s of 32 on the paper arm, for twice the search time)."""
 _REST_PAD = 3
 """Copies of the rest state before (and, less one, after) a move's samples in the limit check:
 every difference stencil touching the move sees its at-rest ends."""
@@ -144,11 +151,16 @@ class Leg:
     """A straight lift leg above a plane point, from rest at the contact height to the top.
 
     Attributes:
-        q: (m + 1, 6) samples every period from the bottom (rest) to the top, rad.
-        top_velocity, top_acceleration: (6,) joint state at the top, rad/s, rad/s^2 (moving up).
+        q: (m + 1, 6) samples every period from the bottom (rest), rad: the last at or before
+            the top (m = floor(duration / period)).
+        duration_s: time from the bottom to the top, s (not a whole number of periods).
+        top_position, top_velocity, top_acceleration: (6,) joint state at the top, rad, rad/s,
+            rad/s^2 (moving up).
     """
 
     q: np.ndarray
+    duration_s: float
+    top_position: np.ndarray
     top_velocity: np.ndarray
     top_acceleration: np.ndarray
 
@@ -176,8 +188,7 @@ class LegLine:
         self.path = make_interp_spline(h, planner.ik_above(self.xy, h, self.q_bottom), k=5)
         gain = np.abs(self.path(h, 1)).max(axis=0) + 1e-12
         self.joint_share = np.array([np.min(x / gain) for x in (lim.v_max, lim.a_max, lim.j_max)])
-        top = np.array([top_mm])
-        self.top_slope, self.top_curvature = self.path(top, 1)[0], self.path(top, 2)[0]
+        self._set_top(top_mm)
         self.period_s = p.period_s
         self._legs: dict[tuple[float, float, float], Leg | None] = {}
 
@@ -191,11 +202,16 @@ class LegLine:
         and joint gains (the worst over the whole line: a little conservative) are shared, the
         legs are its own."""
         line = copy.copy(self)
-        line.top_mm = top_mm
-        top = np.array([top_mm])
-        line.top_slope, line.top_curvature = self.path(top, 1)[0], self.path(top, 2)[0]
+        line._set_top(top_mm)
         line._legs = {}
         return line
+
+    def _set_top(self, top_mm: float) -> None:
+        """End the line at ``top_mm`` (mm): the joint position, slope dq/dh and curvature
+        d2q/dh2 there."""
+        self.top_mm = top_mm
+        top = np.array([top_mm])
+        self.top_position, self.top_slope, self.top_curvature = (self.path(top, k)[0] for k in range(3))
 
     def cartesian_limits(self, margin: float) -> np.ndarray:
         """(3,) speed (mm/s), acceleration (mm/s^2), jerk (mm/s^3) of a leg at ``margin`` of the
@@ -215,37 +231,40 @@ class LegLine:
             if law is None:
                 self._legs[key] = None
             else:
-                h, v_top, a_top = law
-                self._legs[key] = Leg(self.path(self.bottom_mm + h), self.top_slope * v_top,
-                                      self.top_curvature * v_top**2 - self.top_slope * a_top)
+                h, v_top, a_top, duration_s = law
+                self._legs[key] = Leg(self.path(self.bottom_mm + h), duration_s, self.top_position,
+                                      self.top_slope * v_top, self.top_curvature * v_top**2 - self.top_slope * a_top)
         return self._legs[key]
 
 
 @lru_cache(maxsize=4096)
 def _height_law(
     length_mm: float, v: float, a: float, j: float, blend: float, deceleration: float, period_s: float
-) -> tuple[np.ndarray, float, float] | None:
-    """Samples every period of a lift's height above the bottom (mm, 0 .. ``length_mm``; the last
-    exactly the length), its top speed v_top (mm/s) and deceleration a_top (mm/s^2) under the
-    leg limits ``v``, ``a``, ``j`` (mm/s, mm/s^2, mm/s^3); None if the top state cannot be
-    reached without leaving the leg or turning back. Memoised: the ladder-rounded limits of most
-    legs of a job coincide."""
+) -> tuple[np.ndarray, float, float, float] | None:
+    """A lift's time-optimal height law above the bottom under the leg limits ``v``, ``a``, ``j``
+    (mm/s, mm/s^2, mm/s^3): its samples every period from the bottom (mm, 0 .. ``length_mm``;
+    the last at or before the top), top speed v_top (mm/s), deceleration a_top (mm/s^2) and
+    duration (s, not rounded to periods: the move rounds its total, see :class:`_Candidate`);
+    None if the top state cannot be reached without leaving the leg or turning back. Memoised:
+    the ladder-rounded limits of most legs of a job coincide."""
     one = np.ones(1)
     v_top = blend * reachable_speed(0.0, length_mm, a, j, v)
     a_top = deceleration * a
     try:
         seg = plan_segment(0.0 * one, length_mm * one, v * one, a * one, j * one, period_s, None, v_top * one,
-                           None, -a_top * one)
+                           None, -a_top * one, discrete=False)
     except TrajectoryError:
         return None
-    h = seg.evaluate(sample_times(seg.duration_s, period_s))[0][:, 0]
+    t = np.arange(int(math.floor(seg.duration_s / period_s + _GRID_TOL)) + 1) * period_s
+    h = np.append(seg.evaluate(t)[0][:, 0], length_mm)
     if (np.diff(h).min(initial=0.0) < -_HEIGHT_TOL_MM or h.min() < -_HEIGHT_TOL_MM
             or h.max() > length_mm + _HEIGHT_TOL_MM):
         return None
-    h = np.clip(h, 0.0, length_mm)
-    h[-1] = length_mm
+    h = np.clip(h[:-1], 0.0, length_mm)
+    if t[-1] >= seg.duration_s - _GRID_TOL * period_s:
+        h[-1] = length_mm
     h.flags.writeable = False
-    return h, v_top, a_top
+    return h, v_top, a_top, seg.duration_s
 
 
 def clear_leg_memo() -> None:
@@ -253,37 +272,73 @@ def clear_leg_memo() -> None:
     _height_law.cache_clear()
 
 
-@dataclass(frozen=True)
+@dataclass
 class _Candidate:
-    """One candidate move: optional lift leg, the joint-space travel, optional lower leg."""
+    """One candidate move: optional lift leg, the joint-space travel, optional lower leg.
+
+    The legs' and the travel's time-optimal durations T1, T2, T3 are not whole periods; the move
+    takes N = ceil((T1 + T2 + T3) / period) periods, the travel stretched to N period - T1 - T3
+    (ruckig ``minimum_duration``, planned when the samples are first asked for): sample k is the
+    lift's k-th, the travel's at k period - T1, or the lower leg's (N - k)-th from its bottom, so
+    only the move's end is on the leg grid, and one rounding is lost per move instead of three.
+    """
 
     up: Leg | None
     travel: Segment
     down: Leg | None
     tops: tuple[Top, Top]
     period_s: float
+    limits: tuple[np.ndarray, np.ndarray, np.ndarray]
+    periods: int = 0
+    stretched: Segment | None = None
+
+    def __post_init__(self) -> None:
+        self.periods = max(int(math.ceil(self._t_legs + self.travel.duration_s / self.period_s - _GRID_TOL)), 1)
 
     @property
-    def periods(self) -> int:
-        """Samples after the start state (= duration in periods)."""
-        return self._leg_periods(self.up) + self._travel_periods + self._leg_periods(self.down)
+    def _t_up(self) -> float:
+        """T1, s (0 without a lift leg)."""
+        return 0.0 if self.up is None else self.up.duration_s
 
     @property
-    def _travel_periods(self) -> int:
-        """Periods of the travel segment."""
-        return int(round(self.travel.duration_s / self.period_s))
+    def _t_legs(self) -> float:
+        """(T1 + T3) / period."""
+        return (self._t_up + (0.0 if self.down is None else self.down.duration_s)) / self.period_s
 
-    @staticmethod
-    def _leg_periods(leg: Leg | None) -> int:
-        """Periods of a leg (0 if there is none)."""
-        return 0 if leg is None else len(leg.q) - 1
+    def stretch(self, below: float) -> bool:
+        """Plan the travel to make the move a whole number of periods, at least ``periods``
+        (one more at a time while ruckig cannot take that duration exactly, while fewer than
+        ``below``); False if it cannot."""
+        while self.periods < below:
+            target = (self.periods - self._t_legs) * self.period_s
+            if target <= self.travel.duration_s + _GRID_TOL * self.period_s:
+                self.stretched = self.travel
+                return True
+            v, a, j = self.limits
+            state = self.travel.phase_state
+            try:
+                seg = plan_segment(self.travel.start, self.travel.end, v, a, j, self.period_s,
+                                   state[:, 0, 1], state[:, -1, 1], state[:, 0, 2], state[:, -1, 2],
+                                   discrete=False, minimum_duration_s=target)
+            except TrajectoryError:
+                return False
+            if abs(seg.duration_s - target) <= _GRID_TOL * self.period_s:
+                self.stretched = seg
+                return True
+            self.periods += 1
+        return False
 
     def samples(self) -> np.ndarray:
-        """(n, 6) samples after the start state, every period, rad."""
+        """(n, 6) samples after the start state, every period, rad (after :meth:`stretch`)."""
+        if self.stretched is None:
+            raise TrajectoryError("a move's samples were asked for before its travel was stretched")
+        n_up = 0 if self.up is None else len(self.up.q) - 1
+        first_down = self.periods + 1 if self.down is None else max(self.periods - len(self.down.q) + 1, n_up + 1)
+        k = np.arange(n_up + 1, first_down)
         parts = [] if self.up is None else [self.up.q[1:]]
-        parts.append(self.travel.evaluate(sample_times(self.travel.duration_s, self.period_s)[1:])[0])
+        parts.append(self.stretched.evaluate(k * self.period_s - self._t_up)[0])
         if self.down is not None:
-            parts.append(self.down.q[::-1][1:])
+            parts.append(self.down.q[self.periods - first_down:: -1])
         return np.vstack(parts)
 
     def leg_ratios(self, q_from: np.ndarray, q: np.ndarray, limits: JointLimits) -> np.ndarray:
@@ -292,7 +347,9 @@ class _Candidate:
         leg there is if one is missing), at rest before ``q_from`` and after ``q`` (rad)."""
         padded = np.vstack([np.repeat(q_from[None], _REST_PAD, axis=0), q,
                             np.repeat(q[-1:], _REST_PAD - 1, axis=0)])
-        split = _REST_PAD - 1 + self._leg_periods(self.up) + self._travel_periods // 2
+        n_up = 0 if self.up is None else len(self.up.q) - 1
+        n_down = 0 if self.down is None else len(self.down.q) - 1
+        split = _REST_PAD - 1 + n_up + (self.periods - n_up - n_down) // 2
         if self.up is None:
             split = 0
         elif self.down is None:
@@ -307,7 +364,7 @@ def _mirrored(up: Leg, down: Leg) -> bool:
     joint gain, as a SCARA's vertical axis or a gantry has). That degenerate input makes ruckig
     0.19 fail, or crash the process; the lower leg is then planned with its deceleration
     fraction raised by ``_MIRROR_NUDGE`` (the move still reports the top state asked for)."""
-    same = np.abs(up.q[-1] - down.q[-1]) <= 1e-12
+    same = np.abs(up.top_position - down.top_position) <= 1e-12
     if not same.any():  # the common case: a cheap exit
         return False
     for a, b in ((up.top_velocity, down.top_velocity), (up.top_acceleration, down.top_acceleration)):
@@ -378,20 +435,20 @@ class TransitPlanner:
         up, down = (None if line is None else line.leg(*top, margin) for line, top, margin in zip(lines, tops, margins))
         if (up is None and lines[0] is not None) or (down is None and lines[1] is not None):
             return None
-        a_state = (q_from, None, None) if up is None else (up.q[-1], up.top_velocity, up.top_acceleration)
+        a_state = (q_from, None, None) if up is None else (up.top_position, up.top_velocity, up.top_acceleration)
         if down is not None and up is not None and _mirrored(up, down):
             down = lines[1].leg(tops[1][0], tops[1][1] + _MIRROR_NUDGE, margins[1])  # type: ignore[union-attr]
             if down is None:
                 return None
         # Time reverse of a lift leg: velocity changes sign, acceleration does not.
-        b_state = (q_to, None, None) if down is None else (down.q[-1], -down.top_velocity, down.top_acceleration)
+        b_state = (q_to, None, None) if down is None else (down.top_position, -down.top_velocity, down.top_acceleration)
+        limits = (lim.v_max * _HEADROOM, lim.a_max * _HEADROOM, lim.j_max * _HEADROOM)
         try:
-            travel = plan_segment(a_state[0], b_state[0], lim.v_max * _HEADROOM, lim.a_max * _HEADROOM,
-                                  lim.j_max * _HEADROOM, p.period_s,
-                                  a_state[1], b_state[1], a_state[2], b_state[2])
+            travel = plan_segment(a_state[0], b_state[0], *limits, p.period_s,
+                                  a_state[1], b_state[1], a_state[2], b_state[2], discrete=False)
         except TrajectoryError:
             return None
-        return _Candidate(up, travel, down, tops, p.period_s)
+        return _Candidate(up, travel, down, tops, p.period_s, limits)
 
     def _fastest_clear(
         self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None],
@@ -402,6 +459,8 @@ class TransitPlanner:
         candidates = [c for c in (self._candidate(q_from, q_to, lines, tops, margins) for tops in pairs)
                       if c is not None and c.periods < below]
         for cand in sorted(candidates, key=lambda c: c.periods):  # fastest first; FK only until one is clear
+            if not cand.stretch(below):
+                continue
             q = cand.samples()
             local = self.plane.to_plane(self.kin.fk(np.vstack([q_from, q]))[:, :3, 3])
             if not move_violations(local, self._rule, lines[0] is not None, lines[1] is not None).size:
@@ -476,21 +535,25 @@ class TransitPlanner:
         q_to = np.asarray(q_to, dtype=np.float64)
         move = None
         if xy_from is not None and xy_to is not None:
-            # between two contour points legs below the clearance (from the leg height up, one
-            # leg height at a time) are tried too, each move kept only if FK keeps the rule (the
-            # travel's own rise carries the tool over the clearance away from the ends). A hop
-            # inside the two discs (ends at most two radii apart) takes the first clear one:
-            # legs to the clearance are not tried. A longer move first plans those, and then
-            # keeps a lower one only if faster (slower candidates are not evaluated).
+            # between two contour points legs below the clearance are tried too, each move kept
+            # only if FK keeps the rule (the travel's own rise carries the tool over the
+            # clearance away from the ends). A hop inside the two discs (ends at most two radii
+            # apart) takes the first clear one from the leg height up (legs to the clearance are
+            # not tried); a longer move first plans those, then tries legs of _LONG_LOW_LEGS
+            # leg heights down to one, each kept if faster (slower candidates are not
+            # evaluated), stopping at the first that is not (lower legs rise less)
             hop = float(np.linalg.norm(np.asarray(xy_to) - np.asarray(xy_from)))
-            if hop > 2.0 * self._rule.radius_mm:
+            short = hop <= 2.0 * self._rule.radius_mm
+            if not short:
                 move = self._lifted(q_from, q_to, xy_from, xy_to, lift_from_mm)
-            for top in self._low_tops if hop <= 2.0 * self._rule.radius_mm else self._low_tops[:_LONG_LOW_LEGS]:
+            for top in self._low_tops if short else self._low_tops[_LONG_LOW_LEGS - 1:: -1]:
                 lines = (self.line(xy_from, q_from, top), self.line(xy_to, q_to, top))
-                below = math.inf if move is None else len(move.q)
-                move = self._fit(q_from, q_to, lines, top - p.clearance_mm, below) or move
-                if move is not None and hop <= 2.0 * self._rule.radius_mm:
-                    return move
+                found = self._fit(q_from, q_to, lines, top - p.clearance_mm, math.inf if move is None else len(move.q))
+                if found is not None and short:
+                    return found
+                if found is None and not short:
+                    break
+                move = found or move
         if move is None:
             move = self._lifted(q_from, q_to, xy_from, xy_to, lift_from_mm)
         if move is None:
