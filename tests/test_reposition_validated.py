@@ -99,10 +99,12 @@ def test_every_stop_on_a_descent_or_contour_lifts_straight_up_and_validates() ->
         assert move.passed, (h0, move.message())
         local = in_plane(np.vstack([here, move.q]))
         top = int(np.argmax(local[:, 2] >= PARAMS.clearance_mm - PARAMS.height_tol_mm))
-        assert np.abs(local[: top + 1, :2] - local[0, :2]).max() < 1e-3
+        # every sample below the clearance is on the normal (the leg's top lies between two
+        # samples: the first one above is already the travel's)
+        assert np.abs(local[: max(top, 1), :2] - local[0, :2]).max() < 1e-3
         assert local[:, 2].min() >= min(h0, PARAMS.draw_height_mm) - PARAMS.height_tol_mm
         # the tool keeps its orientation on the lift
-        rot = KIN.fk(np.vstack([here, move.q[:top]]))[:, :3, :3]
+        rot = KIN.fk(np.vstack([here, move.q[: max(top - 1, 0)]]))[:, :3, :3]
         assert np.abs(rot - rot[0]).max() < 1e-6
 
 

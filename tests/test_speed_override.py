@@ -92,6 +92,14 @@ def tool_on_plane(q: np.ndarray) -> np.ndarray:
     return model.default_work_plane.to_plane(Kinematics(model).fk(q)[:, :3, 3])[:, :2]
 
 
+def polyline_distance(path: np.ndarray, point: np.ndarray) -> float:
+    """Least distance (mm) from ``point`` (2,) to the polyline through ``path`` (N, 2), mm."""
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    u = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+    return float(np.linalg.norm(a + u[:, None] * ab - point, axis=1).min())
+
+
 def test_a_running_job_slowed_and_sped_up_over_zenoh(daemons, arm) -> None:
     d = daemons(arm)
     doc = job(id="override-1")
@@ -126,9 +134,10 @@ def test_a_running_job_slowed_and_sped_up_over_zenoh(daemons, arm) -> None:
     assert_recorded_within_limits(recorded)
     np.testing.assert_allclose(recorded[-1], expected.trajectory.q[-1], atol=1e-7)
     # every vertex of the square drawn: a corner blend cuts a 90 degree corner by up to the
-    # deviation budget / sin 45 deg (planning/validation.py, coverage), slowed or not
-    path = tool_on_plane(recorded)
-    gaps = np.min(np.linalg.norm(path[None, :, :] - np.array(SQUARE, float)[:, None, :], axis=2), axis=1)
+    # deviation budget / sin 45 deg (planning/validation.py, coverage), slowed or not; measured
+    # to the recorded path between its samples (the samples alone lie up to half a period's
+    # travel from a vertex, depending on when the override changed the timing)
+    gaps = np.array([polyline_distance(tool_on_plane(recorded), v) for v in np.array(SQUARE, float)])
     assert gaps.max() < expected.request.trajectory.deviation_budget_mm / np.sin(np.pi / 4), gaps
     # progress followed the override: at 40 % the ETA is the plan's remaining time / 0.4
     slowed = [s["progress"] for s in statuses if s.get("progress", {}).get("speed") == 0.4]
