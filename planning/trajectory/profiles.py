@@ -6,7 +6,7 @@ clamped to the duration; position limits are not enforced by ruckig (the validat
 ``DurationDiscretization.Discrete`` with ``delta_time = period`` makes every duration a whole
 number of periods, so chained joint-space segments meet exactly on the sample grid (chains of
 many short 1-DOF segments use continuous durations instead and only round the total, see
-:mod:`.timing`). Invalid input raises.
+:mod:`.timing`; so do a move's legs and travel, see :mod:`.transitions`). Invalid input raises.
 
 Evaluation does not call ``at_time`` per sample: each DOF's profile is 7 constant-jerk phases
 whose start states ruckig exposes, so all samples are evaluated at once as cubic polynomials.
@@ -103,7 +103,8 @@ def plan_segment(
             within ``v_max``.
         start_acceleration, end_acceleration: (dofs,) boundary accelerations (default 0).
         discrete: round the duration up to whole periods (``DurationDiscretization.Discrete``);
-            False keeps the time-optimal duration (segments chained inside a 1-DOF law).
+            False keeps the time-optimal duration (segments chained inside a 1-DOF law, a
+            move's legs and travel).
         minimum_duration_s: lower bound on the duration (ruckig ``minimum_duration``), s.
 
     Raises:
