@@ -9,6 +9,7 @@ import pytest
 from planning.trajectory import TrajectoryParams
 from planning.trajectory import transitions
 from planning.trajectory.differences import limit_ratios
+from planning.trajectory.profiles import plan_segment
 from planning.trajectory.transitions import TransitPlanner
 from test_trajectory_support import SCALE_MM, GantryKinematics, flat_plane
 
@@ -213,3 +214,34 @@ def test_mirrored_tops_are_planned() -> None:
     move = planner.plan(qa, qb, np.array(a), np.array(b))
     assert move.blend > 0
     assert_clear(kin, plane, params, np.vstack([qa, move.q]))
+
+
+@pytest.mark.parametrize("b", [(3.0, 1.0), (12.0, -7.0), (40.0, 25.0)])
+def test_a_move_rounds_its_legs_and_travel_once(b) -> None:
+    # legs and travel keep their time-optimal durations T1, T2, T3; the move is the one
+    # rounding ceil((T1 + T2 + T3) / period), its first samples the lift leg's own, its last
+    # the lower leg's own reversed (each on its grid from its bottom), the travel in between
+    # stretched to fill the rest; within the limits at every sample and never slower than
+    # rounding each part on its own
+    kin, plane, params, planner = setup()
+    a = (0.0, 0.0)
+    qa, qb, move, q = plan_between(kin, plane, planner, a, b)
+    top = params.clearance_mm + move.extra_lift_mm
+    up = planner.line(np.array(a), qa, top).leg(*move.tops[0], move.margins[0])
+    down = planner.line(np.array(b), qb, top).leg(*move.tops[1], move.margins[1])
+    if transitions._mirrored(up, down):  # the gantry's legs have the same joint gain
+        down = planner.line(np.array(b), qb, top).leg(move.tops[1][0], move.tops[1][1] + transitions._MIRROR_NUDGE,
+                                                      move.margins[1])
+    lim = kin.model.limits
+    travel = plan_segment(up.top_position, down.top_position, lim.v_max * transitions._HEADROOM,
+                          lim.a_max * transitions._HEADROOM, lim.j_max * transitions._HEADROOM, DT,
+                          up.top_velocity, -down.top_velocity, up.top_acceleration, down.top_acceleration,
+                          discrete=False)
+    total = up.duration_s + travel.duration_s + down.duration_s
+    assert len(move.q) == int(np.ceil(total / DT - 1e-9))
+    assert len(move.q) <= sum(int(np.ceil(t / DT - 1e-9)) for t in (up.duration_s, travel.duration_s, down.duration_s))
+    np.testing.assert_allclose(q[: len(up.q)], up.q, atol=1e-12)
+    np.testing.assert_allclose(q[len(q) - len(down.q):], down.q[::-1], atol=1e-12)
+    padded = np.vstack([q[:1], q[:1], q, q[-1:], q[-1:]])
+    assert np.all(limit_ratios(padded, DT, lim.v_max, lim.a_max, lim.j_max) <= 1.0)
+    assert_rule(kin, plane, params, q, np.array(a), np.array(b))

@@ -278,9 +278,10 @@ class _Candidate:
 
     The legs' and the travel's time-optimal durations T1, T2, T3 are not whole periods; the move
     takes N = ceil((T1 + T2 + T3) / period) periods, the travel stretched to N period - T1 - T3
-    (ruckig ``minimum_duration``, planned when the samples are first asked for): sample k is the
-    lift's k-th, the travel's at k period - T1, or the lower leg's (N - k)-th from its bottom, so
-    only the move's end is on the leg grid, and one rounding is lost per move instead of three.
+    (ruckig ``minimum_duration``, planned by :meth:`stretch` only for candidates that are
+    FK-checked): sample k is the lift's k-th (on its grid from the move's start), the travel's at
+    k period - T1 (off its own start), or the lower leg's (N - k)-th (on its grid from the move's
+    end), so one rounding is lost per move instead of three.
     """
 
     up: Leg | None
@@ -293,7 +294,7 @@ class _Candidate:
     stretched: Segment | None = None
 
     def __post_init__(self) -> None:
-        self.periods = max(int(math.ceil(self._t_legs + self.travel.duration_s / self.period_s - _GRID_TOL)), 1)
+        self.periods = max(int(math.ceil(self._legs_in_periods + self.travel.duration_s / self.period_s - _GRID_TOL)), 1)
 
     @property
     def _t_up(self) -> float:
@@ -301,8 +302,8 @@ class _Candidate:
         return 0.0 if self.up is None else self.up.duration_s
 
     @property
-    def _t_legs(self) -> float:
-        """(T1 + T3) / period."""
+    def _legs_in_periods(self) -> float:
+        """(T1 + T3) / period (not whole)."""
         return (self._t_up + (0.0 if self.down is None else self.down.duration_s)) / self.period_s
 
     def stretch(self, below: float) -> bool:
@@ -310,7 +311,7 @@ class _Candidate:
         (one more at a time while ruckig cannot take that duration exactly, while fewer than
         ``below``); False if it cannot."""
         while self.periods < below:
-            target = (self.periods - self._t_legs) * self.period_s
+            target = (self.periods - self._legs_in_periods) * self.period_s
             if target <= self.travel.duration_s + _GRID_TOL * self.period_s:
                 self.stretched = self.travel
                 return True
@@ -420,7 +421,7 @@ class TransitPlanner:
         line = self._lines.get(key)
         if line is None or not line.starts(q_bottom, bottom_mm):
             clearance = float(self.params.clearance_mm)
-            line = LegLine(self, xy, q_bottom, max(top_mm, clearance), bottom_mm) if top_mm >= clearance else (
+            line = LegLine(self, xy, q_bottom, top_mm, bottom_mm) if top_mm >= clearance else (
                 self.line(xy, q_bottom, clearance, bottom_mm).lowered(top_mm))
             self._lines[key] = line
         return line
