@@ -53,7 +53,8 @@ def test_from_near_the_plane_it_lifts_straight_up_then_travels() -> None:
     local = in_plane(np.vstack([here, move.q]))
     top = int(np.argmax(local[:, 2] >= PARAMS.clearance_mm - PARAMS.height_tol_mm))
     assert top > 1
-    assert np.abs(local[: top + 1, :2] - [20.0, -15.0]).max() < 1e-3
+    # straight up while below the clearance (the first sample above it is the travel's)
+    assert np.abs(local[:top, :2] - [20.0, -15.0]).max() < 1e-3
     assert local[top:, 2].min() >= PARAMS.clearance_mm - PARAMS.height_tol_mm
     np.testing.assert_allclose(move.q[-1], MODEL.home_q, atol=1e-9)
     # independent of the validator: finite differences within the scaled limits (1e-6 rounding)

@@ -22,8 +22,8 @@ Also the approach from home (travel, lower) and the return to home (lift, travel
 - Candidates: each leg's top state is (blend, deceleration): v_top = ``blend`` x the highest
   speed the leg can reach within its length, a_top = ``_TOP_DECELERATION`` x its acceleration
   limit (0 when v_top = 0: the tool must not start falling at the top), for each blend factor;
-  at the highest blend factor also each of ``_FAST_TOP_DECELERATIONS`` (zero, or still
-  accelerating upwards). A candidate is accepted only if FK of its samples keeps the move rule
+  for legs below the clearance also each of ``_FAST_TOP_DECELERATIONS`` (zero, or still
+  accelerating upwards) at the highest blend factor. A candidate is accepted only if FK of its samples keeps the move rule
   of :mod:`.clearance` (straight legs of ``leg_height_mm``, at or above it in between, at or
   above the clearance farther than ``clearance_radius_mm`` from both ends, never below the
   contact height). The fastest clear one with the same top state at both legs is taken, then
@@ -82,7 +82,8 @@ acceleration up (on the benchmark 0.7 and 0.9 are as fast, 0.5 and 0 slower for 
 clearance)."""
 _FAST_TOP_DECELERATIONS = (-1.0, -0.5, 0.0)
 """Decelerations (fractions of the acceleration limit; negative: still accelerating upwards)
-also tried at the top of a leg arriving at the highest blend factor. A leg of the leg height is
+also tried at the top of a leg below the clearance arriving at the highest blend factor (legs
+to the clearance gain nothing from them on the bench's logo). A leg of the leg height is
 over before its acceleration could ramp down: handing the travel a tool still accelerating
 upwards lets the travel's own rise carry it over the clearance (on the bench's jaka-zu7 logo
 nearly every move takes one of these at both ends)."""
@@ -109,6 +110,11 @@ _LONG_LOW_LEGS = 2
 """A move longer than two clearance radii tries legs of at most this many leg heights below the
 clearance (2 mm by default: on the bench's logo legs of 3 and 4 mm win no move on the jaka-zu7
 and 0.5 s of 32 on the paper arm, for twice the search time)."""
+_LONG_LOW_TRIES = 5
+"""A longer move's search with legs below the clearance FK-checks at most this many of its
+fastest candidates per top state phase, and gives up that leg height if none keeps the rule
+(there the travel usually cannot rise to the clearance in time: on the bench's logo 5 loses no
+move on either preset and halves the failed checks on the paper arm; 2 loses 0.3 s of moves)."""
 _REST_PAD = 3
 """Copies of the rest state before (and, less one, after) a move's samples in the limit check:
 every difference stencil touching the move sees its at-rest ends."""
@@ -392,9 +398,9 @@ class TransitPlanner:
         self.limits = limits
         self.params = params
         self._lines: dict[tuple[float, float, float], LegLine] = {}
+        self._tops: list[Top] = [(b, _TOP_DECELERATION if b > 0 else 0.0) for b in params.blend_factors]
         fast = max(params.blend_factors)
-        self._tops: list[Top] = ([(fast, d) for d in _FAST_TOP_DECELERATIONS] if fast > 0 else []) + [
-            (b, _TOP_DECELERATION if b > 0 else 0.0) for b in params.blend_factors]
+        self._low_states: list[Top] = [(fast, d) for d in _FAST_TOP_DECELERATIONS if fast > 0] + self._tops
         self._rule = job_rule(params)
         self._low_tops = _low_tops(self._rule)
 
@@ -453,13 +459,15 @@ class TransitPlanner:
 
     def _fastest_clear(
         self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None],
-        pairs: list[tuple[Top, Top]], margins: tuple[float, float], below: float,
+        pairs: list[tuple[Top, Top]], margins: tuple[float, float], below: float, tries: float,
     ) -> tuple[_Candidate, np.ndarray] | None:
         """The fastest candidate with (lift, lower) tops among ``pairs``, shorter than ``below``
-        periods, whose samples (returned, rad) keep the move rule; None if none does."""
+        periods, whose samples (returned, rad) keep the move rule, among the ``tries`` fastest;
+        None if none does."""
         candidates = [c for c in (self._candidate(q_from, q_to, lines, tops, margins) for tops in pairs)
                       if c is not None and c.periods < below]
-        for cand in sorted(candidates, key=lambda c: c.periods):  # fastest first; FK only until one is clear
+        candidates.sort(key=lambda c: c.periods)
+        for cand in candidates[: int(min(tries, len(candidates)))]:  # fastest first; FK only until one is clear
             if not cand.stretch(below):
                 continue
             q = cand.samples()
@@ -470,25 +478,28 @@ class TransitPlanner:
 
     def _search(
         self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None],
-        margins: tuple[float, float], below: float,
+        margins: tuple[float, float], below: float, tries: float,
     ) -> tuple[_Candidate, np.ndarray] | None:
         """The fastest clear candidate found with the same top state at both legs, then improved
         by changing the lift's top state alone and then the lower leg's (the two ends of a move
-        differ: a different blend at each is often a few periods faster); None if none is clear."""
-        best = self._fastest_clear(q_from, q_to, lines, [(t, t) for t in self._tops], margins, below)
+        differ: a different blend at each is often a few periods faster); None if none is clear.
+        Legs below the clearance also try the fast top states (``_FAST_TOP_DECELERATIONS``)."""
+        low = any(line is not None and line.top_mm < self.params.clearance_mm for line in lines)
+        tops = self._low_states if low else self._tops
+        best = self._fastest_clear(q_from, q_to, lines, [(t, t) for t in tops], margins, below, tries)
         if best is None or lines[0] is None or lines[1] is None:
             return best
         for side in (0, 1):
             kept = best[0].tops
-            at = self._tops.index(kept[side])
-            near = self._tops[max(at - _NEIGHBOURS, 0): at] + self._tops[at + 1: at + 1 + _NEIGHBOURS]
+            at = tops.index(kept[side])
+            near = tops[max(at - _NEIGHBOURS, 0): at] + tops[at + 1: at + 1 + _NEIGHBOURS]
             pairs = [(t, kept[1]) if side == 0 else (kept[0], t) for t in near]
-            best = self._fastest_clear(q_from, q_to, lines, pairs, margins, best[0].periods) or best
+            best = self._fastest_clear(q_from, q_to, lines, pairs, margins, best[0].periods, tries) or best
         return best
 
     def _fit(
         self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None], extra_mm: float,
-        below: float = math.inf,
+        below: float = math.inf, tries: float = math.inf,
     ) -> Transit | None:
         """Fastest clear move whose samples keep the joint limits, the legs' margins lowered as
         far as needed (module docstring); None if no candidate keeps the clearance.
@@ -499,7 +510,7 @@ class TransitPlanner:
         margins = (_LEG_MARGIN, _LEG_MARGIN)
         ratios = np.zeros(2)
         for _ in range(_MAX_FITS):
-            found = self._search(q_from, q_to, lines, margins, below)
+            found = self._search(q_from, q_to, lines, margins, below, tries)
             if found is None:
                 return None
             cand, q = found
@@ -542,14 +553,16 @@ class TransitPlanner:
             # apart) takes the first clear one from the leg height up (legs to the clearance are
             # not tried); a longer move first plans those, then tries legs of _LONG_LOW_LEGS
             # leg heights down to one, each kept if faster (slower candidates are not
-            # evaluated), stopping at the first that is not (lower legs rise less)
+            # evaluated, at most _LONG_LOW_TRIES are FK-checked), stopping at the first that is
+            # not (lower legs rise less)
             hop = float(np.linalg.norm(np.asarray(xy_to) - np.asarray(xy_from)))
             short = hop <= 2.0 * self._rule.radius_mm
             if not short:
                 move = self._lifted(q_from, q_to, xy_from, xy_to, lift_from_mm)
             for top in self._low_tops if short else self._low_tops[_LONG_LOW_LEGS - 1:: -1]:
                 lines = (self.line(xy_from, q_from, top), self.line(xy_to, q_to, top))
-                found = self._fit(q_from, q_to, lines, top - p.clearance_mm, math.inf if move is None else len(move.q))
+                found = self._fit(q_from, q_to, lines, top - p.clearance_mm, math.inf if move is None else len(move.q),
+                                  math.inf if short else _LONG_LOW_TRIES)
                 if found is not None and short:
                     return found
                 if found is None and not short:
