@@ -86,8 +86,9 @@ class TrajectoryParams(SettingsModel):
             100 / 5000 / 100000; a job that must lift gently asks for less).
         blend_factors: fractions of the highest speed a lift / lower leg can reach within its
             length (under the ``lift_*`` and joint limits) tried as the speed at its top, where
-            the joint-space travel takes over without stopping (decelerating; at the highest
-            factor also at zero acceleration or still accelerating upwards); the fastest that
+            the joint-space travel takes over without stopping (decelerating; for legs below
+            the clearance, at the highest factor also at zero acceleration or still
+            accelerating upwards); the fastest that
             keeps the move rule wins, then each leg's own is searched among its neighbours
             (0 = stop at the lifted points; see :mod:`.transitions`).
         leg_height_mm: a move leaves a contour exit and meets an entry straight along the plane

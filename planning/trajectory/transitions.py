@@ -108,8 +108,8 @@ _HEIGHT_TOL_MM = 1e-6
 """How far a leg's height profile may leave [bottom, top] or turn back (rounding), mm."""
 _LONG_LOW_LEGS = 2
 """A move longer than two clearance radii tries legs of at most this many leg heights below the
-clearance (2 mm by default: on the bench's logo legs of 3 and 4 mm win no move on the jaka-zu7
-and 0.5 s of 32 on the paper arm, for twice the search time)."""
+clearance (2 mm by default: on the bench's logo legs of 3 and 4 mm too win nothing on the
+jaka-zu7 and 0.4 s of 32 s on the paper arm, for 20 to 50 % more move-planning CPU)."""
 _LONG_LOW_TRIES = 5
 """A longer move's search with legs below the clearance FK-checks at most this many of its
 fastest candidates per top state phase, and gives up that leg height if none keeps the rule
