@@ -53,7 +53,8 @@ def test_from_near_the_plane_it_lifts_straight_up_then_travels() -> None:
     local = in_plane(np.vstack([here, move.q]))
     top = int(np.argmax(local[:, 2] >= PARAMS.clearance_mm - PARAMS.height_tol_mm))
     assert top > 1
-    assert np.abs(local[: top + 1, :2] - [20.0, -15.0]).max() < 1e-3
+    # straight up while below the clearance (the first sample above it is the travel's)
+    assert np.abs(local[:top, :2] - [20.0, -15.0]).max() < 1e-3
     assert local[top:, 2].min() >= PARAMS.clearance_mm - PARAMS.height_tol_mm
     np.testing.assert_allclose(move.q[-1], MODEL.home_q, atol=1e-9)
     # independent of the validator: finite differences within the scaled limits (1e-6 rounding)
@@ -99,10 +100,12 @@ def test_every_stop_on_a_descent_or_contour_lifts_straight_up_and_validates() ->
         assert move.passed, (h0, move.message())
         local = in_plane(np.vstack([here, move.q]))
         top = int(np.argmax(local[:, 2] >= PARAMS.clearance_mm - PARAMS.height_tol_mm))
-        assert np.abs(local[: top + 1, :2] - local[0, :2]).max() < 1e-3
+        # every sample below the clearance is on the normal (the leg's top lies between two
+        # samples: the first one above is already the travel's)
+        assert np.abs(local[: max(top, 1), :2] - local[0, :2]).max() < 1e-3
         assert local[:, 2].min() >= min(h0, PARAMS.draw_height_mm) - PARAMS.height_tol_mm
         # the tool keeps its orientation on the lift
-        rot = KIN.fk(np.vstack([here, move.q[:top]]))[:, :3, :3]
+        rot = KIN.fk(np.vstack([here, move.q[: max(top - 1, 0)]]))[:, :3, :3]
         assert np.abs(rot - rot[0]).max() < 1e-6
 
 
