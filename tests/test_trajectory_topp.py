@@ -173,9 +173,9 @@ def test_contour_law_meets_limits_at_every_sample_and_holds_its_corners(robot: s
     q = fitted["topp"].sampled.q
     usage = fd_usage(q, model.limits)
     assert np.all(usage <= 1.0 + 1e-9), usage
-    # the law uses the limits it is given (it is not slow by margin): at least the share of the
-    # jerk it gives the curvature term, which binds at the corners
-    assert usage.max() > TrajectoryParams().topp_jerk_share
+    # the law uses the limits it is given (it is not slow by a margin): some limit, the jerk at
+    # the corners, is reached to within 10 %
+    assert usage.max() > 0.9
     xy = plane.to_plane(kin.fk(q)[:, :3, 3])
     assert np.abs(xy[:, 2] - TrajectoryParams().draw_height_mm).max() < 1e-6
     deviation = distance_to_polyline(xy[:, :2], points)
