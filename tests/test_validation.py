@@ -85,7 +85,7 @@ def test_tool_off_the_contour_while_drawing(job) -> None:
     traj = job[4]
     seg = next(s for s in traj.segments if s.kind == "draw")
     q = traj.q.copy()
-    n = 200
+    n = (seg.end - seg.start) // 2  # inside the drawing, clear of the moves at their limits
     k0 = (seg.start + seg.end) // 2 - n // 2
     q[k0: k0 + n, 0] += 0.003 * np.sin(np.pi * np.arange(n) / n) ** 2  # up to 0.3 mm sideways, gently
     rep = check(job, q)

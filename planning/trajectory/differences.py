@@ -15,6 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
+STENCIL_PAD = 3
+"""Samples a third difference reaches across either end of a piece of the stream (a contour or a
+move): the limit checks of a piece pad it with that many samples of what comes before and after
+(rest copies, or the neighbouring piece's own samples where they are known)."""
+
 
 def uniform_differences(q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Velocity (N-1, d), acceleration (N-2, d), jerk (N-3, d) of samples (N, d) every ``dt`` s."""

@@ -36,6 +36,14 @@ from planning.trajectory.topp import (
 )
 from planning.workplane import WorkPlane
 
+_START_JERK_SHARE = 1.0
+"""Share of each joint's jerk limit the rest envelope's path jerk may use at a contour's start
+(the joint moving fastest along the path binds): all of it, since the limit fit checks the
+stencils across the start on the move's own samples (:func:`.limits_fit.fit_contour`)."""
+_END_JERK_SHARE = 0.8
+"""The same at a contour's end: half, the other half left to the stencils across the end that
+the lift after it adds (its fit checks them on this contour's last samples and can only slow
+itself: the jerk of a lift from rest starts at its full value)."""
 _END_REFINE = 3
 """Spacings at each end of a contour sampled ten times denser (the clamped ends bend the
 quintic most there)."""
@@ -214,8 +222,9 @@ class ContourDrawer:
         x_max, alpha, beta = max_velocity_curve(d1, d2, lim.v_max, p.topp_accel_share * lim.a_max,
                                                 p.draw_speed_mm_s, a_tan)
         x_jerk = self._jerk_cap(s, free) ** 2
-        end_jerk = min(j_tan, float(np.min(0.5 * lim.j_max / (np.abs(d1).max(axis=0) + 1e-12))))
-        envelope = rest_envelope(s, length_mm, end_jerk, a_tan)
+        path_jerk = float(np.min(lim.j_max / (np.abs(d1).max(axis=0) + 1e-12)))
+        envelope = rest_envelope(s, length_mm, min(j_tan, _START_JERK_SHARE * path_jerk), a_tan,
+                                 min(j_tan, _END_JERK_SHARE * path_jerk))
         x_max = np.minimum(np.minimum(x_max, x_jerk), envelope**2)
         edges = np.linspace(0.0, length_mm, max(int(np.ceil(length_mm / p.fit_window_mm)), 1) + 1)
         window = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(edges) - 2)

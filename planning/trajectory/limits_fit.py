@@ -3,13 +3,14 @@
 The speed-limit curve already caps the windows of the time law at corners; what it cannot
 predict (the tangential and cross terms, the 8 ms sampling) is caught here. Each iteration
 samples the contour, takes the finite-difference ratios |v|/v_max, |a|/a_max, |j|/j_max per
-sample (the validator's definition; rest states padded at both ends; the arc length's own
-second differences against the job's tangential acceleration count as acceleration, where it
-sets one), finds the windows the offending samples (and their
+sample (the validator's definition; rest states padded at both ends; the change of the tool's
+speed per period, by FK, against the job's tangential acceleration counts as acceleration,
+where it sets one), finds the windows the offending samples (and their
 difference stencils) fall in, with one neighbour on each side, and scales those windows' speed caps and tangential limits by
 ``limit_margin * min(1 / r_v, 1 / sqrt(r_a), 1 / cbrt(r_j))`` (at least by the margin), and,
-for the ``topp`` law, their joint acceleration budget by ``limit_margin * min(1 / r_a, 1 / r_j)``
-(a jerk there comes mostly from a change of acceleration, linear in that budget), until
+for the ``topp`` law, their joint acceleration budget by ``limit_margin * min(1 / r_a, 1 / sqrt(r_j))``
+(a jerk there comes mostly from a change of acceleration, linear in that budget; the square
+root halves the step, so that the cut ends nearer the least one that fits), until
 nothing exceeds. Each new law shifts the sampling phase along the whole contour, so on a long
 contour every fit can reveal a few new samples a per cent over a limit elsewhere; from the
 second half of ``max_fit_iterations`` on, the margin is therefore applied once more per
@@ -27,16 +28,16 @@ import numpy as np
 
 from planning.errors import TrajectoryError
 from planning.kinematics import JointLimits
-from planning.trajectory.differences import limit_ratios, sample_ratios
+from planning.trajectory.differences import STENCIL_PAD, limit_ratios, sample_ratios
 from planning.trajectory.drawing import ContourDrawer, PreparedContour, SampledContour
 from planning.trajectory.params import TrajectoryParams
 
 log = logging.getLogger(__name__)
 
-_REST_PAD = 3
-"""Copies of the rest states before and after a contour's samples in the limit check: every
-difference stencil that touches the contour sees its at-rest ends (as the validator does across
-the contour's boundary with the moves)."""
+_REST_PAD = STENCIL_PAD
+"""Samples before and after a contour's samples in the limit check (the move's before it where
+known, else rest copies; rest copies after): every difference stencil that touches the contour
+sees its ends as the validator does across its boundaries with the moves."""
 
 
 @dataclass(frozen=True)
@@ -56,23 +57,34 @@ class FittedContour:
     usage: np.ndarray
 
 
-def _tangential_ratios(ratio: np.ndarray, s: np.ndarray, params: TrajectoryParams) -> None:
-    """Fold the samples' tangential acceleration (second differences of the arc lengths ``s``
-    (n,) mm, rest padded as the joints are) into the acceleration column of ``ratio``
-    (n + 2 pad, 3), as a fraction of the job's tangential acceleration limit, where it sets one.
+def _tangential_ratios(ratio: np.ndarray, drawer: ContourDrawer, q: np.ndarray, params: TrajectoryParams) -> None:
+    """Fold the samples' tangential acceleration into the acceleration column of ``ratio``
+    (rows of the padded samples, as :func:`sample_ratios` gives them), as a fraction of the job's
+    tangential acceleration limit, where it sets one: the change of the tool's speed (FK of the
+    samples ``q``, rest copies before and after: the drawing's own speed changes, not the move's
+    before it; chord per period) per period.
     (The job's tangential jerk shapes the law's starts and stops, :func:`.topp.rest_envelope`;
     along the contour the joint jerk limits bound it.)"""
     a_tan = params.tangential_limits()[0]
-    if np.isfinite(a_tan):
-        padded = np.r_[np.full(_REST_PAD, s[0]), s, np.full(_REST_PAD, s[-1])]
-        d = np.abs(np.diff(padded, 2)) / params.period_s**2 / a_tan
-        ratio[: len(d), 1] = np.maximum(ratio[: len(d), 1], d)
+    if not np.isfinite(a_tan):
+        return
+    padded = np.vstack([np.repeat(q[:1], _REST_PAD, axis=0), q, np.repeat(q[-1:], _REST_PAD, axis=0)])
+    tool = drawer.kin.fk(padded)[:, :3, 3]
+    speed = np.linalg.norm(np.diff(tool, axis=0), axis=1) / params.period_s
+    d = np.abs(np.diff(speed)) / params.period_s / a_tan
+    ratio[: len(d), 1] = np.maximum(ratio[: len(d), 1], d)
 
 
 def fit_contour(
-    drawer: ContourDrawer, prepared: PreparedContour, limits: JointLimits, params: TrajectoryParams, label: str
+    drawer: ContourDrawer, prepared: PreparedContour, limits: JointLimits, params: TrajectoryParams, label: str,
+    lead_in: np.ndarray | None = None,
 ) -> FittedContour:
     """Caps under which the contour's samples fit the joint limits (see module docstring).
+
+    ``lead_in``: (``_REST_PAD``, 6) the samples the arm is at just before the contour's first
+    sample (rad; the end of the move that lowers onto it): the stencils across the contour's
+    start are checked on them instead of on rest copies (the move was planned with rest after
+    it, so this is where that junction is checked as it will be streamed).
 
     Raises:
         TrajectoryError: still over a limit after ``max_fit_iterations`` or with a window
@@ -86,10 +98,10 @@ def fit_contour(
     for iteration in range(params.max_fit_iterations):
         sampled = drawer.sample(prepared, scale, accel_scale)
         # rest before and after: the stencils across the contour's ends (into the moves) count
-        padded = np.vstack([np.repeat(sampled.q[:1], _REST_PAD, axis=0), sampled.q,
-                            np.repeat(sampled.q[-1:], _REST_PAD, axis=0)])
+        head = np.repeat(sampled.q[:1], _REST_PAD, axis=0) if lead_in is None else lead_in
+        padded = np.vstack([head, sampled.q, np.repeat(sampled.q[-1:], _REST_PAD, axis=0)])
         ratio = sample_ratios(padded, params.period_s, limits.v_max, limits.a_max, limits.j_max)
-        _tangential_ratios(ratio, sampled.s, params)
+        _tangential_ratios(ratio, drawer, sampled.q, params)
         over_padded = np.flatnonzero(ratio.max(axis=1) > 1.0)
         over = np.clip(over_padded - _REST_PAD, 0, len(sampled.s) - 1)
         if over.size == 0:
@@ -103,8 +115,9 @@ def fit_contour(
         r_v, r_a, r_j = (np.maximum(r[:, k], 1.0) for k in range(3))
         step = margin * np.minimum.reduce([1.0 / r_v, r_a ** -0.5, r_j ** (-1.0 / 3.0)])
         # the topp law's acceleration budget: its accelerations, and the jerk of a change of
-        # acceleration over a smoothing window, scale linearly with it
-        a_step = step if prepared.grid is None else margin * np.minimum(1.0 / r_a, 1.0 / r_j)
+        # acceleration over a smoothing window, scale linearly with it (the jerk's share is cut
+        # by its square root: half the step, fewer windows slowed more than they need)
+        a_step = step if prepared.grid is None else margin * np.minimum(1.0 / r_a, r_j ** -0.5)
         # every window touched by the offending sample's stencil (samples k .. k + 3), and one
         # neighbour each side: a speed change that ends at a window edge starts in the neighbour
         s_lo = sampled.s[over]

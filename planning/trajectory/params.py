@@ -73,12 +73,13 @@ class TrajectoryParams(SettingsModel):
         topp_jerk_share: fraction of each joint's jerk limit the ``topp`` law's speed cap gives
             the path curvature term |q'''| sdot^3 (the rest is for speed changes), 0 < share <= 1.
             Nearly all of it: the cap is an estimate, and the limit fit, not a margin, slows
-            what the 8 ms samples show over a limit.
+            what the 8 ms samples show over a limit; the 5 % left keeps a constant-speed curve
+            off the jerk limit itself.
         topp_ramp_share: the ``topp`` law's jerk-limited pass filters over windows of this
             fraction of the slowest joint's acceleration ramp time a_max / j_max (at least one
             servo period), s/s; longer: gentler acceleration ramps, slower corners; 0 < share.
         fit_window_mm: length of the windows the ``topp`` law's limit fit slows down, mm; short
-            (half the grid step): a slow-down stays where the samples need it.
+            (one grid step): a slow-down stays where the samples need it.
         limit_margin: a contour is slowed until every joint's finite-difference v, a and j stay
             within this fraction of its limit (leaves room for rounding), 0 < margin <= 1.
         min_speed_factor: slowest fraction of the requested speed a window of a contour may be
@@ -131,14 +132,14 @@ class TrajectoryParams(SettingsModel):
     curve_margin: float = Field(default=0.5, gt=0, lt=1, description="share of joint a/j limits for path curvature")
     window_mm: float = Field(default=1.0, gt=0, description="length of the drawing law's speed-cap windows, mm")
     draw_law: Literal["topp", "windows"] = Field(default=DRAW_LAW_TOPP, description="drawing time law")
-    topp_grid_mm: float = Field(default=0.1, gt=0, description="grid of the topp law's path profile, mm")
+    topp_grid_mm: float = Field(default=0.05, gt=0, description="grid of the topp law's path profile, mm")
     topp_accel_share: float = Field(default=0.8, gt=0, le=1, description="share of the joint acceleration the topp profile uses")
     topp_jerk_share: float = Field(default=0.95, gt=0, le=1, description="share of the joint jerk the topp profile uses")
     topp_ramp_share: float = Field(default=1.0, gt=0, description="jerk pass filter length, as a share of a/j")
     fit_window_mm: float = Field(default=0.05, gt=0, description="window of the limit fit's local slow-down, mm")
     limit_margin: float = Field(default=0.98, gt=0, le=1, description="fraction of each joint limit a contour may use")
     min_speed_factor: float = Field(default=0.005, gt=0, le=1, description="slowest fraction of the requested speed")
-    max_fit_iterations: int = Field(default=20, ge=1, description="most slow-down iterations per contour")
+    max_fit_iterations: int = Field(default=30, ge=1, description="most slow-down iterations per contour")
     lift_speed_mm_s: float = Field(default=250.0, gt=0, description="lift/lower speed limit, mm/s")
     lift_accel_mm_s2: float = Field(default=10000.0, gt=0, description="lift/lower acceleration limit, mm/s^2")
     lift_jerk_mm_s3: float = Field(default=500000.0, gt=0, description="lift/lower jerk limit, mm/s^3")

@@ -179,12 +179,22 @@ def smooth_in_time(sdot: np.ndarray, step: float, width_s: float) -> np.ndarray:
     return np.minimum(np.interp(s, s_tau, smooth), sdot)
 
 
-def rest_envelope(s: np.ndarray, length_mm: float, jerk_mm_s3: float, accel_mm_s2: float = math.inf) -> np.ndarray:
+def rest_envelope(s: np.ndarray, length_mm: float, jerk_mm_s3: float, accel_mm_s2: float = math.inf,
+                  end_jerk_mm_s3: float | None = None) -> np.ndarray:
     """sdot (mm/s) of a motion from rest with zero acceleration at constant path jerk j until its
-    acceleration reaches a, then at constant acceleration a, at arc length s from the nearer end
-    (first s = j t^3 / 6, sdot = j t^2 / 2, i.e. (j / 2) (6 d / j)^(2/3); from d1 = a^3 / (6 j^2)
-    on, sdot^2 = (a^2 / 2 j)^2 + 2 a (d - d1)); a = inf: the jerk phase only."""
-    d = np.minimum(s, length_mm - s).clip(0.0)
+    acceleration reaches a, then at constant acceleration a, at arc length s from the start, and
+    the same into rest at the end with path jerk ``end_jerk_mm_s3`` (None: j); the lower of the
+    two at each s. From rest: first s = j t^3 / 6, sdot = j t^2 / 2, i.e. (j / 2) (6 d / j)^(2/3);
+    from d1 = a^3 / (6 j^2) on, sdot^2 = (a^2 / 2 j)^2 + 2 a (d - d1); a = inf: the jerk phase
+    only."""
+    s = np.asarray(s, dtype=np.float64)
+    end = jerk_mm_s3 if end_jerk_mm_s3 is None else end_jerk_mm_s3
+    return np.minimum(_from_rest(s.clip(0.0), jerk_mm_s3, accel_mm_s2),
+                      _from_rest((length_mm - s).clip(0.0), end, accel_mm_s2))
+
+
+def _from_rest(d: np.ndarray, jerk_mm_s3: float, accel_mm_s2: float) -> np.ndarray:
+    """sdot (mm/s) at distance ``d`` (mm) of the start from rest of :func:`rest_envelope`."""
     sdot = 0.5 * jerk_mm_s3 * np.cbrt(6.0 * d / jerk_mm_s3) ** 2
     if math.isfinite(accel_mm_s2):
         d1 = accel_mm_s2**3 / (6.0 * jerk_mm_s3**2)
