@@ -14,7 +14,7 @@ from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.limits_fit import fit_contour
 from planning.trajectory.params import DRAW_LAW_WINDOWS, TrajectoryParams
 from planning.trajectory.topp import (
-    PathLaw, curvature_jerk_cap, interval_times, rest_envelope, smooth_in_time, topp_profile,
+    PathLaw, curvature_jerk_cap, interval_times, rest_envelope, smooth_in_time, topp_passes, topp_profile,
 )
 
 DT = 0.008
@@ -248,3 +248,30 @@ def test_a_tangential_limit_applies_only_where_the_job_sets_one(robot: str) -> N
     assert free_accel > 2.0 * gentle, free_accel
     assert limited_accel <= gentle * (1 + 1e-6), limited_accel
     assert limited_s > free_s
+
+
+def plain_passes(x_max: np.ndarray, alpha: np.ndarray, beta: np.ndarray, step: float, a_tan: float) -> np.ndarray:
+    """The forward / backward recursion of the passes, every point in turn, as written plainly."""
+    x = np.array(x_max, dtype=np.float64)
+    x[0] = x[-1] = 0.0
+    for i in range(len(x) - 1):
+        u = min(a_tan, *(alpha[i] - beta[i] * x[i]))
+        x[i + 1] = min(x[i + 1], x[i] + 2 * step * u if u > 0 else x[i])
+    for i in range(len(x) - 1, 0, -1):
+        u = min(a_tan, *(alpha[i] + beta[i] * x[i]))
+        x[i - 1] = min(x[i - 1], x[i] + 2 * step * u if u > 0 else x[i])
+    return np.sqrt(np.maximum(x, 0.0))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_passes_skip_only_steps_that_change_nothing(seed: int) -> None:
+    """The passes jump along runs that stay on their curve; on random caps (smooth and with
+    narrow dips), bounds and tangential limits they equal the plain recursion to the last bit."""
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        n = int(rng.integers(2, 300))
+        cap = np.minimum(2500.0, rng.uniform(100, 3000, n) * (1 + np.sin(np.arange(n) / rng.uniform(2, 40))))
+        cap[rng.integers(0, n, 3)] *= 0.05
+        alpha, beta = rng.uniform(100, 3000, (n, 6)), rng.normal(0, 0.5, (n, 6))
+        a_tan = float(rng.choice([np.inf, 2000.0, 300.0]))
+        assert np.array_equal(topp_passes(cap, alpha, beta, 0.05, a_tan), plain_passes(cap, alpha, beta, 0.05, a_tan))

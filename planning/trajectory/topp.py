@@ -119,33 +119,52 @@ def topp_passes(x_max: np.ndarray, alpha: np.ndarray, beta: np.ndarray, step: fl
     """Pointwise largest feasible sdot (mm/s) below the curve ``x_max`` (N,) (mm^2/s^2) on a
     uniform grid of step ``step`` (mm), rest at both ends, with the acceleration bounds of
     :func:`max_velocity_curve` (forward pass: largest acceleration, backward: largest
-    deceleration; a step whose best acceleration is negative keeps x, as the curve allows)."""
+    deceleration; a step whose best acceleration is negative keeps x, as the curve allows).
+
+    Each pass is the plain recursion, point by point, except along runs where the profile stays
+    on the curve it starts from: there one vectorised test per point (the same arithmetic)
+    shows that the step changes nothing, and the pass jumps to the run's end (most of a contour
+    is drawn at a cap, so most of the grid is skipped)."""
     x = np.array(x_max, dtype=np.float64)
-    n = len(x)
     x[0] = x[-1] = 0.0
     two_h = 2.0 * step
-    al, be, xs = alpha.tolist(), beta.tolist(), x.tolist()
-    for i in range(n - 1):
+    x = _forward_pass(x, alpha, beta, two_h, a_tan)
+    return np.sqrt(np.maximum(_forward_pass(x[::-1], alpha[::-1], -beta[::-1], two_h, a_tan)[::-1], 0.0))
+
+
+def _forward_pass(x: np.ndarray, alpha: np.ndarray, beta: np.ndarray, two_h: float, a_tan: float) -> np.ndarray:
+    """x lowered so that x[i + 1] <= x[i] + 2 h u[i] where u[i] = min(a_tan, min_k alpha_ik -
+    beta_ik x[i]) > 0 (else x[i + 1] <= x[i]), in order of i (:func:`topp_passes`; the
+    backward pass is this one on the reversed grid with beta negated)."""
+    start = x.tolist()
+    step_ok = (_next_cap(x, alpha, beta, two_h, a_tan)[:-1] >= x[1:]).tolist()
+    # jump_to[i]: the first j >= i whose step may change x[j + 1]
+    bad = np.flatnonzero(~np.asarray(step_ok, dtype=bool))
+    jump_to = np.r_[bad, len(x) - 1][np.searchsorted(bad, np.arange(len(x) - 1))].tolist()
+    xs = list(start)
+    n = len(xs)
+    i = 0
+    while i < n - 1:
         xi = xs[i]
+        if xi == start[i] and step_ok[i]:
+            i = jump_to[i]
+            continue
         hi = a_tan
-        for a_k, b_k in zip(al[i], be[i]):
+        for a_k, b_k in zip(alpha[i].tolist(), beta[i].tolist()):
             c = a_k - b_k * xi
             if c < hi:
                 hi = c
         nxt = xi + two_h * hi if hi > 0.0 else xi
         if nxt < xs[i + 1]:
             xs[i + 1] = nxt
-    for i in range(n - 1, 0, -1):
-        xi = xs[i]
-        dec = a_tan
-        for a_k, b_k in zip(al[i], be[i]):
-            c = a_k + b_k * xi
-            if c < dec:
-                dec = c
-        prv = xi + two_h * dec if dec > 0.0 else xi
-        if prv < xs[i - 1]:
-            xs[i - 1] = prv
-    return np.sqrt(np.maximum(np.array(xs), 0.0))
+        i += 1
+    return np.array(xs)
+
+
+def _next_cap(x: np.ndarray, alpha: np.ndarray, beta: np.ndarray, two_h: float, a_tan: float) -> np.ndarray:
+    """(N,) the recursion's next value from each x[i] itself, as :func:`_forward_pass` computes it."""
+    hi = np.minimum((alpha - beta * x[:, None]).min(axis=1), a_tan)
+    return np.where(hi > 0.0, x + two_h * hi, x)
 
 
 def topp_profile(d1: np.ndarray, d2: np.ndarray, step: float, v_max: np.ndarray, a_max: np.ndarray,
