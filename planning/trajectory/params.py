@@ -72,9 +72,10 @@ class TrajectoryParams(SettingsModel):
             use (the rest absorbs the jerk-limited pass and the 8 ms sampling), 0 < share <= 1.
         topp_jerk_share: fraction of each joint's jerk limit the ``topp`` law's speed cap gives
             the path curvature term |q'''| sdot^3 (the rest is for speed changes), 0 < share <= 1.
-            Nearly all of it: the cap is an estimate, and the limit fit, not a margin, slows
-            what the 8 ms samples show over a limit; the 5 % left keeps a constant-speed curve
-            off the jerk limit itself.
+            Most of it: the cap is an estimate, and the limit fit slows what the 8 ms samples
+            show over a limit; the tenth left keeps long constant-speed curves (a spiral) from
+            the fit's many rounds (0.7 / 0.8 / 0.9 / 0.95 measured on the logo, a spiral and a
+            zig-zag star on both presets: 0.8 and 0.9 best overall, 0.95 best on the logo alone).
         topp_ramp_share: the ``topp`` law's jerk-limited pass filters over windows of this
             fraction of the slowest joint's acceleration ramp time a_max / j_max (at least one
             servo period), s/s; longer: gentler acceleration ramps, slower corners; 0 < share.
@@ -134,7 +135,7 @@ class TrajectoryParams(SettingsModel):
     draw_law: Literal["topp", "windows"] = Field(default=DRAW_LAW_TOPP, description="drawing time law")
     topp_grid_mm: float = Field(default=0.05, gt=0, description="grid of the topp law's path profile, mm")
     topp_accel_share: float = Field(default=0.8, gt=0, le=1, description="share of the joint acceleration the topp profile uses")
-    topp_jerk_share: float = Field(default=0.95, gt=0, le=1, description="share of the joint jerk the topp profile uses")
+    topp_jerk_share: float = Field(default=0.9, gt=0, le=1, description="share of the joint jerk the topp profile uses")
     topp_ramp_share: float = Field(default=1.0, gt=0, description="jerk pass filter length, as a share of a/j")
     fit_window_mm: float = Field(default=0.05, gt=0, description="window of the limit fit's local slow-down, mm")
     limit_margin: float = Field(default=0.98, gt=0, le=1, description="fraction of each joint limit a contour may use")
