@@ -178,6 +178,9 @@ def test_contour_law_meets_limits_at_every_sample_and_holds_its_corners(robot: s
     assert usage.max() > 0.9
     xy = plane.to_plane(kin.fk(q)[:, :3, 3])
     assert np.abs(xy[:, 2] - TrajectoryParams().draw_height_mm).max() < 1e-6
+    # never faster than the requested speed (chords of the FK samples; the fit's slack 0.5 %)
+    chord_speed = np.linalg.norm(np.diff(xy, axis=0), axis=1) / DT
+    assert chord_speed.max() <= TrajectoryParams().draw_speed_mm_s * 1.005 + 1e-9
     deviation = distance_to_polyline(xy[:, :2], points)
     assert deviation.max() <= 0.1
     at = np.r_[1:len(points) - 1] if not closed else np.r_[0, 40, 80, 120]

@@ -3,9 +3,9 @@
 The speed-limit curve already caps the windows of the time law at corners; what it cannot
 predict (the tangential and cross terms, the 8 ms sampling) is caught here. Each iteration
 samples the contour, takes the finite-difference ratios |v|/v_max, |a|/a_max, |j|/j_max per
-sample (the validator's definition; rest states padded at both ends; the change of the tool's
-speed per period, by FK, against the job's tangential acceleration counts as acceleration,
-where it sets one), finds the windows the offending samples (and their
+sample (the validator's definition; rest states padded at both ends; the tool's speed by FK
+against the requested drawing speed counts as velocity, and the change of that speed per
+period against the job's tangential acceleration as acceleration, where it sets one), finds the windows the offending samples (and their
 difference stencils) fall in, with one neighbour on each side, and scales those windows' speed caps and tangential limits by
 ``limit_margin * min(1 / r_v, 1 / sqrt(r_a), 1 / cbrt(r_j))`` (at least by the margin), and,
 for the ``topp`` law, their joint acceleration budget by ``limit_margin * min(1 / r_a, 1 / sqrt(r_j))``
@@ -57,22 +57,30 @@ class FittedContour:
     usage: np.ndarray
 
 
-def _tangential_ratios(ratio: np.ndarray, drawer: ContourDrawer, q: np.ndarray, params: TrajectoryParams) -> None:
-    """Fold the samples' tangential acceleration into the acceleration column of ``ratio``
-    (rows of the padded samples, as :func:`sample_ratios` gives them), as a fraction of the job's
-    tangential acceleration limit, where it sets one: the change of the tool's speed (FK of the
-    samples ``q``, rest copies before and after: the drawing's own speed changes, not the move's
-    before it; chord per period) per period.
-    (The job's tangential jerk shapes the law's starts and stops, :func:`.topp.rest_envelope`;
-    along the contour the joint jerk limits bound it.)"""
-    a_tan = params.tangential_limits()[0]
-    if not np.isfinite(a_tan):
-        return
+_SPEED_SLACK = 0.005
+"""How far over the requested drawing speed a chord between samples may go before the fit slows
+its windows: half the validator's ``tool_speed`` tolerance (:data:`planning.validation.TOOL_SPEED_TOL`);
+the law's cubic interpolation overshoots its grid speeds by a hair, which is not worth a
+slow-down."""
+
+
+def _tool_ratios(ratio: np.ndarray, drawer: ContourDrawer, q: np.ndarray, params: TrajectoryParams) -> None:
+    """Fold the tool's own motion into ``ratio`` (rows of the padded samples, as
+    :func:`sample_ratios` gives them): its speed (chord per period, FK of the samples ``q`` with
+    rest copies before and after: the drawing's own motion, not the move's) over the requested
+    drawing speed into the velocity column (the validator's ``tool_speed``: the joint path's
+    clamped ends and corners can make a chord faster than the law's arc-length speed), and the
+    change of that speed per period over the job's tangential acceleration limit, where it sets
+    one, into the acceleration column. (The job's tangential jerk shapes the law's starts and
+    stops, :func:`.topp.rest_envelope`; along the contour the joint jerk limits bound it.)"""
     padded = np.vstack([np.repeat(q[:1], _REST_PAD, axis=0), q, np.repeat(q[-1:], _REST_PAD, axis=0)])
     tool = drawer.kin.fk(padded)[:, :3, 3]
     speed = np.linalg.norm(np.diff(tool, axis=0), axis=1) / params.period_s
-    d = np.abs(np.diff(speed)) / params.period_s / a_tan
-    ratio[: len(d), 1] = np.maximum(ratio[: len(d), 1], d)
+    ratio[: len(speed), 0] = np.maximum(ratio[: len(speed), 0], speed / (params.draw_speed_mm_s * (1.0 + _SPEED_SLACK)))
+    a_tan = params.tangential_limits()[0]
+    if np.isfinite(a_tan):
+        d = np.abs(np.diff(speed)) / params.period_s / a_tan
+        ratio[: len(d), 1] = np.maximum(ratio[: len(d), 1], d)
 
 
 def fit_contour(
@@ -101,7 +109,7 @@ def fit_contour(
         head = np.repeat(sampled.q[:1], _REST_PAD, axis=0) if lead_in is None else lead_in
         padded = np.vstack([head, sampled.q, np.repeat(sampled.q[-1:], _REST_PAD, axis=0)])
         ratio = sample_ratios(padded, params.period_s, limits.v_max, limits.a_max, limits.j_max)
-        _tangential_ratios(ratio, drawer, sampled.q, params)
+        _tool_ratios(ratio, drawer, sampled.q, params)
         over_padded = np.flatnonzero(ratio.max(axis=1) > 1.0)
         over = np.clip(over_padded - _REST_PAD, 0, len(sampled.s) - 1)
         if over.size == 0:
