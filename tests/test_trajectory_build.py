@@ -232,10 +232,10 @@ def test_an_error_in_the_forked_half_reaches_the_caller_as_itself(monkeypatch) -
     contours = [circle(-30 + 15 * k, 10 - 8 * (k % 3), 5 + k % 4, n=400) for k in range(7)]
     real_draw_one = contour_batch.draw_one
 
-    def failing_draw_one(planners, points, closed, q_from, xy_from, label, lead_in=None):
+    def failing_draw_one(planners, points, closed, q_from, xy_from, label):
         if label == "contour 6":
             raise TrajectoryError(f"{label} still exceeds the joint limits")
-        return real_draw_one(planners, points, closed, q_from, xy_from, label, lead_in)
+        return real_draw_one(planners, points, closed, q_from, xy_from, label)
 
     monkeypatch.setattr(contour_batch, "draw_one", failing_draw_one)
     errors = []

@@ -1,11 +1,9 @@
-"""The junctions between moves and contours are checked as they will be streamed: a contour's
-limit fit runs its stencils over the last samples of the move that lowers onto it, and a move's
-fit over the last samples of the contour it lifts off (bench contours on both presets, the
-finite differences computed here)."""
+"""The junction from a move onto a contour is checked as it will be streamed: the contour's limit
+fit runs its stencils over the last samples of the move that lowers onto it (bench contours on
+both presets, the finite differences computed here), and a split tour is the plan of one
+process."""
 
 from __future__ import annotations
-
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,7 +11,6 @@ import pytest
 from planning.kinematics import Kinematics, load_robot
 from planning.contour import Contour
 from planning.trajectory import build_trajectory
-from planning.trajectory.contour_batch import lead_out
 from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.limits_fit import fit_contour
 from planning.trajectory.params import TrajectoryParams
@@ -33,7 +30,7 @@ def worst(q: np.ndarray, limits) -> float:
 
 
 @pytest.mark.parametrize("robot", ["paper-arm", "jaka-zu7"])
-def test_contour_and_moves_fit_on_each_others_samples(robot: str) -> None:
+def test_a_contour_fits_on_the_samples_of_the_move_onto_it(robot: str) -> None:
     model = load_robot(robot)
     kin = Kinematics(model)
     plane = model.default_work_plane
@@ -45,9 +42,8 @@ def test_contour_and_moves_fit_on_each_others_samples(robot: str) -> None:
     prep1 = drawer.prepare(first, False, model.home_q)
     drawn1 = fit_contour(drawer, prep1, model.limits, params, "first")
     prep2 = drawer.prepare(second, True, prep1.q_raw[-1])
-    tail = np.vstack([np.repeat(drawn1.sampled.q[:1], 3, axis=0), drawn1.sampled.q])[-3:]
-    move = mover.plan(prep1.q_raw[-1], prep2.q_raw[0], first[-1], second[0], lead_in=tail)
-    lead_in = np.vstack([tail, move.q[:-1]])[-3:]
+    move = mover.plan(prep1.q_raw[-1], prep2.q_raw[0], first[-1], second[0])
+    lead_in = np.vstack([np.repeat(prep1.q_raw[-1][None], 3, axis=0), move.q[:-1]])[-3:]
     fitted = fit_contour(drawer, prep2, model.limits, params, "second", lead_in=lead_in)
     stream = np.vstack([np.repeat(drawn1.sampled.q[:1], 3, axis=0), drawn1.sampled.q, move.q, fitted.sampled.q[1:],
                         np.repeat(fitted.sampled.q[-1:], 3, axis=0)])
@@ -55,9 +51,6 @@ def test_contour_and_moves_fit_on_each_others_samples(robot: str) -> None:
     # the contour's fit saw the move: its stencils over the move's tail are inside the limits
     head = np.vstack([lead_in, fitted.sampled.q[:4]])
     assert worst(head, model.limits) <= 1.0 + 1e-9
-    # lead_out gives the last samples of a drawn contour, padded with its first if it is short
-    short = SimpleNamespace(q=drawn1.sampled.q[:2])
-    assert np.array_equal(lead_out(short), np.vstack([short.q[:1], short.q]))
 
 
 @pytest.mark.parametrize("robot", ["paper-arm", "jaka-zu7"])

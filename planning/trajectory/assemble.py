@@ -29,7 +29,7 @@ import numpy as np
 from planning.contour import Contour
 from planning.errors import TrajectoryError, UnreachableError
 from planning.kinematics import Kinematics
-from planning.trajectory.contour_batch import JobPlanners, draw_all, lead_out
+from planning.trajectory.contour_batch import JobPlanners, draw_all
 from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.joint_smoothing import smoothness_table
 from planning.trajectory.params import TrajectoryParams
@@ -152,10 +152,10 @@ def build_trajectory(
         n += len(q_draw)
     q_exit, xy_exit = drawings[-1].q_exit, drawn[-1][-1]
     if return_to_start:
-        add_move(KIND_RETURN, planners.mover.plan(q_exit, q_start, xy_exit, None, lead_in=lead_out(drawings[-1])))
+        add_move(KIND_RETURN, planners.mover.plan(q_exit, q_start, xy_exit, None))
     else:
         q_top = planners.mover.ik_above(xy_exit, np.array([params.clearance_mm]), q_exit)[0]
-        add_move(KIND_RETRACT, planners.mover.plan(q_exit, q_top, xy_exit, None, lead_in=lead_out(drawings[-1])))
+        add_move(KIND_RETRACT, planners.mover.plan(q_exit, q_top, xy_exit, None))
 
     q = np.vstack(parts)
     labels = np.empty(len(q), dtype=object)

@@ -1,14 +1,13 @@
 """Draw every contour of a job and plan the move into it, on one or two cores.
 
-Per contour, in tour order: the drawing (spline, IK, joint path), the move that brings the
-tool to its entry (from home, or lifting off the previous contour's exit) and the contour's
-fitted time law. Each contour's IK is seeded with the joint state the arm leaves the previous
-contour in (its last raw IK sample: the pose at the previous contour's last point), and its
-move starts there. Each junction is checked on the samples of both sides by the piece planned
-after it: the move's limit fit runs the stencils across its start over the previous
-contour's last samples (:func:`lead_out`), the contour's over the move's last samples; a
-contour's start may therefore use the whole joint jerk, its end half of it for the lift (see
-:mod:`.drawing`).
+Per contour, in tour order: the drawing (spline, IK, joint path), the move that brings the tool
+to its entry (from home, or lifting off the previous contour's exit) and the contour's fitted
+time law, whose limit check runs the stencils across the contour's start over the move's own
+last samples (so that junction is checked as it will be streamed; the one at the contour's end
+is left to the law's gentler end, see :mod:`.drawing`, and to the validator).
+Each contour's IK is seeded with the joint state the arm leaves the previous contour in (its
+last raw IK sample: the pose at the previous contour's last point), and its move starts there;
+that is the only link between contours.
 
 For ``workers`` = 2 the tour is cut in two halves of about equal work (:func:`work_mm`: a fixed
 share per contour plus its length; a point count would leave the half with many small contours
@@ -19,9 +18,7 @@ normally the very joint state the first half ends in; done there, so that this p
 drawing at once, and counted in the cut), then draws from it; its seed and result, or its
 planning error as itself, comes back pickled through a pipe. If the first half does end in
 another state, the second half is drawn again here from that state, so the plan is always the
-one a single process makes; so it is when the move across the seam, planned there from rest,
-is not the one planned here on the first half's real last samples (:func:`seam_move_as_here`).
-Forking is only done where it is safe: ``os.fork`` exists and this
+one a single process makes. Forking is only done where it is safe: ``os.fork`` exists and this
 process runs a single thread (a fork copies locks held by other threads); otherwise, and for
 small jobs, the contours are drawn here, one after the other.
 """
@@ -95,15 +92,11 @@ class JobPlanners:
 
 
 def draw_one(planners: JobPlanners, points: np.ndarray, closed: bool, q_from: np.ndarray,
-             xy_from: np.ndarray | None, label: str, lead_in: np.ndarray | None = None) -> DrawnContour:
+             xy_from: np.ndarray | None, label: str) -> DrawnContour:
     """One contour (``points`` (n, 2) mm in drawing order): spline, IK in the configuration of
     ``q_from`` (rad, the state the arm is in before it), joint path, the move from ``q_from``
-    (lifting off plane point ``xy_from``, mm; None: from home) to its entry, and the fitted law.
-
-    ``lead_in``: the ``STENCIL_PAD`` samples the arm is at just before the move (the end of the
-    previous contour, the last one ``q_from``; None: at rest there). Each junction is checked
-    as it will be streamed by the piece planned after it: the move's fit runs its stencils over
-    ``lead_in``, the contour's over the move's last samples.
+    (lifting off plane point ``xy_from``, mm; None: from home) to its entry, and the fitted law,
+    its stencils across the start run over the move's last samples.
 
     Raises:
         UnreachableError, TrajectoryError: as :meth:`ContourDrawer.prepare`, :func:`fit_contour`
@@ -111,21 +104,15 @@ def draw_one(planners: JobPlanners, points: np.ndarray, closed: bool, q_from: np
     """
     drawer = planners.drawer
     prepared = drawer.prepare(points, closed, q_from)
-    move_in = planners.mover.plan(q_from, prepared.q_raw[0], xy_from, points[0], lead_in=lead_in)
-    before = np.repeat(np.asarray(q_from, dtype=np.float64)[None], STENCIL_PAD, axis=0) if lead_in is None else lead_in
-    fitted = fit_contour(drawer, prepared, drawer.limits, drawer.params, label,
-                         lead_in=np.vstack([before, move_in.q[:-1]])[-STENCIL_PAD:])
+    move_in = planners.mover.plan(q_from, prepared.q_raw[0], xy_from, points[0])
+    # the junction is checked on the move's own last samples (the move was fitted with rest
+    # after it): the contour's start may then use the whole joint jerk
+    lead_in = np.vstack([np.repeat(np.asarray(q_from, dtype=np.float64)[None], STENCIL_PAD, axis=0), move_in.q[:-1]])
+    fitted = fit_contour(drawer, prepared, drawer.limits, drawer.params, label, lead_in=lead_in[-STENCIL_PAD:])
     return DrawnContour(
         prepared.q_raw[0], prepared.q_raw[-1], fitted.sampled.q, float(fitted.caps.max()), fitted.speed_factor,
         drawer.raw_motion(prepared, fitted.sampled), drawer.spline_motion(prepared, fitted.sampled), move_in,
     )
-
-
-def lead_out(drawing: DrawnContour) -> np.ndarray:
-    """The ``STENCIL_PAD`` last samples of a drawn contour (rad), the last its exit: the lead-in
-    of the move that lifts off it."""
-    q = drawing.q
-    return np.vstack([np.repeat(q[:1], STENCIL_PAD, axis=0), q])[-STENCIL_PAD:]
 
 
 def contour_label(contour: int) -> str:
@@ -134,26 +121,16 @@ def contour_label(contour: int) -> str:
 
 
 def draw_run(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool], contour_ids: Sequence[int],
-             q_from: np.ndarray, xy_from: np.ndarray | None, lead_in: np.ndarray | None = None) -> list[DrawnContour]:
+             q_from: np.ndarray, xy_from: np.ndarray | None) -> list[DrawnContour]:
     """Contours one after the other from state ``q_from`` (rad) at plane point ``xy_from`` (mm;
-    None: home), the arm on ``lead_in`` before it (:func:`draw_one`), each starting where the
-    previous one ends; ``contour_ids`` are their indices in the job (an unexpected error leaves
-    tagged with the contour it happened on)."""
+    None: home), each starting where the previous one ends; ``contour_ids`` are their indices
+    in the job (an unexpected error leaves tagged with the contour it happened on)."""
     out: list[DrawnContour] = []
     for pts, is_closed, ci in zip(drawn, closed, contour_ids):
         with where(contour=ci):
-            out.append(draw_one(planners, pts, is_closed, q_from, xy_from, contour_label(ci), lead_in))
-        q_from, xy_from, lead_in = out[-1].q_exit, pts[-1], lead_out(out[-1])
+            out.append(draw_one(planners, pts, is_closed, q_from, xy_from, contour_label(ci)))
+        q_from, xy_from = out[-1].q_exit, pts[-1]
     return out
-
-
-def seam_move_as_here(planners: JobPlanners, first: DrawnContour, second: DrawnContour, xy_from: np.ndarray,
-                      xy_to: np.ndarray) -> bool:
-    """Whether the second half's first move, planned in the forked process from rest at the
-    first half's exit, is the move this process plans on the first half's real last samples
-    (:func:`lead_out`): else the second half is not the one a single process makes."""
-    here = planners.mover.plan(first.q_exit, second.q_entry, xy_from, xy_to, lead_in=lead_out(first))
-    return np.array_equal(here.q, second.move_in.q)
 
 
 def exit_seed(drawer: ContourDrawer, drawn: Sequence[np.ndarray], q_seed: np.ndarray, contour_ids: Sequence[int]) -> np.ndarray:
@@ -287,12 +264,6 @@ def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequenc
     seed, rest = second.result()
     if not np.array_equal(first[-1].q_exit, seed):
         log.info("the first half ends in another joint state than its IK chain; drawing the second half again")
-        rest = draw_run(planners, drawn[cut:], closed[cut:], contour_ids[cut:], first[-1].q_exit, drawn[cut - 1][-1],
-                        lead_out(first[-1]))
-    elif not seam_move_as_here(planners, first[-1], rest[0], drawn[cut - 1][-1], drawn[cut][0]):
-        log.info("the move across the two halves' seam differs on the first half's last samples; drawing the "
-                 "second half again")
-        rest = draw_run(planners, drawn[cut:], closed[cut:], contour_ids[cut:], first[-1].q_exit, drawn[cut - 1][-1],
-                        lead_out(first[-1]))
+        rest = draw_run(planners, drawn[cut:], closed[cut:], contour_ids[cut:], first[-1].q_exit, drawn[cut - 1][-1])
     log.debug("drew %d + %d contours on two processes", cut, len(drawn) - cut)
     return first + rest

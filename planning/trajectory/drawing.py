@@ -40,10 +40,11 @@ _START_JERK_SHARE = 1.0
 """Share of each joint's jerk limit the rest envelope's path jerk may use at a contour's start
 (the joint moving fastest along the path binds): all of it, since the limit fit checks the
 stencils across the start on the move's own samples (:func:`.limits_fit.fit_contour`)."""
-_END_JERK_SHARE = 0.8
+_END_JERK_SHARE = 0.5
 """The same at a contour's end: half, the other half left to the stencils across the end that
-the lift after it adds (its fit checks them on this contour's last samples and can only slow
-itself: the jerk of a lift from rest starts at its full value)."""
+the lift after it adds (the lift is fitted with rest before it, and the jerk of a lift from rest
+starts at its full value; checking that junction on both sides' samples made some lifts unable
+to fit at all)."""
 _END_REFINE = 3
 """Spacings at each end of a contour sampled ten times denser (the clamped ends bend the
 quintic most there)."""

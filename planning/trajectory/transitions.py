@@ -61,7 +61,7 @@ from scipy.interpolate import make_interp_spline
 from planning.errors import TrajectoryError, UnreachableError
 from planning.kinematics import JointLimits, Kinematics
 from planning.trajectory.clearance import MoveRule, job_rule, move_violations
-from planning.trajectory.differences import STENCIL_PAD, sample_ratios
+from planning.trajectory.differences import sample_ratios
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import Segment, plan_segment
 from planning.trajectory.timing import reachable_speed
@@ -115,9 +115,9 @@ _LONG_LOW_TRIES = 5
 fastest candidates per top state phase, and gives up that leg height if none keeps the rule
 (there the travel usually cannot rise to the clearance in time: on the bench's logo 5 loses no
 move on either preset and halves the failed checks on the paper arm; 2 loses 0.3 s of moves)."""
-_REST_PAD = STENCIL_PAD
-"""Samples before (and rest copies, less one, after) a move's samples in the limit check: every
-difference stencil touching the move sees what the arm does around it."""
+_REST_PAD = 3
+"""Copies of the rest state before (and, less one, after) a move's samples in the limit check:
+every difference stencil touching the move sees its at-rest ends."""
 
 
 Top = tuple[float, float]
@@ -348,15 +348,12 @@ class _Candidate:
             parts.append(self.down.q[self.periods - first_down:: -1])
         return np.vstack(parts)
 
-    def leg_ratios(self, q_from: np.ndarray, q: np.ndarray, limits: JointLimits,
-                   lead_in: np.ndarray | None = None) -> np.ndarray:
+    def leg_ratios(self, q_from: np.ndarray, q: np.ndarray, limits: JointLimits) -> np.ndarray:
         """(2,) worst finite-difference |v|/v_max, |a|/a_max, |j|/j_max over the stencils of the
         lift and of the lower half of the move (split in the middle of the travel; all to the
-        leg there is if one is missing), at rest after ``q`` (rad) and, before it, at rest at
-        ``q_from`` or on the samples ``lead_in`` (``_REST_PAD``, 6) the arm is at just before the
-        move's first sample (the last is ``q_from``: the end of the contour it lifts off)."""
-        head = np.repeat(q_from[None], _REST_PAD, axis=0) if lead_in is None else lead_in
-        padded = np.vstack([head, q, np.repeat(q[-1:], _REST_PAD - 1, axis=0)])
+        leg there is if one is missing), at rest before ``q_from`` and after ``q`` (rad)."""
+        padded = np.vstack([np.repeat(q_from[None], _REST_PAD, axis=0), q,
+                            np.repeat(q[-1:], _REST_PAD - 1, axis=0)])
         n_up = 0 if self.up is None else len(self.up.q) - 1
         n_down = 0 if self.down is None else len(self.down.q) - 1
         split = _REST_PAD - 1 + n_up + (self.periods - n_up - n_down) // 2
@@ -502,11 +499,10 @@ class TransitPlanner:
 
     def _fit(
         self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None], extra_mm: float,
-        below: float = math.inf, tries: float = math.inf, lead_in: np.ndarray | None = None,
+        below: float = math.inf, tries: float = math.inf,
     ) -> Transit | None:
         """Fastest clear move whose samples keep the joint limits, the legs' margins lowered as
-        far as needed (module docstring; the stencils across its start run over ``lead_in``,
-        see :meth:`_Candidate.leg_ratios`); None if no candidate keeps the clearance.
+        far as needed (module docstring); None if no candidate keeps the clearance.
 
         Raises:
             TrajectoryError: still over a limit after ``_MAX_FITS`` rounds.
@@ -518,7 +514,7 @@ class TransitPlanner:
             if found is None:
                 return None
             cand, q = found
-            ratios = cand.leg_ratios(q_from, q, self.limits, lead_in)
+            ratios = cand.leg_ratios(q_from, q, self.limits)
             if ratios.max() <= 1.0:
                 tops = tuple(top if line is not None else (0.0, 0.0) for line, top in zip(lines, cand.tops))
                 return Transit(q, len(q) * self.params.period_s, tops, margins, extra_mm)  # type: ignore[arg-type]
@@ -532,7 +528,7 @@ class TransitPlanner:
         )
 
     def plan(self, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray | None, xy_to: np.ndarray | None,
-             lift_from_mm: float | None = None, lead_in: np.ndarray | None = None) -> Transit:
+             lift_from_mm: float | None = None) -> Transit:
         """Move from rest at ``q_from`` to rest at ``q_to`` (rad).
 
         Args:
@@ -541,9 +537,6 @@ class TransitPlanner:
             xy_to: plane point (mm) the move lowers onto (a contour entry), or None (home).
             lift_from_mm: height above the plane the lift leg starts at (the tool's at
                 ``q_from``), mm; None: the contact height.
-            lead_in: (3, 6) the samples the arm is at just before the move, the last ``q_from``
-                (rad; the end of the contour it lifts off): the limit fit checks the stencils
-                across the move's start on them; None: at rest at ``q_from``.
 
         Raises:
             TrajectoryError: no candidate keeps the travel above the clearance, or the limit
@@ -565,18 +558,18 @@ class TransitPlanner:
             hop = float(np.linalg.norm(np.asarray(xy_to) - np.asarray(xy_from)))
             short = hop <= 2.0 * self._rule.radius_mm
             if not short:
-                move = self._lifted(q_from, q_to, xy_from, xy_to, lift_from_mm, lead_in)
+                move = self._lifted(q_from, q_to, xy_from, xy_to, lift_from_mm)
             for top in self._low_tops if short else self._low_tops[_LONG_LOW_LEGS - 1:: -1]:
                 lines = (self.line(xy_from, q_from, top), self.line(xy_to, q_to, top))
                 found = self._fit(q_from, q_to, lines, top - p.clearance_mm, math.inf if move is None else len(move.q),
-                                  math.inf if short else _LONG_LOW_TRIES, lead_in)
+                                  math.inf if short else _LONG_LOW_TRIES)
                 if found is not None and short:
                     return found
                 if found is None and not short:
                     break
                 move = found or move
         if move is None:
-            move = self._lifted(q_from, q_to, xy_from, xy_to, lift_from_mm, lead_in)
+            move = self._lifted(q_from, q_to, xy_from, xy_to, lift_from_mm)
         if move is None:
             raise TrajectoryError(
                 f"no move keeps the tool above the {p.clearance_mm} mm clearance, even lifted "
@@ -585,7 +578,7 @@ class TransitPlanner:
         return move
 
     def _lifted(self, q_from: np.ndarray, q_to: np.ndarray, xy_from: np.ndarray | None, xy_to: np.ndarray | None,
-                lift_from_mm: float | None, lead_in: np.ndarray | None = None) -> Transit | None:
+                lift_from_mm: float | None) -> Transit | None:
         """The move of :meth:`plan` with legs to the clearance, raised by ``clearance_step_mm``
         until one keeps the rule (at most ``max_extra_lift_mm``); None if none does."""
         p = self.params
@@ -594,7 +587,7 @@ class TransitPlanner:
             top = p.clearance_mm + extra
             lines = (None if xy_from is None else self.line(xy_from, q_from, top, lift_from_mm),
                      None if xy_to is None else self.line(xy_to, q_to, top))
-            move = self._fit(q_from, q_to, lines, extra, lead_in=lead_in)
+            move = self._fit(q_from, q_to, lines, extra)
             if move is not None:
                 return move
             extra += p.clearance_step_mm
