@@ -51,6 +51,7 @@ from planning.placement import Placement  # noqa: E402
 from planning.trajectory import TrajectoryParams, build_trajectory, clear_memo  # noqa: E402
 from planning.trajectory.assemble import drawn_contours  # noqa: E402
 from planning.trajectory.drawing import ContourDrawer  # noqa: E402
+from planning.trajectory.differences import limit_ratios  # noqa: E402
 from planning.trajectory.limits_fit import fit_contour  # noqa: E402
 from planning.trajectory.samples import KIND_DRAW  # noqa: E402
 
@@ -66,10 +67,7 @@ def usage(s: np.ndarray, path: Any, limits: JointLimits, speed_mm_s: float, peri
     """Worst ratio of a finite difference to its limit over the padded samples ``s`` (mm): joint
     velocity, acceleration and jerk of q(s) by plain differences, and the tool's step over
     ``speed_mm_s``; also 2 if ``s`` ever goes backwards."""
-    q = path(s)
-    worst = 0.0
-    for order, lim in ((1, limits.v_max), (2, limits.a_max), (3, limits.j_max)):
-        worst = max(worst, float((np.abs(np.diff(q, order, axis=0)) / period_s**order / lim).max()))
+    worst = float(limit_ratios(path(s), period_s, limits.v_max, limits.a_max, limits.j_max).max())
     steps = np.diff(s)
     return max(worst, float(steps.max() / period_s / speed_mm_s), 2.0 if steps.min() < -1e-9 else 0.0)
 

@@ -137,9 +137,10 @@ def _forward_pass(x: np.ndarray, alpha: np.ndarray, beta: np.ndarray, two_h: flo
     beta_ik x[i]) > 0 (else x[i + 1] <= x[i]), in order of i (:func:`topp_passes`; the
     backward pass is this one on the reversed grid with beta negated)."""
     start = x.tolist()
-    step_ok = (_next_cap(x, alpha, beta, two_h, a_tan)[:-1] >= x[1:]).tolist()
+    unchanged = _next_cap(x, alpha, beta, two_h, a_tan)[:-1] >= x[1:]
+    step_ok = unchanged.tolist()
     # jump_to[i]: the first j >= i whose step may change x[j + 1]
-    bad = np.flatnonzero(~np.asarray(step_ok, dtype=bool))
+    bad = np.flatnonzero(~unchanged)
     jump_to = np.r_[bad, len(x) - 1][np.searchsorted(bad, np.arange(len(x) - 1))].tolist()
     xs = list(start)
     n = len(xs)
