@@ -7,7 +7,7 @@ import pytest
 from ruckig import DurationDiscretization, InputParameter, Ruckig, Trajectory
 
 from planning.errors import TrajectoryError
-from planning.trajectory.profiles import concatenate, plan_segment
+from planning.trajectory.profiles import concatenate, plan_segment, segment_duration
 from planning.trajectory.timing import capped_law, reachable_speed, rest_to_rest_law, sample_times, window_caps
 
 DT = 0.008
@@ -47,6 +47,33 @@ def test_segment_rejects_malformed_input() -> None:
         plan_segment(np.zeros(2), np.ones(3), np.ones(2), np.ones(2), np.ones(2), DT)
     with pytest.raises(TrajectoryError):
         plan_segment(np.zeros(1), np.array([np.nan]), np.ones(1), np.ones(1), np.ones(1), DT)
+
+
+def test_segment_duration_is_plan_segments_and_fails_alike() -> None:
+    """segment_duration (no phase tables) gives exactly plan_segment's duration on random
+    boundary states, discrete and continuous, and raises where it raises (a start outside the
+    limits needs a brake phase; malformed input)."""
+    rng = np.random.default_rng(7)
+    vmax, amax, jmax = np.array([1.0, 2.0, 1.5]), np.array([3.0, 2.0, 4.0]), np.array([20.0, 15.0, 30.0])
+    outcomes = {"planned": 0, "refused": 0}
+    for _ in range(200):
+        start, end = rng.uniform(-1.0, 1.0, (2, 3))
+        v0, v1 = rng.uniform(-1.1, 1.1, (2, 3)) * vmax  # some starts over the velocity limit
+        a0, a1 = rng.uniform(-0.5, 0.5, (2, 3)) * amax
+        for discrete in (True, False):
+            args = (start, end, vmax, amax, jmax, DT, v0, np.clip(v1, -vmax, vmax), a0, a1)
+            try:
+                expected = plan_segment(*args, discrete=discrete).duration_s
+            except TrajectoryError:
+                with pytest.raises(TrajectoryError):
+                    segment_duration(*args, discrete=discrete)
+                outcomes["refused"] += 1
+                continue
+            assert segment_duration(*args, discrete=discrete) == expected
+            outcomes["planned"] += 1
+    assert min(outcomes.values()) > 20  # both branches were exercised
+    with pytest.raises(TrajectoryError):
+        segment_duration(np.zeros(2), np.ones(3), np.ones(2), np.ones(2), np.ones(2), DT)
 
 
 def test_concatenated_segments_evaluate_piecewise() -> None:

@@ -101,6 +101,57 @@ def _input_table(*inputs: np.ndarray | None) -> np.ndarray:
     return table
 
 
+def _solve(
+    start: np.ndarray, end: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray, period_s: float,
+    start_velocity: np.ndarray | None, end_velocity: np.ndarray | None, start_acceleration: np.ndarray | None,
+    end_acceleration: np.ndarray | None, discrete: bool, minimum_duration_s: float | None,
+) -> tuple[np.ndarray, RuckigTrajectory]:
+    """The checked input table (:func:`_input_table`) and ruckig's trajectory for the arguments of
+    :func:`plan_segment` (the shared solver's: valid until its next solve).
+
+    Raises:
+        TrajectoryError: as :func:`plan_segment`.
+    """
+    values = _input_table(start, end, v_max, a_max, j_max, start_velocity, end_velocity, start_acceleration,
+                          end_acceleration)
+    if not np.isfinite(values).all():
+        raise TrajectoryError("segment inputs must be finite")
+    cur_p, tgt_p, v_lim, a_lim, j_lim, cur_v, tgt_v, cur_a, tgt_a = values.tolist()
+    otg, inp, traj = _solver(values.shape[1], float(period_s))
+    inp.current_position, inp.current_velocity, inp.current_acceleration = cur_p, cur_v, cur_a
+    inp.target_position, inp.target_velocity, inp.target_acceleration = tgt_p, tgt_v, tgt_a
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = v_lim, a_lim, j_lim
+    inp.duration_discretization = DurationDiscretization.Discrete if discrete else DurationDiscretization.Continuous
+    inp.minimum_duration = minimum_duration_s
+    try:
+        result = otg.calculate(inp, traj)
+    except RuckigError as exc:
+        raise TrajectoryError(f"ruckig rejected the segment: {exc}") from exc
+    except ValueError as exc:  # a result code the binding's enum lacks (e.g. -101, duration out of range)
+        raise TrajectoryError(f"ruckig could not plan the segment: {exc}") from exc
+    if result != Result.Working and result != Result.Finished:
+        raise TrajectoryError(f"ruckig could not plan the segment: {result}")
+    if any(p.brake.duration > 0 for p in traj.profiles[0]):
+        raise TrajectoryError("segment starts outside the limits (ruckig needed a brake phase)")
+    return values, traj
+
+
+def segment_duration(
+    start: np.ndarray, end: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray, period_s: float,
+    start_velocity: np.ndarray | None = None, end_velocity: np.ndarray | None = None,
+    start_acceleration: np.ndarray | None = None, end_acceleration: np.ndarray | None = None,
+    discrete: bool = True,
+) -> float:
+    """The duration (s) of :func:`plan_segment` with the same arguments, without its phase tables
+    (reading them from ruckig costs about three times the solve): for ranking candidates.
+
+    Raises:
+        TrajectoryError: as :func:`plan_segment`.
+    """
+    return float(_solve(start, end, v_max, a_max, j_max, period_s, start_velocity, end_velocity,
+                        start_acceleration, end_acceleration, discrete, None)[1].duration)
+
+
 def plan_segment(
     start: np.ndarray,
     end: np.ndarray,
@@ -132,29 +183,10 @@ def plan_segment(
     Raises:
         TrajectoryError: on malformed input (sizes, non-finite values) or a ruckig failure.
     """
-    values = _input_table(start, end, v_max, a_max, j_max, start_velocity, end_velocity, start_acceleration,
-                          end_acceleration)
-    if not np.isfinite(values).all():
-        raise TrajectoryError("segment inputs must be finite")
+    values, traj = _solve(start, end, v_max, a_max, j_max, period_s, start_velocity, end_velocity,
+                          start_acceleration, end_acceleration, discrete, minimum_duration_s)
     dofs = values.shape[1]
-    cur_p, tgt_p, v_lim, a_lim, j_lim, cur_v, tgt_v, cur_a, tgt_a = values.tolist()
-    otg, inp, traj = _solver(dofs, float(period_s))
-    inp.current_position, inp.current_velocity, inp.current_acceleration = cur_p, cur_v, cur_a
-    inp.target_position, inp.target_velocity, inp.target_acceleration = tgt_p, tgt_v, tgt_a
-    inp.max_velocity, inp.max_acceleration, inp.max_jerk = v_lim, a_lim, j_lim
-    inp.duration_discretization = DurationDiscretization.Discrete if discrete else DurationDiscretization.Continuous
-    inp.minimum_duration = minimum_duration_s
-    try:
-        result = otg.calculate(inp, traj)
-    except RuckigError as exc:
-        raise TrajectoryError(f"ruckig rejected the segment: {exc}") from exc
-    except ValueError as exc:  # a result code the binding's enum lacks (e.g. -101, duration out of range)
-        raise TrajectoryError(f"ruckig could not plan the segment: {exc}") from exc
-    if result != Result.Working and result != Result.Finished:
-        raise TrajectoryError(f"ruckig could not plan the segment: {result}")
     profiles = traj.profiles[0]
-    if any(p.brake.duration > 0 for p in profiles):
-        raise TrajectoryError("segment starts outside the limits (ruckig needed a brake phase)")
     # per DOF: the P phase durations and jerks, then position, velocity, acceleration at the P + 1 phase starts
     timing = np.array([p.t + p.j for p in profiles], dtype=np.float64)
     phases = timing.shape[1] // 2

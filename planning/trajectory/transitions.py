@@ -63,7 +63,7 @@ from planning.kinematics import JointLimits, Kinematics
 from planning.trajectory.clearance import MoveRule, job_rule, move_violations
 from planning.trajectory.differences import sample_ratios
 from planning.trajectory.params import TrajectoryParams
-from planning.trajectory.profiles import Segment, plan_segment
+from planning.trajectory.profiles import Segment, plan_segment, segment_duration
 from planning.trajectory.timing import reachable_speed
 from planning.workplane import WorkPlane
 
@@ -282,6 +282,10 @@ def clear_leg_memo() -> None:
 class _Candidate:
     """One candidate move: optional lift leg, the joint-space travel, optional lower leg.
 
+    The travel is held as its :func:`.profiles.plan_segment` arguments (start, end, limits,
+    period, boundary velocities and accelerations; continuous duration) and its time-optimal
+    duration T2 (s): most candidates are only ranked by their duration.
+
     The legs' and the travel's time-optimal durations T1, T2, T3 are not whole periods; the move
     takes N = ceil((T1 + T2 + T3) / period) periods, the travel stretched to N period - T1 - T3
     (ruckig ``minimum_duration``, planned by :meth:`stretch` only for candidates that are
@@ -291,7 +295,8 @@ class _Candidate:
     """
 
     up: Leg | None
-    travel: Segment
+    travel_args: tuple[np.ndarray | float | None, ...]
+    travel_s: float
     down: Leg | None
     tops: tuple[Top, Top]
     period_s: float
@@ -300,7 +305,7 @@ class _Candidate:
     stretched: Segment | None = None
 
     def __post_init__(self) -> None:
-        self.periods = max(int(math.ceil(self._legs_in_periods + self.travel.duration_s / self.period_s - _GRID_TOL)), 1)
+        self.periods = max(int(math.ceil(self._legs_in_periods + self.travel_s / self.period_s - _GRID_TOL)), 1)
 
     @property
     def _t_up(self) -> float:
@@ -316,15 +321,18 @@ class _Candidate:
         """Plan the travel to make the move a whole number of periods, at least ``periods``
         (one more at a time while ruckig cannot take that duration exactly, while fewer than
         ``below``); False if it cannot."""
+        travel = None
         while self.periods < below:
+            if travel is None:  # the time-optimal travel's phase tables: only for a candidate that is checked
+                travel = plan_segment(*self.travel_args, discrete=False)
             target = (self.periods - self._legs_in_periods) * self.period_s
-            if target <= self.travel.duration_s + _GRID_TOL * self.period_s:
-                self.stretched = self.travel
+            if target <= travel.duration_s + _GRID_TOL * self.period_s:
+                self.stretched = travel
                 return True
             v, a, j = self.limits
-            state = self.travel.phase_state
+            state = travel.phase_state
             try:
-                seg = plan_segment(self.travel.start, self.travel.end, v, a, j, self.period_s,
+                seg = plan_segment(travel.start, travel.end, v, a, j, self.period_s,
                                    state[:, 0, 1], state[:, -1, 1], state[:, 0, 2], state[:, -1, 2],
                                    discrete=False, minimum_duration_s=target)
             except TrajectoryError:
@@ -450,12 +458,12 @@ class TransitPlanner:
         # Time reverse of a lift leg: velocity changes sign, acceleration does not.
         b_state = (q_to, None, None) if down is None else (down.top_position, -down.top_velocity, down.top_acceleration)
         limits = (lim.v_max * _HEADROOM, lim.a_max * _HEADROOM, lim.j_max * _HEADROOM)
+        travel = (a_state[0], b_state[0], *limits, p.period_s, a_state[1], b_state[1], a_state[2], b_state[2])
         try:
-            travel = plan_segment(a_state[0], b_state[0], *limits, p.period_s,
-                                  a_state[1], b_state[1], a_state[2], b_state[2], discrete=False)
+            travel_s = segment_duration(*travel, discrete=False)
         except TrajectoryError:
             return None
-        return _Candidate(up, travel, down, tops, p.period_s, limits)
+        return _Candidate(up, travel, travel_s, down, tops, p.period_s, limits)
 
     def _fastest_clear(
         self, q_from: np.ndarray, q_to: np.ndarray, lines: tuple[LegLine | None, LegLine | None],
