@@ -143,9 +143,18 @@ class _Collector:
 
 
 def _segment_distance(points: np.ndarray, a: np.ndarray, ab: np.ndarray, ab2: np.ndarray) -> np.ndarray:
-    """(N,) min distance of points (N, D) to the segments a + w ab, w in [0, 1] (brute force)."""
-    w = np.clip(((points[:, None, :] - a[None]) * ab[None]).sum(axis=2) / ab2[None], 0.0, 1.0)
-    return np.sqrt(((points[:, None, :] - a[None] - w[..., None] * ab[None]) ** 2).sum(axis=2)).min(axis=1)
+    """(N,) min distance of points (N, D) to the segments a + w ab, w in [0, 1] (brute force), on
+    (N, M) arrays per coordinate (no (N, M, D) temporaries; the sums in coordinate order)."""
+    rel = [points[:, None, k] - a[None, :, k] for k in range(points.shape[1])]
+    dot = rel[0] * ab[None, :, 0]
+    for k in range(1, len(rel)):
+        dot = dot + rel[k] * ab[None, :, k]
+    w = np.clip(dot / ab2[None], 0.0, 1.0)
+    d2 = np.zeros_like(dot)
+    for k, r in enumerate(rel):
+        r = r - w * ab[None, :, k]
+        d2 = d2 + r * r
+    return np.sqrt(d2).min(axis=1)
 
 
 def point_polyline_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:

@@ -170,3 +170,33 @@ def test_coverage_fails_a_trajectory_that_stops_short_of_an_open_strokes_end() -
     )
     assert set(report.failure_counts) == {"coverage"} and report.failure_counts["coverage"] == 1
     assert report.max_coverage_gap_mm == pytest.approx(np.hypot(15.0, 5.0), abs=0.2)
+
+
+def _reference_distance(point: np.ndarray, polyline: np.ndarray) -> float:
+    """Distance of one point to a polyline by a plain loop over its segments (the projection
+    onto each segment clamped to its ends), mm."""
+    best = np.inf
+    for a, b in zip(polyline[:-1], polyline[1:]):
+        ab = b - a
+        w = 0.0 if not ab.any() else min(max(float(np.dot(point - a, ab) / np.dot(ab, ab)), 0.0), 1.0)
+        best = min(best, float(np.linalg.norm(point - (a + w * ab))))
+    return best
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_point_polyline_distance_matches_a_plain_loop(dim: int) -> None:
+    """Random walks with repeated vertices (zero-length segments), points near them and far off
+    (beyond the block filter's reach, so the fall-back to every segment runs too), in 2-D and 3-D."""
+    from planning.validation import point_polyline_distance
+
+    rng = np.random.default_rng(dim)
+    for _ in range(5):
+        polyline = np.cumsum(rng.normal(scale=0.6, size=(80, dim)), axis=0)
+        polyline[10] = polyline[9]
+        near = polyline[rng.integers(0, len(polyline), 150)] + rng.normal(scale=0.3, size=(150, dim))
+        far = polyline.mean(axis=0) + rng.normal(scale=20.0, size=(60, dim))
+        points = np.vstack([near, far])
+        got = point_polyline_distance(points, polyline)
+        want = np.array([_reference_distance(p, polyline) for p in points])
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+        assert (want > 1.0).sum() > 30  # the far points did leave the block filter's reach
