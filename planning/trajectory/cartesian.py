@@ -226,7 +226,7 @@ class PolylineDistance:
         self.inv_ab2 = 1.0 / ab2
         n = np.maximum(np.ceil(np.sqrt(ab2) / probe_mm), 1).astype(int)
         seg = np.repeat(np.arange(len(a)), n)
-        frac = np.concatenate([np.arange(k) / k for k in n])
+        frac = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n)) / n[seg]  # k / n_i, k = 0 .. n_i - 1
         self.seg = seg
         self.tree = cKDTree(a[seg] + ab[seg] * frac[:, None])
 
