@@ -14,7 +14,8 @@ from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.limits_fit import fit_contour
 from planning.trajectory.params import DRAW_LAW_WINDOWS, TrajectoryParams
 from planning.trajectory.topp import (
-    PathLaw, curvature_jerk_cap, interval_times, rest_envelope, smooth_in_time, topp_passes, topp_profile,
+    PathLaw, curvature_jerk_cap, interval_times, ramp_path_jerk, rest_envelope, smooth_in_time, topp_passes,
+    topp_profile,
 )
 
 DT = 0.008
@@ -99,6 +100,45 @@ def test_rest_envelope_is_the_jerk_then_acceleration_limited_start() -> None:
     assert env[half] == pytest.approx(np.interp(s[half], pos, vel), abs=0.05)
     assert env[::-1][half] == pytest.approx(env[half], abs=1e-9)
     assert rest_envelope(s, length, j)[half][5] == pytest.approx(0.5 * j * np.cbrt(6 * s[5] / j) ** 2)
+
+
+def ramp_reach(j: float, a: float, v: float) -> float:
+    """Distance (mm) a start from rest at path jerk j, then acceleration a, takes to reach speed v,
+    by time stepping."""
+    dt = 2e-7
+    t = np.arange(0.0, 0.2, dt)
+    vel = np.cumsum(np.minimum(j * t, a)) * dt
+    pos = np.cumsum(vel) * dt
+    return float(pos[np.searchsorted(vel, v)])
+
+
+@pytest.mark.parametrize("a_tan", [np.inf, 3000.0])
+def test_ramp_path_jerk_is_the_largest_whose_ramp_keeps_the_joint_jerk(a_tan: float) -> None:
+    """A joint path whose |q'| (rad/mm) grows along s: the start's path jerk is the largest j for
+    which every grid point the ramp covers (time-stepped here) has |q'_k| j <= jerk_k (found by
+    bisection), far above the whole path's least jerk_k / |q'_k|; from the other end, where the
+    largest |q'| is, it is that least value; a tangential jerk below it caps it."""
+    s = np.linspace(0.0, 40.0, 4001)
+    d1 = np.column_stack([0.004 + 0.0015 * s, np.full_like(s, 0.002), -0.002 * s])
+    jerk = np.array([800.0, 600.0, 900.0])
+    v = 50.0
+
+    def feasible(j: float) -> bool:
+        ramp = s <= ramp_reach(j, a_tan, v)
+        return bool(np.all(np.abs(d1[ramp]) * j <= jerk * (1 + 1e-12)))
+
+    whole = float(np.min(jerk / np.abs(d1).max(axis=0)))
+    lo, hi = whole, float(np.min(jerk[:2] / np.abs(d1[0, :2])))  # (joint 2 is still at s = 0)
+    assert feasible(lo) and not feasible(hi)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
+    got = ramp_path_jerk(s, d1, jerk, v, a_tan)
+    assert feasible(got)
+    assert got == pytest.approx(lo, rel=0.01)
+    assert got > 5.0 * whole
+    assert ramp_path_jerk(40.0 - s[::-1], d1[::-1], jerk, v, a_tan) == pytest.approx(whole, rel=1e-9)
+    assert ramp_path_jerk(s, d1, jerk, v, a_tan, jerk_mm_s3=0.5 * whole) == 0.5 * whole
 
 
 def test_path_law_is_rest_to_rest_on_whole_periods() -> None:

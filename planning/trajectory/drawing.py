@@ -32,14 +32,15 @@ from planning.trajectory.params import DRAW_LAW_TOPP, TrajectoryParams
 from planning.trajectory.speed_limits import path_derivatives, path_speed_limit, tangential_limits, window_maxima
 from planning.trajectory.timing import TimeLaw, capped_law, nominal_duration_s, sample_times, window_caps
 from planning.trajectory.topp import (
-    PathLaw, curvature_jerk_cap, max_velocity_curve, rest_envelope, smooth_in_time, topp_passes,
+    PathLaw, curvature_jerk_cap, max_velocity_curve, ramp_path_jerk, rest_envelope, smooth_in_time, topp_passes,
 )
 from planning.workplane import WorkPlane
 
 _START_JERK_SHARE = 1.0
 """Share of each joint's jerk limit the rest envelope's path jerk may use at a contour's start
-(the joint moving fastest along the path binds): all of it, since the limit fit checks the
-stencils across the start on the move's own samples (:func:`.limits_fit.fit_contour`)."""
+(the joint moving fastest per mm along the start's ramp binds, :func:`.topp.ramp_path_jerk`):
+all of it, since the limit fit checks the stencils across the start on the move's own samples
+(:func:`.limits_fit.fit_contour`)."""
 _END_JERK_SHARE = 0.5
 """The same at a contour's end: half, the other half left to the stencils across the end that
 the lift after it adds (the lift is fitted with rest before it, and the jerk of a lift from rest
@@ -223,9 +224,10 @@ class ContourDrawer:
         x_max, alpha, beta = max_velocity_curve(d1, d2, lim.v_max, p.topp_accel_share * lim.a_max,
                                                 p.draw_speed_mm_s, a_tan)
         x_jerk = self._jerk_cap(s, free) ** 2
-        path_jerk = float(np.min(lim.j_max / (np.abs(d1).max(axis=0) + 1e-12)))
-        envelope = rest_envelope(s, length_mm, min(j_tan, _START_JERK_SHARE * path_jerk), a_tan,
-                                 min(j_tan, _END_JERK_SHARE * path_jerk))
+        v = p.draw_speed_mm_s
+        start_jerk = ramp_path_jerk(s, d1, _START_JERK_SHARE * lim.j_max, v, a_tan, j_tan)
+        end_jerk = ramp_path_jerk(length_mm - s[::-1], d1[::-1], _END_JERK_SHARE * lim.j_max, v, a_tan, j_tan)
+        envelope = rest_envelope(s, length_mm, start_jerk, a_tan, end_jerk)
         x_max = np.minimum(np.minimum(x_max, x_jerk), envelope**2)
         edges = np.linspace(0.0, length_mm, max(int(np.ceil(length_mm / p.fit_window_mm)), 1) + 1)
         window = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(edges) - 2)

@@ -33,6 +33,10 @@ s is arc length along the contour's Cartesian spline, q(s) its joint path):
 4. **Rest ends**: a profile from rest whose acceleration also starts at zero needs
    sdot ~ s^(2/3) (s = j t^3 / 6), and then no more than the job's tangential acceleration, if
    it sets one: that envelope (:func:`rest_envelope`) caps x at both ends before the passes.
+   Its path jerk at each end is the joint jerk budget over the largest |q'| along the stretch
+   that end's ramp covers (:func:`ramp_path_jerk`), not along the whole contour: a contour
+   whose joints move fastest per mm far from its ends still starts and stops at its ends' pace
+   (measured on the logo: 0.7 s less drawing on jaka-zu7, 0.24 s on paper-arm).
 
 :class:`PathLaw` turns the profile into s(t) (cubic Hermite in t through the grid, each
 interval's time from the trapezoid rule 2 h / (sdot_i + sdot_i+1), the two end intervals the
@@ -211,6 +215,42 @@ def rest_envelope(s: np.ndarray, length_mm: float, jerk_mm_s3: float, accel_mm_s
     end = jerk_mm_s3 if end_jerk_mm_s3 is None else end_jerk_mm_s3
     return np.minimum(_from_rest(s.clip(0.0), jerk_mm_s3, accel_mm_s2),
                       _from_rest((length_mm - s).clip(0.0), end, accel_mm_s2))
+
+
+def ramp_path_jerk(s: np.ndarray, d1: np.ndarray, jerk: np.ndarray, v_req: float, accel_mm_s2: float = math.inf,
+                   jerk_mm_s3: float = math.inf) -> float:
+    """Path jerk (mm/s^3) for :func:`rest_envelope`'s start on the grid ``s`` (N,) mm from 0,
+    with q' ``d1`` (N, dofs) rad/mm there and the joint jerk budget ``jerk`` (dofs,) rad/s^3:
+    the least over joints and grid points of jerk_k / |q'_k| over the stretch the start's ramp
+    covers (from rest to ``v_req`` mm/s under the path jerk found and, when finite, the
+    tangential acceleration ``accel_mm_s2``), not over the whole path; at most the tangential
+    jerk ``jerk_mm_s3``. From rest the joint jerk is q' times the path jerk (its other terms
+    carry sdot or sddot), so the ramp's joint jerk stays in the budget where |q'| does not
+    exceed the stretch's largest.
+
+    A fixed point from the whole path's least value: each step takes the least over the ramp of
+    the previous one, which is at least as high, so the new ramp is no longer and lies inside
+    the stretch it was taken over (every step stays valid). For a path's end, pass the arc
+    lengths from the end and q' reversed."""
+    pointwise = np.min(np.asarray(jerk) / (np.abs(d1) + _TINY), axis=1)
+    running = np.minimum.accumulate(pointwise)  # least over [0, s_i]
+    j = min(float(running[-1]), jerk_mm_s3)
+    for _ in range(len(s)):
+        reach = _ramp_length(j, accel_mm_s2, v_req)
+        nxt = min(float(running[min(int(np.searchsorted(s, reach, side="left")), len(s) - 1)]), jerk_mm_s3)
+        if nxt <= j:
+            break
+        j = nxt
+    return j
+
+
+def _ramp_length(jerk_mm_s3: float, accel_mm_s2: float, v_req: float) -> float:
+    """Distance (mm) the start of :func:`rest_envelope` takes to reach ``v_req`` (mm/s)."""
+    if math.isfinite(accel_mm_s2):
+        v1 = accel_mm_s2**2 / (2.0 * jerk_mm_s3)
+        if v_req > v1:
+            return accel_mm_s2**3 / (6.0 * jerk_mm_s3**2) + (v_req * v_req - v1 * v1) / (2.0 * accel_mm_s2)
+    return jerk_mm_s3 / 6.0 * (2.0 * v_req / jerk_mm_s3) ** 1.5
 
 
 def _from_rest(d: np.ndarray, jerk_mm_s3: float, accel_mm_s2: float) -> np.ndarray:
