@@ -133,9 +133,10 @@ def fit_contour(
         w_lo = np.clip(np.searchsorted(edges, s_lo, side="right") - 2, 0, len(scale) - 1)
         w_hi = np.clip(np.searchsorted(edges, s_hi, side="right"), 0, len(scale) - 1)
         cut, a_cut = np.ones(len(scale)), np.ones(len(scale))
-        for lo, hi, f, fa in zip(w_lo, w_hi, step, a_step):
-            cut[lo: hi + 1] = np.minimum(cut[lo: hi + 1], f)
-            a_cut[lo: hi + 1] = np.minimum(a_cut[lo: hi + 1], fa)
+        span = w_hi - w_lo + 1  # each offending sample's windows lo .. hi, all at once
+        windows = np.repeat(w_lo, span) + (np.arange(span.sum()) - np.repeat(np.cumsum(span) - span, span))
+        np.minimum.at(cut, windows, np.repeat(step, span))
+        np.minimum.at(a_cut, windows, np.repeat(a_step, span))
         if prepared.grid is not None and iteration >= half:
             # the topp law's samples shift phase along the whole contour with every new law, so
             # a last few per cent can move from window to window: the whole contour slows too
