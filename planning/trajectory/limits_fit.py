@@ -34,11 +34,6 @@ from planning.trajectory.params import TrajectoryParams
 
 log = logging.getLogger(__name__)
 
-_REST_PAD = STENCIL_PAD
-"""Samples before and after a contour's samples in the limit check (the move's before it where
-known, else rest copies; rest copies after): every difference stencil that touches the contour
-sees its ends as the validator does across its boundaries with the moves."""
-
 
 @dataclass(frozen=True)
 class FittedContour:
@@ -73,7 +68,7 @@ def _tool_ratios(ratio: np.ndarray, drawer: ContourDrawer, q: np.ndarray, params
     change of that speed per period over the job's tangential acceleration limit, where it sets
     one, into the acceleration column. (The job's tangential jerk shapes the law's starts and
     stops, :func:`.topp.rest_envelope`; along the contour the joint jerk limits bound it.)"""
-    padded = np.vstack([np.repeat(q[:1], _REST_PAD, axis=0), q, np.repeat(q[-1:], _REST_PAD, axis=0)])
+    padded = np.vstack([np.repeat(q[:1], STENCIL_PAD, axis=0), q, np.repeat(q[-1:], STENCIL_PAD, axis=0)])
     tool = drawer.kin.fk(padded)[:, :3, 3]
     speed = np.linalg.norm(np.diff(tool, axis=0), axis=1) / params.period_s
     ratio[: len(speed), 0] = np.maximum(ratio[: len(speed), 0], speed / (params.draw_speed_mm_s * (1.0 + _SPEED_SLACK)))
@@ -89,7 +84,7 @@ def fit_contour(
 ) -> FittedContour:
     """Caps under which the contour's samples fit the joint limits (see module docstring).
 
-    ``lead_in``: (``_REST_PAD``, 6) the samples the arm is at just before the contour's first
+    ``lead_in``: (``STENCIL_PAD``, 6) the samples the arm is at just before the contour's first
     sample (rad; the end of the move that lowers onto it): the stencils across the contour's
     start are checked on them instead of on rest copies (the move was planned with rest after
     it, so this is where that junction is checked as it will be streamed).
@@ -106,12 +101,12 @@ def fit_contour(
     for iteration in range(params.max_fit_iterations):
         sampled = drawer.sample(prepared, scale, accel_scale)
         # rest before and after: the stencils across the contour's ends (into the moves) count
-        head = np.repeat(sampled.q[:1], _REST_PAD, axis=0) if lead_in is None else lead_in
-        padded = np.vstack([head, sampled.q, np.repeat(sampled.q[-1:], _REST_PAD, axis=0)])
+        head = np.repeat(sampled.q[:1], STENCIL_PAD, axis=0) if lead_in is None else lead_in
+        padded = np.vstack([head, sampled.q, np.repeat(sampled.q[-1:], STENCIL_PAD, axis=0)])
         ratio = sample_ratios(padded, params.period_s, limits.v_max, limits.a_max, limits.j_max)
         _tool_ratios(ratio, drawer, sampled.q, params)
         over_padded = np.flatnonzero(ratio.max(axis=1) > 1.0)
-        over = np.clip(over_padded - _REST_PAD, 0, len(sampled.s) - 1)
+        over = np.clip(over_padded - STENCIL_PAD, 0, len(sampled.s) - 1)
         if over.size == 0:
             factor = drawer.nominal_duration(prepared) / sampled.duration_s
             if factor < 0.999:

@@ -61,7 +61,7 @@ from scipy.interpolate import make_interp_spline
 from planning.errors import TrajectoryError, UnreachableError
 from planning.kinematics import JointLimits, Kinematics
 from planning.trajectory.clearance import MoveRule, job_rule, move_violations
-from planning.trajectory.differences import sample_ratios
+from planning.trajectory.differences import STENCIL_PAD, sample_ratios
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.profiles import Segment, plan_segment, segment_duration
 from planning.trajectory.timing import reachable_speed
@@ -115,9 +115,6 @@ _LONG_LOW_TRIES = 5
 fastest candidates per top state phase, and gives up that leg height if none keeps the rule
 (there the travel usually cannot rise to the clearance in time: on the bench's logo 5 loses no
 move on either preset and halves the failed checks on the paper arm; 2 loses 0.3 s of moves)."""
-_REST_PAD = 3
-"""Copies of the rest state before (and, less one, after) a move's samples in the limit check:
-every difference stencil touching the move sees its at-rest ends."""
 
 
 Top = tuple[float, float]
@@ -360,11 +357,11 @@ class _Candidate:
         """(2,) worst finite-difference |v|/v_max, |a|/a_max, |j|/j_max over the stencils of the
         lift and of the lower half of the move (split in the middle of the travel; all to the
         leg there is if one is missing), at rest before ``q_from`` and after ``q`` (rad)."""
-        padded = np.vstack([np.repeat(q_from[None], _REST_PAD, axis=0), q,
-                            np.repeat(q[-1:], _REST_PAD - 1, axis=0)])
+        padded = np.vstack([np.repeat(q_from[None], STENCIL_PAD, axis=0), q,
+                            np.repeat(q[-1:], STENCIL_PAD - 1, axis=0)])
         n_up = 0 if self.up is None else len(self.up.q) - 1
         n_down = 0 if self.down is None else len(self.down.q) - 1
-        split = _REST_PAD - 1 + n_up + (self.periods - n_up - n_down) // 2
+        split = STENCIL_PAD - 1 + n_up + (self.periods - n_up - n_down) // 2
         if self.up is None:
             split = 0
         elif self.down is None:
