@@ -265,6 +265,42 @@ def test_curvature_jerk_cap_gives_the_constant_speed_jerk_of_the_samples() -> No
     assert jerk.max() > 0.85  # not slow by margin
 
 
+def _ladder_cap_by_prefix_sums(d3: np.ndarray, step: float, jerk: np.ndarray, v_req: float) -> np.ndarray:
+    """The curvature cap with every level of the ladder (no early stop), each box average from a
+    prefix sum with the ends held (mode "nearest"): an independent evaluation of the same definition."""
+    from planning.trajectory.topp import _JERK_LEVEL_RATIO, _JERK_LEVELS
+
+    share = d3 / jerk
+    cap = np.zeros(len(d3))
+    for i in range(_JERK_LEVELS):
+        v = v_req * _JERK_LEVEL_RATIO**i
+        size = max(int(round(v * DT / step)), 1)
+        avg = share
+        for _ in range(3):
+            left = size // 2  # how scipy centres an even box
+            padded = np.vstack([np.repeat(avg[:1], left, axis=0), avg, np.repeat(avg[-1:], size - 1 - left, axis=0)])
+            c = np.vstack([np.zeros((1, avg.shape[1])), np.cumsum(padded, axis=0)])
+            avg = (c[size:] - c[:-size]) / size
+        cap = np.maximum(cap, np.minimum(v, np.cbrt(1.0 / (np.abs(avg).max(axis=1) + 1e-300))))
+    return cap
+
+
+@pytest.mark.parametrize("sharpness, amplitude", [(0.3, 0.01), (3.0, 0.01), (30.0, 0.01), (30.0, 1.0)])
+def test_curvature_jerk_cap_stops_its_ladder_only_where_nothing_can_change(sharpness: float, amplitude: float) -> None:
+    """Smooth to corner-like q''' (a bump of growing sharpness on a sine): the cap equals every
+    level of the ladder evaluated independently (prefix sums), so stopping early loses nothing;
+    the sharp case does reach the slow levels."""
+    step = 0.0125
+    s = np.arange(0.0, 30.0, step)
+    d3 = np.c_[0.002 * np.cos(0.5 * s), amplitude * sharpness * np.exp(-(((s - 15.0) * sharpness) ** 2))]
+    budget = np.array([400.0, 300.0])
+    cap = curvature_jerk_cap(d3, step, budget, DT, 50.0)
+    # prefix sums cancel a few digits; a level skipped wrongly would be a whole ladder step (20 %) off
+    np.testing.assert_allclose(cap, _ladder_cap_by_prefix_sums(d3, step, budget, 50.0), rtol=1e-6)
+    if amplitude >= 1.0:
+        assert cap.min() < 50.0 * 0.8**8  # the corner needed the slow end of the ladder
+
+
 
 @pytest.mark.parametrize("robot", ["paper-arm", "jaka-zu7"])
 def test_a_tangential_limit_applies_only_where_the_job_sets_one(robot: str) -> None:

@@ -102,7 +102,9 @@ def curvature_jerk_cap(d3: np.ndarray, step: float, jerk: np.ndarray, period_s: 
     estimate elsewhere, not a bound: the grid samples q''', and a cap far below every ladder
     speed is taken with the kernel of a faster one (at a sharp corner it can be too high, which
     the limit fit corrects where a sample says so, cheaper than capping every phase of the
-    sampling at its worst). The limit fit checks the samples."""
+    sampling at its worst). The limit fit checks the samples. A level contributes at most its own
+    speed, so the ladder stops once every point's cap reaches the next speed (on the logo after
+    three or four of its twelve levels)."""
     share = np.ascontiguousarray((d3 / jerk).T)  # (dofs, N): q''' per unit of each joint's budget
     cap = np.zeros(len(d3))
     peaks: dict[int, np.ndarray] = {}  # box length (grid steps) -> the largest |avg| over joints
@@ -116,6 +118,8 @@ def curvature_jerk_cap(d3: np.ndarray, step: float, jerk: np.ndarray, period_s: 
             peaks[size] = np.abs(avg).max(axis=0)
         # the least over joints of cbrt(jerk / |avg|): cbrt(1 / the largest |avg| / jerk)
         cap = np.maximum(cap, np.minimum(v, np.cbrt(1.0 / (peaks[size] + _TINY))))
+        if cap.min() >= v_req * _JERK_LEVEL_RATIO ** (i + 1):  # no slower level can raise a point's cap
+            break
     return cap
 
 
