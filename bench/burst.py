@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 import tempfile
 import threading
 import time
@@ -23,11 +24,13 @@ from typing import Any
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))  # the tests' helpers import each other by module name
+
 from bench.report import report
-from tests.support_daemon import Daemon, job
+from support_daemon import Daemon, job
 
 log = logging.getLogger("bench.burst")
-ROOT = Path(__file__).resolve().parent.parent
 TINY = [[-3.0, -3.0], [3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]]
 
 

@@ -70,14 +70,16 @@ from typing import Any
 import cv2
 import numpy as np
 
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))  # the tests' helpers import each other by module name
+
 from bench.stream import start_fake_robot
 from cell.client import CellClient, CellClientError
 from drivers.jaka import JakaConfig
 from drivers.realtime import thread_policies
-from tests.support_daemon import KEYS, Daemon
+from support_daemon import KEYS, Daemon
 
 log = logging.getLogger("bench.isolation")
-ROOT = Path(__file__).resolve().parent.parent
 BASE_COMMIT = "a942963"
 MODEL = "jaka-zu7"
 WIDTH_MM = 80.0

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 import tempfile
 import threading
 import time
@@ -28,12 +29,14 @@ from typing import Any
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))  # the tests' helpers import each other by module name
+
 from bench.report import report
 from cell.store import DB_FILE
-from tests.support_daemon import KEYS, Daemon, job
+from support_daemon import KEYS, Daemon, job
 
 log = logging.getLogger("bench.soak")
-ROOT = Path(__file__).resolve().parent.parent
 SIDE_MM = 6.0
 POINTS_PER_SIDE = 50  # a 6 mm square given as 200 points: a request of a few kB, drawn in ~0.4 s
 BAD_EVERY = 10  # every 10th job is deliberately bad (alternately unreachable and invalid)

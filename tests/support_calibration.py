@@ -10,13 +10,13 @@ import json
 import socket
 import subprocess
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 from support_daemon import ROOT, ArmPorts
+from support_wait import until
 
 from config import config_path
 from drivers.framing import JsonStreamDecoder
@@ -74,10 +74,7 @@ class Jog:
     def move(self, q_rad: np.ndarray) -> None:
         """Move to ``q_rad`` and wait until the arm is there."""
         self.call("joint_move", relFlag=0, jointPosition=np.degrees(q_rad).tolist(), speed=180.0, accel=720)
-        deadline = time.monotonic() + 10.0
-        while not self.reached(q_rad):
-            assert time.monotonic() < deadline, "the arm did not reach the pose"
-            time.sleep(0.01)
+        until(lambda: self.reached(q_rad), 10.0, "the arm reaching the pose", poll_s=0.01)
 
     def close(self) -> None:
         """Close the command connection."""

@@ -18,7 +18,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Protocol, TypeVar
+from typing import Any, Protocol
 
 import numpy as np
 import pytest
@@ -32,7 +32,7 @@ from cell.keys import CellKeys
 from cell.plan_request import plan_request
 from cell.planner_worker import PlannedJob
 from cell.settings import DriverSection, PlanningSection
-from cell.store import JobStore
+from cell.store import JobRecord, JobStore
 from drivers.jaka import JakaConfig
 from drivers.sim import SimFaults, SimulatedArm
 from drivers.stream_process import ProcessDriver
@@ -40,6 +40,7 @@ from planning.kinematics import Kinematics
 from planning.kinematics.model import load_robot
 from planning.pipeline import PlanResult, plan
 from planning.trajectory import TrajectoryParams
+from support_wait import until, within
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = "paper-arm"
@@ -157,20 +158,30 @@ class Daemon:
     def start(self, timeout_s: float = 30.0) -> Daemon:
         """Start the process and wait until its API answers; a daemon that does not come up is
         killed before the failure is raised (nothing is left running)."""
-        process = self.spawn()
-        deadline = time.monotonic() + timeout_s
+        self.spawn()
         try:
-            with self.client(timeout_s=1.0) as c:
-                while True:
-                    try:
-                        c.list(1)
-                        return self
-                    except CellClientError:
-                        assert process.poll() is None, self.log.read_text()
-                        assert time.monotonic() < deadline, "daemon did not come up"
+            self.wait_serving(timeout_s)
+            return self
         except BaseException:
             self.kill()
             raise
+
+    def wait_serving(self, timeout_s: float = 30.0) -> None:
+        """Wait until the spawned process answers ``jobs/list`` on its endpoint; fails at once if
+        the process exits meanwhile."""
+        process = self.process
+        assert process is not None
+
+        def answers(c: CellClient) -> bool:
+            try:
+                c.list(1)  # waits up to the client's timeout for the reply
+                return True
+            except CellClientError:
+                assert process.poll() is None, self.log.read_text()
+                return False
+
+        with self.client(timeout_s=1.0) as c:
+            until(lambda: answers(c), timeout_s, "the daemon coming up", poll_s=0.0)
 
     def client(self, timeout_s: float = 10.0) -> CellClient:
         """A client session on this daemon (close it: use ``with``)."""
@@ -271,41 +282,30 @@ def planned(doc: dict[str, Any]) -> PlanResult:
     return plan(plan_request(JobSpec.model_validate(doc), PlanningSection(), ROBOT))
 
 
-T = TypeVar("T")
-
-
-def until(probe: Callable[[], T | None], timeout_s: float, what: str, poll_s: float = 0.05) -> T:
-    """``probe()``'s first truthy value within ``timeout_s``; AssertionError naming ``what`` if none."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = probe()
-        if value:
-            return value
-        assert time.monotonic() < deadline, f"not within {timeout_s} s: {what}"
-        time.sleep(poll_s)
-
-
 def wait_state(client: CellClient, job_id: str, states: set[str], timeout_s: float = 30.0) -> dict[str, Any]:
     """Poll the job's info until its state is one of ``states``; its info."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+
+    def probe() -> dict[str, Any] | None:
         info = client.info(job_id)
-        if info.get("state") in states:
-            return info
-        time.sleep(0.02)
-    raise AssertionError(f"job {job_id} never reached {states}: {client.info(job_id).get('state')}")
+        return info if info.get("state") in states else None
+
+    return until(probe, timeout_s, lambda: f"job {job_id} reaching {states}: {client.info(job_id).get('state')}",
+                 poll_s=0.02)
 
 
 def at_rest(arm: SimulatedArm, within_s: float = 2.0) -> bool:
     """The arm stops moving (two reads 0.2 s apart agree) within ``within_s``: the simulated
-    controller may still be executing the last few buffered setpoints of a stop profile."""
-    deadline = time.monotonic() + within_s
-    while time.monotonic() < deadline:
-        a = arm.joints_rad.copy()
-        time.sleep(0.2)
-        if np.allclose(a, arm.joints_rad, atol=1e-9):
-            return True
-    return False
+    controller may still be executing the last few buffered setpoints of a stop profile. A quiet
+    period, not an event: the simulated arm has no sign that no more setpoints will come (its
+    ``inpos`` can be true between two setpoints of a stream), so this is called only once the
+    sender is known to be done (the job final, the daemon or its stream process gone)."""
+
+    def still() -> bool:
+        before = arm.joints_rad.copy()
+        time.sleep(0.2)  # the quiet period the check is made over, not a wait for an event
+        return np.allclose(before, arm.joints_rad, atol=1e-9)
+
+    return bool(within(still, within_s, poll_s=0.0))
 
 
 class ArmCell:
@@ -366,8 +366,9 @@ def stream_process_pid(daemon: Daemon, other_than: int | None = None, timeout_s:
     """The pid of the daemon's stream process (its child running ``drivers.stream_host``), other
     than ``other_than`` (a replaced one); waits up to ``timeout_s`` for it to appear."""
     assert daemon.process is not None
-    deadline = time.monotonic() + timeout_s
-    while True:
+    parent = daemon.process.pid
+
+    def find() -> int | None:
         for entry in Path("/proc").iterdir():
             if not entry.name.isdigit() or int(entry.name) == other_than:
                 continue
@@ -376,44 +377,46 @@ def stream_process_pid(daemon: Daemon, other_than: int | None = None, timeout_s:
                 cmdline = (entry / "cmdline").read_bytes()
             except OSError:
                 continue
-            if stat is not None and stat[1] == daemon.process.pid and b"drivers.stream_host" in cmdline:
+            if stat is not None and stat[1] == parent and b"drivers.stream_host" in cmdline:
                 return int(entry.name)
-        assert time.monotonic() < deadline, "no stream process appeared"
-        time.sleep(0.05)
+        return None
+
+    return until(find, timeout_s, "a stream process appearing")
 
 
 def process_gone(pid: int, within_s: float) -> bool:
     """The process exits (gone, or a zombie nobody reaped) within ``within_s``."""
-    deadline = time.monotonic() + within_s
-    while True:
+
+    def gone() -> bool:
         stat = _proc_stat(pid)
-        if stat is None or stat[0] in "ZX":
-            return True
-        if time.monotonic() >= deadline:
-            return False
-        time.sleep(0.02)
+        return stat is None or stat[0] in "ZX"
+
+    return bool(within(gone, within_s, poll_s=0.02))
 
 
 def process_stopped(pid: int, within_s: float) -> bool:
-    """The process is stopped by a signal (state ``T``) within ``within_s``."""
-    deadline = time.monotonic() + within_s
-    while True:
+    """The process is stopped by a signal (state ``T``) within ``within_s`` (False at once if it
+    is gone)."""
+
+    def stopped_or_gone() -> str | None:
         stat = _proc_stat(pid)
-        if stat is not None and stat[0] in "Tt":
-            return True
-        if stat is None or time.monotonic() >= deadline:
-            return False
-        time.sleep(0.01)
+        if stat is None:
+            return "gone"
+        return "stopped" if stat[0] in "Tt" else None
+
+    return within(stopped_or_gone, within_s, poll_s=0.01) == "stopped"
 
 
 def wait_accepted(arm: SimulatedArm, n: int, within_s: float = 30.0) -> int:
     """Wait until ``arm`` has accepted at least ``n`` setpoints (a positive event: e.g. a stream
-    well into its plan); the count then."""
-    deadline = time.monotonic() + within_s
-    while (count := arm.accepted_setpoints) < n:
-        assert time.monotonic() < deadline, f"the arm accepted {count} of {n} setpoints within {within_s} s"
-        time.sleep(0.01)
-    return count
+    well into its plan, ``n`` >= 1); the count then."""
+
+    def count() -> int | None:
+        accepted = arm.accepted_setpoints
+        return accepted if accepted >= n else None
+
+    return until(count, within_s, lambda: f"the arm accepting {n} setpoints (it accepted {arm.accepted_setpoints})",
+                 poll_s=0.01)
 
 
 def submit_until_drawing(client: CellClient, arm: SimulatedArm, doc: dict[str, Any], into: int = 50) -> Any:
@@ -429,7 +432,9 @@ def submit_until_drawing(client: CellClient, arm: SimulatedArm, doc: dict[str, A
 
 def settled_count(read: Callable[[], int], quiet_s: float = 0.1, within_s: float = 5.0) -> int:
     """A counter's value once it has not changed for ``quiet_s`` (what was in flight has
-    arrived); raises if it keeps changing for ``within_s``."""
+    arrived); raises if it keeps changing for ``within_s``. A quiet period, not an event (the
+    simulated arm cannot tell what is still on the wire): used only once the sender has stopped
+    sending (its job final, its process stopped or gone), to read where the count ended."""
     deadline = time.monotonic() + within_s
     value, since = read(), time.monotonic()
     while time.monotonic() < deadline:
@@ -462,10 +467,12 @@ def run_job(ex: Executor, store: JobStore, job_id: str, setpoints: np.ndarray, p
     plan = PlannedJob(job_id, {}, True, setpoints, period_s, np.full(len(setpoints), "draw:0"), 0.0,
                       model.default_work_plane, TrajectoryParams(period_s=period_s))
     assert ex.offer(plan)
-    deadline = time.monotonic() + 30
-    while not (record := store.get(job_id)).state.final:
-        assert time.monotonic() < deadline, record.state
-        time.sleep(0.05)
+
+    def final() -> JobRecord | None:
+        record = store.get(job_id)
+        return record if record is not None and record.state.final else None
+
+    record = until(final, 30, lambda: f"job {job_id} final: {store.get(job_id)}")
     return dataclasses.asdict(record)
 
 

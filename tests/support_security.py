@@ -15,7 +15,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import zenoh
@@ -24,6 +23,7 @@ from cell.client import CellClient
 from cell.keys import CellKeys
 from drivers.sim import SimulatedArm
 from support_daemon import KEYS, ROOT, Daemon
+from support_wait import until
 
 ROLES = ("operator", "viewer", "guest")  # guest: a valid user in users.txt with no policy
 DAEMON_PASSWORD = "change-me-daemon"  # the placeholder of config/zenoh-secure.json5
@@ -116,15 +116,18 @@ class Router:
                  str(self.folder / "zenoh-router-secure.json5"), "--listen", self.endpoint],
                 cwd=self.folder, env=env, stdout=log, stderr=subprocess.STDOUT,
             )
-        deadline = time.monotonic() + timeout_s
-        while True:
+        process = self.process
+
+        def operator_session_opens() -> bool:
             try:
                 zenoh.open(self._probe()).close()
-                return self
+                return True
             except zenoh.ZError:
-                assert self.process.poll() is None, self.log.read_text()
-                assert time.monotonic() < deadline, "router did not come up"
-                time.sleep(0.05)
+                assert process.poll() is None, self.log.read_text()
+                return False
+
+        until(operator_session_opens, timeout_s, "the router coming up")
+        return self
 
     def stop(self, timeout_s: float = 10.0) -> int:
         """SIGTERM, and its exit code."""

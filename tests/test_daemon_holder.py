@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import socket
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,7 @@ import zenoh
 
 from cell.store import JobStore
 from support_daemon import KEYS, SLOW_MM_S, Daemon, free_port, job, wait_state
+from support_wait import until
 
 EXIT_S = 30.0
 
@@ -53,15 +53,13 @@ class Observer:
         with self.lock:
             return [doc for k, doc in self.docs if key is None or k == key]
 
+    def beats(self, key: str, pid: int) -> list[dict[str, Any]]:
+        """The heartbeats on ``key`` from the daemon with ``pid`` so far."""
+        return [b for b in self.publications(key) if b["instance"]["pid"] == pid]
+
     def wait_beat(self, key: str, pid: int, timeout_s: float = 20.0) -> dict[str, Any]:
         """The first heartbeat on ``key`` from the daemon with ``pid``."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            beats = [b for b in self.publications(key) if b["instance"]["pid"] == pid]
-            if beats:
-                return beats[0]
-            time.sleep(0.05)
-        raise AssertionError(f"no heartbeat from pid {pid} on {key}")
+        return until(lambda: self.beats(key, pid), timeout_s, f"a heartbeat from pid {pid} on {key}")[0]
 
     def list_replies(self, key: str = KEYS.list) -> list[dict[str, Any]]:
         """Every reply to a get on jobs/list sent to all queryables, unconsolidated."""
@@ -105,22 +103,9 @@ def _spawn(started: list[Daemon], folder: Path, **kwargs: Any) -> Daemon:
     return d
 
 
-def _serving(d: Daemon, timeout_s: float = 30.0) -> None:
-    """Wait until ``d`` answers jobs/list on its own endpoint."""
-    deadline = time.monotonic() + timeout_s
-    with d.client(timeout_s=1.0) as c:
-        while True:
-            try:
-                c.list(1)
-                return
-            except Exception:  # noqa: BLE001 - not up yet
-                assert d.alive(), d.log.read_text()
-                assert time.monotonic() < deadline, "daemon did not come up"
-
-
 def test_a_second_daemon_of_a_served_cell_exits_1_serves_nothing_and_takes_over_later(tmp_path, started):
     first = _spawn(started, tmp_path / "first")
-    _serving(first)
+    first.wait_serving()
     assert first.process is not None
     observer = _observer(listen=True, connect=[first.endpoint])
     try:
@@ -153,7 +138,7 @@ def test_a_second_daemon_of_a_served_cell_exits_1_serves_nothing_and_takes_over_
         # the first goes away; the second, restarted as systemd would, takes over with its own queue
         assert first.stop() == 0
         second.spawn()
-        _serving(second)
+        second.wait_serving()
         beat = observer.wait_beat(KEYS.status, second.process.pid)
         assert beat["instance"]["id"] != beats[0]["instance"]["id"] and beat["daemon"] == "running"
         with second.client() as c:
@@ -171,9 +156,9 @@ def test_a_second_daemon_of_a_served_cell_exits_1_serves_nothing_and_takes_over_
 
 def test_daemons_of_different_cells_on_one_network_both_serve(tmp_path, started):
     one = _spawn(started, tmp_path / "one")
-    _serving(one)
+    one.wait_serving()
     two = _spawn(started, tmp_path / "two", cell_id="cell2", connect=(one.endpoint,))
-    _serving(two)
+    two.wait_serving()
     assert one.process is not None and two.process is not None
     observer = _observer(listen=False, connect=[one.endpoint, two.endpoint])
     try:
@@ -189,16 +174,11 @@ def test_daemons_of_different_cells_on_one_network_both_serve(tmp_path, started)
 
 def _one_serving(pair: list[Daemon]) -> tuple[Daemon, Daemon]:
     """Wait until one of ``pair`` has exited with status 1; (winner, loser)."""
-    deadline = time.monotonic() + EXIT_S
-    while True:
-        exited = [d for d in pair if not d.alive()]
-        if exited:
-            assert len(exited) == 1, [d.log.read_text() for d in pair]
-            loser = exited[0]
-            assert loser.process is not None and loser.process.returncode == 1, loser.log.read_text()
-            return next(d for d in pair if d is not loser), loser
-        assert time.monotonic() < deadline, [d.log.read_text() for d in pair]
-        time.sleep(0.05)
+    exited = until(lambda: [d for d in pair if not d.alive()], EXIT_S, lambda: [d.log.read_text() for d in pair])
+    assert len(exited) == 1, [d.log.read_text() for d in pair]
+    loser = exited[0]
+    assert loser.process is not None and loser.process.returncode == 1, loser.log.read_text()
+    return next(d for d in pair if d is not loser), loser
 
 
 @pytest.mark.parametrize("round_", range(5))
@@ -214,15 +194,14 @@ def test_two_daemons_started_together_end_with_exactly_one_serving(tmp_path, sta
             d.spawn()
         winner, loser = _one_serving(pair)
         assert winner.process is not None and loser.process is not None
-        _serving(winner)
+        winner.wait_serving()
         router.wait_beat(KEYS.status, winner.process.pid)
         # three more of the winner's heartbeats (0.2 s apart), all after the loser exited: what the
         # loser could have published in flight has had that long to arrive
         assert loser.process.poll() is not None
-        deadline = time.monotonic() + 20
-        while len([b for b in router.publications(KEYS.status) if b["instance"]["pid"] == winner.process.pid]) < 4:
-            assert time.monotonic() < deadline, "the winner's heartbeats stopped"
-            time.sleep(0.05)
+        seen = len(router.beats(KEYS.status, winner.process.pid))
+        until(lambda: len(router.beats(KEYS.status, winner.process.pid)) >= seen + 3, 20,
+              "three more of the winner's heartbeats")
         assert {doc["instance"]["pid"] for doc in router.publications()} == {winner.process.pid}
         assert len(router.list_replies()) == 1
         log = loser.log.read_text()
@@ -246,18 +225,14 @@ def test_daemons_that_served_apart_keep_one_when_the_network_joins(tmp_path, sta
         pair = [_spawn(started, tmp_path / name, connect=(endpoint,), zenoh_extra="connect_wait_s = 0.5\n")
                 for name in ("a", "b")]
         for d in pair:
-            _serving(d)
+            d.wait_serving()
             assert "not connected to all of" in d.log.read_text()
         beats = {}
         for d in pair:
             with d.client() as c:
                 got: list[dict[str, Any]] = []
                 c.subscribe(d.keys.status, lambda _k, doc: got.append(doc))
-                deadline = time.monotonic() + 10
-                while not got:
-                    assert time.monotonic() < deadline
-                    time.sleep(0.05)
-                beats[d.tmp.name] = got[0]["instance"]
+                beats[d.tmp.name] = until(lambda: got, 10, f"a heartbeat of {d.tmp.name}")[0]["instance"]
         later = max(pair, key=lambda d: (beats[d.tmp.name]["started_at"], beats[d.tmp.name]["id"]))
         earlier = next(d for d in pair if d is not later)
         assert earlier.process is not None and later.process is not None

@@ -10,7 +10,6 @@ from __future__ import annotations
 import base64
 import json
 import os
-import time
 from typing import Any
 
 import numpy as np
@@ -31,10 +30,10 @@ from support_daemon import (  # noqa: F401  (arm, daemons: fixtures)
     job,
     planned,
     submit_until_drawing,
-    until,
     wait_accepted,
     wait_state,
 )
+from support_wait import until
 
 
 # -- tests ---------------------------------------------------------------------------------------
@@ -212,14 +211,13 @@ def test_200_jobs_submitted_fast_are_all_accounted_for(daemons):
                 replies[f"j{i:03d}"] = c.submit(doc)
             else:
                 c.enqueue(doc)
-        deadline = time.monotonic() + 150
-        while True:
+
+        def settled() -> tuple[dict[str, int], set[str]] | None:
             counts = c.list(1)["counts"]
             refused = {r["id"] for r in rejected} | {k for k, r in replies.items() if "state" not in r}
-            if counts["done"] + counts["failed"] + len(refused) >= n:
-                break
-            assert time.monotonic() < deadline, (counts, len(refused))
-            time.sleep(0.5)
+            return (counts, refused) if counts["done"] + counts["failed"] + len(refused) >= n else None
+
+        counts, refused = until(settled, 150, lambda: (c.list(1)["counts"], len(rejected)), poll_s=0.5)
         accounted = {}
         for i in range(n):
             info = c.info(f"j{i:03d}")

@@ -19,9 +19,10 @@ from typing import Any
 import numpy as np
 import pytest
 from support_browser import SCREENSHOTS, chrome, console_errors, system_browser  # noqa: F401 (fixture)
-from support_daemon import ROOT, Daemon, job, make_arm, until
+from support_daemon import ROOT, Daemon, job, make_arm
 from support_dashboard import DashboardProcess, PlainRouter
 from support_setpoints import assert_recorded_within_limits
+from support_wait import until
 
 from planning.kinematics import Kinematics, load_robot
 from planning.workplane import WorkPlane

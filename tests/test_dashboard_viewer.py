@@ -14,9 +14,10 @@ from pathlib import Path
 
 import pytest
 from support_browser import chrome, console_errors, system_browser  # noqa: F401 (fixture)
-from support_daemon import free_port, job, until, wait_state
+from support_daemon import free_port, job, wait_state
 from support_dashboard import DashboardProcess
 from support_security import Router, SecureDaemon, make_cell_folder
+from support_wait import until
 
 pytestmark = pytest.mark.usefixtures("system_browser")
 SLOW_SQUARE = [[-15.0, -15.0], [15.0, -15.0], [15.0, 15.0], [-15.0, 15.0]]  # at 2.5 mm/s: a stream of ~50 s

@@ -29,6 +29,7 @@ from drivers.guard import ACCELERATION_MARGIN, SetpointGuard
 from drivers.jaka import JakaConfig, JakaDriver
 from drivers.limits import ArmLimits
 from drivers.sim import SimFaults, SimulatedArm, SimVariant
+from support_wait import until
 
 PERIOD = 0.008
 #: wire resolution: 1e-6 deg
@@ -145,10 +146,8 @@ def test_recorded_setpoints_equal_input_and_wire_is_degrees(ready: tuple[Simulat
     np.testing.assert_allclose([r["jointPosition"] for r in wire], np.degrees(setpoints), rtol=0, atol=1e-6)
     assert progress[-1].sent_index == 199 and progress[-1].accepted_index == 199
     # the simulated arm executed the targets; the status stream reports it back in rad
-    deadline = time.monotonic() + 2.0
-    while np.abs(driver.state.joints_rad - setpoints[-1]).max() > 1e-6 and time.monotonic() < deadline:
-        time.sleep(0.01)
-    np.testing.assert_allclose(driver.state.joints_rad, setpoints[-1], atol=1e-6)
+    until(lambda: np.abs(driver.state.joints_rad - setpoints[-1]).max() <= 1e-6, 2.0,
+          lambda: f"the status reporting the last target: {driver.state.joints_rad} vs {setpoints[-1]}", poll_s=0.01)
 
 
 @pytest.mark.parametrize("reply_write", ["coalesced", "bytewise"])
@@ -383,10 +382,7 @@ def test_first_setpoint_must_be_near_the_commanded_position_too() -> None:
             assert refused.violation.kind == "velocity" and refused.violation.reference == "commanded position"
             assert refused.sent == 0 and refused.last_accepted_index == -1
             assert arm.accepted_setpoints == n_accepted and len(arm.recorded_joints_rad()) == n_accepted
-            deadline = time.monotonic() + 5.0
-            while np.abs(driver.state.joints_rad - first[-1]).max() > 1e-6:
-                assert time.monotonic() < deadline, "the status never caught up"
-                time.sleep(0.05)
+            until(lambda: np.abs(driver.state.joints_rad - first[-1]).max() <= 1e-6, 5.0, "the status catching up")
             driver.prepare()  # the refusal left servo mode
             second = motion(50, start=first[-1])
             result = driver.stream(second)
@@ -465,7 +461,7 @@ def test_late_producer_decelerates(ready: tuple[SimulatedArm, JakaDriver]) -> No
     def producer() -> Iterator[np.ndarray]:
         for i, row in enumerate(setpoints):
             if i == 50:
-                time.sleep(0.05)
+                time.sleep(0.05)  # the stimulus, not a wait: a producer 50 ms late with setpoint 50
             yield row
 
     result = driver.stream(producer())

@@ -19,7 +19,8 @@ import pytest
 
 from drivers.sim import SimFaults, SimulatedArm
 from support_daemon import ArmCell as Cell
-from support_daemon import at_rest, job, until, wait_accepted, wait_state
+from support_daemon import at_rest, job, wait_accepted, wait_state
+from support_wait import until
 
 TINY = [[-3.0, -3.0], [3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]]  # ~300 setpoints (2.4 s) per job
 MID = 60  # mid-stream: this many setpoints into the job's stream (~0.5 s)

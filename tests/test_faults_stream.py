@@ -12,7 +12,6 @@ from __future__ import annotations
 import os
 import resource
 import signal
-import time
 from collections.abc import Iterator
 
 import numpy as np
@@ -31,8 +30,10 @@ from support_daemon import (  # noqa: F401  (daemons: fixture)
     process_stopped,
     settled_count,
     stream_process_pid,
+    wait_accepted,
     wait_state,
 )
+from support_wait import until
 
 FOLLOW_S = 60.0
 MID = 60  # this many setpoints into the job's stream (~0.5 s)
@@ -62,11 +63,7 @@ def _streaming(cell: Cell, job_id: str) -> int:
     """Wait until ``job_id`` has streamed MID setpoints; the accepted count then."""
     before = cell.arm.accepted_setpoints
     wait_state(cell.client, job_id, {"running"})
-    deadline = time.monotonic() + 20
-    while cell.arm.accepted_setpoints < before + MID:
-        assert time.monotonic() < deadline, "the stream did not start"
-        time.sleep(0.01)
-    return cell.arm.accepted_setpoints
+    return wait_accepted(cell.arm, before + MID, within_s=20)
 
 
 def _next_job_runs(cell: Cell, job_id: str, old_pid: int) -> None:
@@ -137,13 +134,9 @@ def test_daemon_killed_mid_stream_stream_process_stops_the_arm_smoothly_and_exit
             c.submit(job(id="queued-behind"))
             wait_state(c, "orphaned", {"running"})
             pid = stream_process_pid(d)
-            deadline = time.monotonic() + 20
-            while True:  # kill the daemon while the arm is visibly moving
-                recorded = arm.recorded_joints_rad()
-                if len(recorded) > 3 and _speeds(recorded[-4:]).min() > 0.05:
-                    break
-                assert time.monotonic() < deadline, "the arm never moved"
-                time.sleep(0.005)
+            # kill the daemon while the arm is visibly moving
+            until(lambda: len(rec := arm.recorded_joints_rad()) > 3 and _speeds(rec[-4:]).min() > 0.05, 20,
+                  "the arm moving", poll_s=0.005)
             d.kill()
         before = arm.recorded_joints_rad()  # from here on only the orphaned stream process sends
         speed_at_kill = float(_speeds(before[-4:]).max())

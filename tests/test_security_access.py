@@ -18,8 +18,9 @@ import zenoh
 from cell.client import CellClientError
 from cell.store import JobStore
 from drivers.sim import SimulatedArm
-from support_daemon import KEYS, free_port, job, make_arm, planned, until, wait_state
+from support_daemon import KEYS, free_port, job, make_arm, planned, wait_state
 from support_security import Router, SecureClient, SecureDaemon, client_config, make_cell_folder, make_certs
+from support_wait import until
 
 
 class Cell:
@@ -96,10 +97,8 @@ def test_operator_job_runs_and_a_viewer_can_neither_submit_nor_cancel_nor_set_th
         events = [e["state"] for e in op.info("op-square")["events"]]
         listed = {j["id"] for j in op.list()["jobs"]}
         # the router refused the viewer's put (a positive event after it was handled): it was dropped
-        deadline = time.monotonic() + 10
-        while not any("Username(viewer)" in line and KEYS.enqueue in line for line in cell.router.refusals()["acl"]):
-            assert time.monotonic() < deadline, cell.router.refusals()["acl"]
-            time.sleep(0.05)
+        until(lambda: any("Username(viewer)" in line and KEYS.enqueue in line for line in cell.router.refusals()["acl"]),
+              10, lambda: f"the router refusing the viewer's put: {cell.router.refusals()['acl']}")
         assert "viewer-get" not in cell.job_ids() and "viewer-put" not in cell.job_ids()
         assert "viewer-get" not in listed and "viewer-put" not in listed
         # the operator may cancel
@@ -203,10 +202,8 @@ def test_refusals_are_logged_where_they_are_seen(cell: Cell, tmp_path: Path) -> 
     with cell.client("guest"), cell.client("operator") as op:
         assert op.submit(job(id="twice", dry_run=True))["state"] == "queued"
         assert op.submit(job(id="twice", dry_run=True))["error"] == "duplicate_id"
-    deadline = time.monotonic() + 5
-    while "submission on jobs/submit refused: duplicate_id" not in cell.daemon.log.read_text():
-        assert time.monotonic() < deadline, cell.daemon.log.read_text()
-        time.sleep(0.05)
+    until(lambda: "submission on jobs/submit refused: duplicate_id" in cell.daemon.log.read_text(), 5,
+          lambda: f"the refusal in the daemon's log: {cell.daemon.log.read_text()}")
     refusals = cell.router.refusals()
     assert all(refusals.values()), refusals
     assert any("Username(viewer)" in line and "Query (ingress) on tracecell/cell1/jobs/submit" in line

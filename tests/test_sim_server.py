@@ -6,12 +6,11 @@ import json
 import logging
 import math
 import socket
-import time
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from support_daemon import until
+from support_wait import until
 
 from drivers.framing import JsonStreamDecoder
 from drivers.limits import ArmLimits
@@ -119,9 +118,7 @@ def test_servo_j_records_integrates_and_refuses_overspeed(arm: SimulatedArm, cli
     assert client.call("servo_j", relFlag=0, jointPosition=np.degrees(too_fast).tolist(), stepNum=2)["errorCode"] == "0"
     recorded = arm.recorded_joints_rad()
     np.testing.assert_allclose(recorded, [target, too_fast], atol=1e-12)
-    deadline = time.monotonic() + 2.0
-    while np.abs(arm.joints_rad - too_fast).max() > 1e-12 and time.monotonic() < deadline:
-        time.sleep(0.005)
+    until(lambda: np.abs(arm.joints_rad - too_fast).max() <= 1e-12, 2.0, "the arm at the target", poll_s=0.005)
     reply = client.call("get_joint_pos")
     np.testing.assert_allclose(reply["joint_pos"], np.degrees(too_fast), atol=1e-9)
 
@@ -131,9 +128,7 @@ def test_joint_move_is_integrated(arm: SimulatedArm, client: Client) -> None:
     client.call("enable_robot")
     goal = np.degrees(START) + [5.0, -5.0, 5.0, 0.0, 0.0, 0.0]
     assert client.call("joint_move", relFlag=0, jointPosition=goal.tolist(), speed=90.0, accel=720)["errorCode"] == "0"
-    deadline = time.monotonic() + 3.0
-    while not arm.status_packet()["inpos"] and time.monotonic() < deadline:
-        time.sleep(0.01)
+    until(lambda: arm.status_packet()["inpos"], 3.0, "the move done (inpos)", poll_s=0.01)
     np.testing.assert_allclose(arm.status_packet()["joint_actual_position"], goal, atol=1e-9)
 
 
@@ -146,9 +141,7 @@ def test_status_lag_reports_an_old_actual_position_until_at_rest() -> None:
             target = START + 0.01
             reply = c.call("servo_j", relFlag=0, jointPosition=np.degrees(target).tolist(), stepNum=1)
             assert reply["errorCode"] == "0"
-            deadline = time.monotonic() + 2.0
-            while np.abs(sim.joints_rad - target).max() > 1e-12 and time.monotonic() < deadline:
-                time.sleep(0.001)
+            until(lambda: np.abs(sim.joints_rad - target).max() <= 1e-12, 2.0, "the arm at the target", poll_s=0.001)
             packet = sim.status_packet()  # the arm is there; its report still is not
             np.testing.assert_allclose(packet["joint_actual_position"], np.degrees(START), atol=1e-9)
             np.testing.assert_allclose(c.call("get_joint_pos")["joint_pos"], np.degrees(START), atol=1e-9)
@@ -216,9 +209,7 @@ def test_only_a_connected_older_client_is_reported_replaced(
     old = Client(arm.command_port)
     assert old.call("get_version")["errorCode"] == "0"
     old.close()  # a reconnect after a clean disconnect (the driver's reset) replaces nobody
-    deadline = time.monotonic() + 2.0
-    while "disconnected" not in caplog.text and time.monotonic() < deadline:
-        time.sleep(0.01)
+    until(lambda: "disconnected" in caplog.text, 2.0, "the simulator seeing the disconnect", poll_s=0.01)
     again = Client(arm.command_port)
     try:
         assert again.call("get_version")["errorCode"] == "0"

@@ -27,6 +27,7 @@ from drivers.stream_host import ReportWriter
 from drivers.stream_messages import FrameReader, ProgressReport, WireError
 from drivers.stream_process import ProcessDriver, describe_exit
 from support_daemon import process_gone
+from support_wait import until
 from test_driver_conformance import HOME, LIMITS, motion
 from test_late_causes import fifo_allowed
 
@@ -68,10 +69,8 @@ def test_streams_exactly_the_array_and_reports_progress_and_state(driver: Proces
     assert threads == {caller}  # progress is handed over on the streaming caller's thread
     assert result.stats.sent == 300 and result.stats.interval_p50_s == pytest.approx(0.008, abs=0.002)
     ended = time.monotonic()
-    deadline = ended + 2.0
-    while driver.state.received_at <= ended:  # the next status packet, forwarded by the stream process
-        assert time.monotonic() < deadline, "no state reported after the stream"
-        time.sleep(0.005)
+    until(lambda: driver.state.received_at > ended, 2.0,  # the next status packet, forwarded by the stream process
+          "a state reported after the stream", poll_s=0.005)
     assert driver.state.commanded_joints_rad is not None
     np.testing.assert_allclose(driver.state.commanded_joints_rad, wire_rad(q[-1]), atol=1e-7)
     assert driver.memory_lock in {"all", "current", "none"}
