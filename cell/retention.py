@@ -5,7 +5,9 @@ A background thread of the daemon runs a pass at start and then every
 transaction bounded by ``rows_per_step`` jobs and ``bytes_per_step`` bytes (pruning, deleting) or
 ``pages_per_step`` pages (incremental vacuum), with ``pause_s`` between steps so submissions and
 state changes wait at most one step. The settings are read at every pass and every step, so a
-SIGHUP applies at once (:meth:`RetentionWorker.wake` starts a pass).
+SIGHUP applies at once (:meth:`RetentionWorker.wake` starts a pass). Every pass ends with one INFO
+line numbered from 1 at start, ``retention pass N: ...`` (what it did, or ``off`` when disabled),
+so a pass can be seen to have happened (the tests wait for them).
 """
 
 from __future__ import annotations
@@ -118,16 +120,19 @@ class RetentionWorker:
         self._thread.join(timeout_s)
 
     def _run(self) -> None:
+        passes = 0  # numbers the log lines: the only sign of a pass that found nothing to do
         while not self._stop.is_set():
-            if self.settings().enabled:
+            passes += 1
+            if not self.settings().enabled:
+                log.info("retention pass %d: off (retention.enabled = false)", passes)
+            else:
                 try:
                     self.last = report = retention_pass(self.store, self.settings, stop=self._stop)
                 except StorageError as exc:
-                    log.error("retention pass failed, retried at the next one: %s", exc)
+                    log.error("retention pass %d failed, retried at the next one: %s", passes, exc)
                 else:
-                    if report.pruned or report.deleted or report.pages_freed:
-                        log.info("retention: %d jobs pruned, %d deleted, %d pages given back in %d steps "
-                                 "(longest %.1f ms)", report.pruned, report.deleted, report.pages_freed,
-                                 report.steps, 1e3 * report.longest_step_s)
+                    log.info("retention pass %d: %d jobs pruned, %d deleted, %d pages given back in %d steps "
+                             "(longest %.1f ms)", passes, report.pruned, report.deleted, report.pages_freed,
+                             report.steps, 1e3 * report.longest_step_s)
             self._wake.wait(self.settings().check_period_s)
             self._wake.clear()

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import signal
-import time
 from pathlib import Path
 
 from bench.soak import Retention
 from bench.soak import run as soak
-from support_daemon import Daemon, job, until
+from support_daemon import Daemon, job
+from support_wait import until
 
 
 def test_short_soak_loses_nothing_keeps_the_heartbeat_and_prunes() -> None:
@@ -30,13 +30,12 @@ def test_short_soak_loses_nothing_keeps_the_heartbeat_and_prunes() -> None:
     assert figures["deleted_by_retention"] >= 1, figures
 
 
-def _submit_until(client, doc: dict, predicate, timeout_s: float = 10.0) -> dict:
-    deadline = time.monotonic() + timeout_s
-    while True:
-        reply = client.submit(doc)
-        if predicate(reply) or time.monotonic() > deadline:
-            return reply
-        time.sleep(0.2)
+def _sighup(daemon: Daemon, outcome: str) -> None:
+    """SIGHUP the daemon and wait for its log to say ``outcome`` once more than before: the reload
+    is done (applied or refused) when the line is written."""
+    seen = daemon.log.read_text().count(outcome)
+    daemon.process.send_signal(signal.SIGHUP)
+    until(lambda: daemon.log.read_text().count(outcome) > seen, 10, f"{outcome!r} in the log")
 
 
 def test_sighup_reloads_cell_toml_and_a_bad_file_keeps_the_running_config(tmp_path: Path) -> None:
@@ -46,13 +45,12 @@ def test_sighup_reloads_cell_toml_and_a_bad_file_keeps_the_running_config(tmp_pa
             assert client.submit(job(dry_run=True))["state"] == "queued"
             good = daemon.config.read_text()
             daemon.config.write_text(good + "[jobs]\nmax_payload_bytes = 64\n")
-            daemon.process.send_signal(signal.SIGHUP)
-            reply = _submit_until(client, job(dry_run=True), lambda r: r.get("error") == "payload_too_large")
+            _sighup(daemon, "SIGHUP: configuration reloaded")
+            reply = client.submit(job(dry_run=True))
             assert reply.get("error") == "payload_too_large", reply
 
             daemon.config.write_text(good + "[jobs]\nno_such_key = 1\n")
-            daemon.process.send_signal(signal.SIGHUP)
-            until(lambda: "keeping the current configuration" in daemon.log.read_text(), 10, "the reload refused")
+            _sighup(daemon, "SIGHUP: keeping the current configuration")
             assert daemon.alive()
             assert client.submit(job(dry_run=True)).get("error") == "payload_too_large"  # still the last good config
     finally:

@@ -43,17 +43,19 @@ def test_the_thread_clock_agrees_with_the_threads_cpu_clock() -> None:
             while time.thread_time() - cpu_a < 0.05:  # on a CPU for 50 ms (longer on a busy machine)
                 pass
             b, cpu_b, wall_b = clock.read(), time.thread_time(), time.monotonic()
-            time.sleep(0.05)  # off it
-            c = clock.read()
+            # the stimulus, not a wait: 50 ms blocked off the CPU, over which the clock is read
+            time.sleep(0.05)
+            c, cpu_c = clock.read(), time.thread_time()
         finally:
             clock.close()
         assert a is not None and b is not None and c is not None
         assert c[2] > b[2]  # woken from the sleep: put on a CPU again
-        return b[0] - a[0], cpu_b - cpu_a, c[0] - b[0], b[1] - a[1], wall_b - wall_a
+        return b[0] - a[0], cpu_b - cpu_a, c[0] - b[0], cpu_c - cpu_b, b[1] - a[1], wall_b - wall_a
 
-    spun, spun_reference, slept, queued, wall = _on_thread(measure)
+    spun, spun_reference, slept, slept_reference, queued, wall = _on_thread(measure)
     assert spun == pytest.approx(spun_reference, abs=0.005)
-    assert slept < 0.01
+    # blocked, the thread was (almost) never on a CPU, by its own CPU clock as by the schedstat's
+    assert slept == pytest.approx(slept_reference, abs=0.005) and slept < 0.01
     # while spinning, the thread was on a CPU or waiting for one: the two add up to the wall time
     # (less any time its virtual CPU was stopped by the host)
     assert 0.0 <= queued <= wall - spun + 0.005

@@ -272,7 +272,7 @@ def test_forked_worker_returns_raises_dies_and_is_reaped() -> None:
         _Forked(fails).result()
     with pytest.raises(ForkedWorkerError):
         _Forked(os._exit, 3).result()
-    sleeper = _Forked(time.sleep, 60)
+    sleeper = _Forked(time.sleep, 60)  # the victim, not a wait: a worker that would run for a minute
     t0 = time.monotonic()
     sleeper.abandon()
     assert time.monotonic() - t0 < 5
