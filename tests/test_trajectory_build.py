@@ -291,11 +291,92 @@ def test_a_second_half_seeded_off_the_first_halfs_end_is_drawn_again(monkeypatch
     plane = model.default_work_plane
     contours = [circle(-30 + 15 * k, 10 - 8 * (k % 3), 5 + k % 4, n=400) for k in range(6)]
     one = build_trajectory(contours, in_order(6), kin, plane, TrajectoryParams(workers=1), model.home_q)
-    real_seed = contour_batch.exit_seed
+    real_states = contour_batch.exit_states
 
-    def seed_off_by_a_turn(*args):
-        return real_seed(*args) + np.r_[0, 0, 0, 0, 0, 2 * np.pi]
+    def states_off_by_a_turn(*args):
+        return [q + np.r_[0, 0, 0, 0, 0, 2 * np.pi] for q in real_states(*args)]
 
-    monkeypatch.setattr(contour_batch, "exit_seed", seed_off_by_a_turn)
+    monkeypatch.setattr(contour_batch, "exit_states", states_off_by_a_turn)
     two = build_trajectory(contours, in_order(6), kin, plane, TrajectoryParams(workers=2), model.home_q)
     np.testing.assert_array_equal(one.q, two.q)
+
+
+@pytest.mark.parametrize("cut", ["first", "last"])
+def test_a_process_that_runs_out_takes_over_the_others_contours(monkeypatch, caplog, cut: str) -> None:
+    """The cut forced to one end (the first contour alone in one half, or the last): the process
+    with one contour takes over the later part of the other's unclaimed contours, again and again
+    as it runs out, and the plan is still sample for sample the single-process plan; a contour made
+    to fail among them fails the plan with the single-process error (the first in tour order)."""
+    import logging
+    import re
+
+    from planning.errors import TrajectoryError
+    from planning.trajectory import contour_batch
+
+    model = load_robot("paper-arm")
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    contours = [circle(-40 + 12 * k, 12 - 8 * (k % 3), 3 + k % 4, n=300) for k in range(8)]
+    one = build_trajectory(contours, in_order(8), kin, plane, TrajectoryParams(workers=1), model.home_q)
+    monkeypatch.setattr(contour_batch, "split_index", lambda work, chain_mm=0.0: 1 if cut == "first" else len(work) - 1)
+    with caplog.at_level(logging.DEBUG, logger=contour_batch.__name__):
+        two = build_trajectory(contours, in_order(8), kin, plane, TrajectoryParams(workers=2), model.home_q)
+    np.testing.assert_array_equal(one.q, two.q)
+    assert [s.speed_factor for s in one.segments] == [s.speed_factor for s in two.segments]
+    counts = [re.search(r"drew (\d+) \+ (\d+) contours .*; (\d+) \+ (\d+) take-overs", r.getMessage())
+              for r in caplog.records]
+    mine, theirs, my_takes, their_takes = (int(g) for g in next(m for m in counts if m).groups())
+    assert mine + theirs == 8
+    # the process left with one contour did take over (and the other drew less than all the rest)
+    assert (my_takes if cut == "first" else their_takes) >= 1
+    assert (theirs if cut == "first" else mine) < 7
+
+    real_draw_one = contour_batch.draw_one
+
+    def failing_draw_one(planners, points, closed, q_from, xy_from, label):
+        if label in ("contour 4", "contour 6"):
+            raise TrajectoryError(f"{label} still exceeds the joint limits")
+        return real_draw_one(planners, points, closed, q_from, xy_from, label)
+
+    monkeypatch.setattr(contour_batch, "draw_one", failing_draw_one)
+    errors = []
+    for workers in (1, 2):
+        with pytest.raises(TrajectoryError) as caught:
+            build_trajectory(contours, in_order(8), kin, plane, replace_workers(TrajectoryParams(), workers), model.home_q)
+        errors.append(str(caught.value))
+    assert errors[0] == errors[1] and "contour 4" in errors[0]
+
+
+@pytest.mark.parametrize("robot", ["jaka-zu7", "paper-arm"])
+def test_the_exit_chain_finds_the_very_state_each_contour_is_left_in(robot: str) -> None:
+    """Drawn in one process, the start of a page of text (a corpus picture whose path IK and
+    single-pose IK round differently at some contours' ends) is left, contour after contour, in
+    exactly the joint states the single-pose chain from home finds, so a forked or taken-over
+    share seeded by the chain is not drawn again; a path end that is not that state (off by
+    1e-6 rad) is kept as it is."""
+    from bench.corpus_pictures import picture_bytes
+    from planning.contours import contours_from_picture
+    from planning.ordering import OrderingProblem, solve
+    from planning.placement import Placement
+    from planning.trajectory import contour_batch
+    from planning.trajectory.assemble import drawn_contours
+    from planning.trajectory.transitions import TransitPlanner
+    from planning.pipeline import home_point_on_plane
+
+    model = load_robot(robot)
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    contours, _ = contours_from_picture(picture_bytes("text_simplex"), Placement(width_mm=150.0))
+    contours = contours[:60]
+    tour = solve(OrderingProblem(contours, home_point_on_plane(kin, model.home_q, plane), True), "greedy")
+    drawn = drawn_contours(contours, tour)
+    params = TrajectoryParams(workers=1)
+    planners = contour_batch.JobPlanners(ContourDrawer(kin, plane, model.limits, params),
+                                         TransitPlanner(kin, plane, model.limits, params))
+    ids = [int(i) for i in tour.order]
+    out = contour_batch.draw_run(planners, drawn, [contours[i].closed for i in ids], ids, model.home_q, None)
+    chain = contour_batch.exit_states(planners.drawer, drawn, model.home_q, [str(i) for i in ids])
+    for drawing, state in zip(out, chain):
+        np.testing.assert_array_equal(drawing.q_exit, state)
+    off = out[0].q_exit + 1e-6
+    np.testing.assert_array_equal(contour_batch.exit_state(planners.drawer, drawn[0], model.home_q, off, "contour 0"), off)

@@ -110,8 +110,8 @@ class TrajectoryParams(SettingsModel):
         max_extra_lift_mm: most extra lift added that way before the plan is rejected, mm.
         height_tol_mm: numerical tolerance of the height checks, mm.
         workers: processes the contours are drawn on, 1 or 2 (2: the second half of the tour
-            in a forked process, where that is safe; the plan is the same, see
-            :mod:`.contour_batch`).
+            in a forked process, where that is safe, each process taking over the other's
+            remaining contours when it runs out; the plan is the same, see :mod:`.contour_batch`).
     """
 
     invalid: ClassVar[type[PlanningError]] = TrajectoryError
