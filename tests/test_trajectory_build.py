@@ -380,3 +380,21 @@ def test_the_exit_chain_finds_the_very_state_each_contour_is_left_in(robot: str)
         np.testing.assert_array_equal(drawing.q_exit, state)
     off = out[0].q_exit + 1e-6
     np.testing.assert_array_equal(contour_batch.exit_state(planners.drawer, drawn[0], model.home_q, off, "contour 0"), off)
+
+
+def test_an_unreachable_point_fails_a_forked_plan_as_it_fails_one_process() -> None:
+    """A job big enough to be drawn on two processes, with one contour crossing the reach: the
+    reachability check (run on the forked process while this one starts drawing) fails it with
+    the same error, naming the same point, as in one process."""
+    from planning.trajectory import contour_batch
+
+    kin = GantryKinematics(q_span=1.0)  # +-100 mm reach
+    contours = [circle(-60 + 20 * k, 0, 8) for k in range(6)] + [circle(95, 40, 10)]
+    drawn = [c.drawn_from(0, False) for c in contours]
+    assert contour_batch.work_mm(drawn).sum() >= contour_batch.MIN_WORK_TO_SPLIT_MM
+    errors = []
+    for workers in (1, 2):
+        with pytest.raises(UnreachableError) as err:
+            build_trajectory(contours, in_order(7), kin, flat_plane(), TrajectoryParams(workers=workers), kin.model.home_q)
+        errors.append((str(err.value), err.value.index, list(err.value.position_mm)))
+    assert errors[0] == errors[1] and "contour 6 point" in errors[0][0]

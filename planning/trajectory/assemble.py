@@ -21,6 +21,7 @@
 from __future__ import annotations
 
 import logging
+from functools import partial
 from collections.abc import Sequence
 from typing import Any
 
@@ -124,13 +125,15 @@ def build_trajectory(
     limits = kinematics.model.limits
     order = [int(i) for i in tour.order]
     drawn = drawn_contours(contours, tour)
-    check_reachable(drawn, order, kinematics, work_plane, params, home_q)
     q_start = start_state(kinematics, work_plane, params, home_q, start_mm)
 
     planners = JobPlanners(ContourDrawer(kinematics, work_plane, limits, params),
                            TransitPlanner(kinematics, work_plane, limits, params))
     closed = [contours[ci].closed for ci in order]
-    drawings = draw_all(planners, drawn, closed, order, q_start, params.workers)
+    # the reachability check comes first (its error before any other), on the forked process
+    # when there is one, while this one starts drawing
+    drawings = draw_all(planners, drawn, closed, order, q_start, params.workers,
+                        precheck=partial(check_reachable, drawn, order, kinematics, work_plane, params, home_q))
     dt = params.period_s
     parts: list[np.ndarray] = [q_start[None, :]]
     infos: list[SegmentInfo] = []

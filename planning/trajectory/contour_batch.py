@@ -261,10 +261,17 @@ def draw_claimed(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Seq
 
 
 def _forked_share(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool],
-                  contour_ids: Sequence[int], claims: _Claims, cut: int, q_home: np.ndarray) -> _Share:
-    """The forked process's contours: from the cut, seeded by the :func:`exit_states` chain
+                  contour_ids: Sequence[int], claims: _Claims, cut: int, q_home: np.ndarray,
+                  precheck: Callable[[], None]) -> _Share:
+    """The forked process's contours, after ``precheck()`` (its error is the job's first, at tour
+    index -1: nothing is drawn any more): from the cut, seeded by the :func:`exit_states` chain
     through the contours before it from ``q_home`` (rad; the chain's states are kept for taking
     over contours of this process's share later)."""
+    try:
+        precheck()
+    except Exception as exc:  # noqa: BLE001 (reported in tour order by the caller)
+        claims.stop(-1)
+        return {}, (-1, exc, None), 0
     known = {0: np.asarray(q_home, dtype=np.float64)}
     labels = [contour_label(ci) for ci in contour_ids[:cut]]
     known.update(zip(range(1, cut + 1), exit_states(planners.drawer, drawn[:cut], q_home, labels)))
@@ -357,20 +364,23 @@ class _Forked(Generic[T]):
 
 
 def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool], contour_ids: Sequence[int],
-             q_home: np.ndarray, workers: int) -> list[DrawnContour]:
+             q_home: np.ndarray, workers: int, precheck: Callable[[], None] = lambda: None) -> list[DrawnContour]:
     """Every contour of the tour (``drawn`` in drawing order, the job's contours ``contour_ids``)
     and the move into it, from rest at ``q_home`` (rad), on ``workers`` (1 or 2) processes (see
-    the module docstring).
+    the module docstring), after ``precheck()`` (a check of the whole job whose error comes
+    before any contour's: run first, or on the forked process while this one draws).
 
     Raises:
-        UnreachableError, TrajectoryError: the first contour that fails, in tour order.
+        UnreachableError, TrajectoryError: ``precheck``'s error, else the first contour that
+            fails, in tour order.
     """
     work = work_mm(drawn)
     if workers < 2 or len(drawn) < 2 or work.sum() < MIN_WORK_TO_SPLIT_MM or not can_fork() or len(os.sched_getaffinity(0)) < 2:
+        precheck()
         return draw_run(planners, drawn, closed, contour_ids, q_home, None)
     cut = split_index(work, CHAIN_WORK_MM)
     claims = _Claims(work, cut)
-    forked = _Forked(_forked_share, planners, list(drawn), list(closed), list(contour_ids), claims, cut, q_home)
+    forked = _Forked(_forked_share, planners, list(drawn), list(closed), list(contour_ids), claims, cut, q_home, precheck)
     try:
         mine, my_failure, my_takes = draw_claimed(planners, drawn, closed, contour_ids, claims, 0, 0,
                                                   {0: np.asarray(q_home, dtype=np.float64)})
