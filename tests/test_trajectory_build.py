@@ -398,3 +398,50 @@ def test_an_unreachable_point_fails_a_forked_plan_as_it_fails_one_process() -> N
             build_trajectory(contours, in_order(7), kin, flat_plane(), TrajectoryParams(workers=workers), kin.model.home_q)
         errors.append((str(err.value), err.value.index, list(err.value.position_mm)))
     assert errors[0] == errors[1] and "contour 6 point" in errors[0][0]
+
+
+@pytest.mark.parametrize("when", ["drawing", "before its check"])
+def test_a_forked_worker_that_dies_only_moves_its_work_here(monkeypatch, caplog, when: str) -> None:
+    """The forked worker killed (``os._exit``, as the kernel's OOM killer would) at its first
+    contour, or before it has run the job's reachability check: this process draws its contours
+    (the plan is sample for sample the single-process plan), and runs the check itself (an
+    unreachable point fails the job with the single-process error), instead of failing the job."""
+    import logging
+    import os
+
+    from planning.trajectory import assemble, contour_batch
+
+    parent = os.getpid()
+    model = load_robot("paper-arm")
+    kin = Kinematics(model)
+    plane = model.default_work_plane
+    contours = [circle(-30 + 15 * k, 10 - 8 * (k % 3), 5 + k % 4, n=300) for k in range(6)]
+    if when == "before its check":
+        contours.append(circle(5000.0, 0.0, 5.0))  # far out of reach
+    one_error = None
+    try:
+        one = build_trajectory(contours, in_order(len(contours)), kin, plane, TrajectoryParams(workers=1), model.home_q)
+    except UnreachableError as exc:
+        one_error = str(exc)
+    assert (one_error is None) == (when == "drawing")
+
+    def dies_in_the_child(real):
+        def wrapped(*args, **kwargs):
+            if os.getpid() != parent:
+                os._exit(9)
+            return real(*args, **kwargs)
+        return wrapped
+
+    if when == "drawing":
+        monkeypatch.setattr(contour_batch, "draw_one", dies_in_the_child(contour_batch.draw_one))
+    else:
+        monkeypatch.setattr(assemble, "check_reachable", dies_in_the_child(assemble.check_reachable))
+    with caplog.at_level(logging.WARNING, logger=contour_batch.__name__):
+        if one_error is None:
+            two = build_trajectory(contours, in_order(6), kin, plane, TrajectoryParams(workers=2), model.home_q)
+            np.testing.assert_array_equal(one.q, two.q)
+        else:
+            with pytest.raises(UnreachableError) as err:
+                build_trajectory(contours, in_order(7), kin, plane, TrajectoryParams(workers=2), model.home_q)
+            assert str(err.value) == one_error
+    assert any("forked contour worker lost" in r.getMessage() for r in caplog.records)

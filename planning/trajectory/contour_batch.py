@@ -19,11 +19,15 @@ drawing at once, and counted in the cut), then draws from it. The estimate is on
 (a contour's limit fit may take one round or thirty), so the halves are not fixed: each process
 claims a contour before drawing it, and one that has drawn its share takes over the later part
 (by estimated work) of the other's unclaimed contours, seeded by the same chain from the last
-state it knows (:class:`_Claims`, :func:`draw_claimed`). What the forked process drew, or its
-planning error as itself, comes back pickled through a pipe. Every contour's starting state is
-then checked against the state the contour before it really ends in; from the first that
-differs the rest is drawn again here, so the plan (or the first error, in tour order) is always
-the one a single process makes. Forking is only done where it is safe: ``os.fork`` exists and
+state it knows (:class:`_Claims`, :func:`draw_claimed`). The whole job's check that comes
+before any contour's (``precheck``: the reachability of every point) runs on the forked process
+before its chain, while this one starts drawing; its error stops both and is the job's first.
+What the forked process drew, or its planning error as itself, comes back pickled through a
+pipe (a worker lost without a result, e.g. killed by the kernel, only means that the check is
+run here and its contours are drawn here). Every contour's starting state is then checked
+against the state the contour before it really ends in; from the first that differs the rest
+is drawn again here, so the plan (or the first error, in tour order) is always the one a single
+process makes. Forking is only done where it is safe: ``os.fork`` exists and
 this process runs a single thread (a fork copies locks held by other threads); otherwise, and
 for small jobs, the contours are drawn here, one after the other.
 """
@@ -387,7 +391,14 @@ def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequenc
     except BaseException:
         forked.abandon()
         raise
-    theirs, their_failure, their_takes = forked.result()
+    try:
+        theirs, their_failure, their_takes = forked.result()
+    except ForkedWorkerError as exc:
+        # the worker died (e.g. killed by the kernel) or its error could not come back: what it
+        # drew is lost, and the check below draws the rest here (raising that error as itself)
+        log.warning("forked contour worker lost (%s); checking and drawing its contours here", exc)
+        precheck()
+        theirs, their_failure, their_takes = {}, None, 0
     log.debug("drew %d + %d contours on two processes (cut at %d; %d + %d take-overs)",
               len(mine), len(theirs), cut, my_takes, their_takes)
     failures = sorted((f for f in (my_failure, their_failure) if f is not None), key=lambda f: f[0])
