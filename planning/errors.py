@@ -123,6 +123,30 @@ class UnreachableError(PlanningError):
         return self.__class__, (self.index, self.position_mm, self.detail)
 
 
+class SingularityError(PlanningError):
+    """The job's motion would pass near a singularity of the arm (manipulability below
+    :data:`planning.kinematics.MIN_MANIPULABILITY`, where the validator refuses the plan): a
+    contour runs through a pose the arm can barely move from, or a move changes the arm's
+    configuration.
+
+    Attributes:
+        position_mm: (3,) base-frame position of the tool at the first such sample, mm.
+        manipulability: the arm's manipulability there (dimensionless).
+    """
+
+    code = "singularity"
+
+    def __init__(self, position_mm, manipulability: float, detail: str) -> None:
+        self.position_mm = [float(v) for v in position_mm]
+        self.manipulability = float(manipulability)
+        self.detail = detail
+        super().__init__(detail)
+
+    def __reduce__(self) -> tuple[type, tuple[list[float], float, str]]:
+        """Pickle by the constructor's arguments (the error crosses process boundaries)."""
+        return self.__class__, (self.position_mm, self.manipulability, self.detail)
+
+
 class TrajectoryError(PlanningError):
     """The trajectory stage cannot build a motion (bad parameters, no fitting speed, ...)."""
 

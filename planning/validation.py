@@ -41,16 +41,16 @@ from typing import Any
 import numpy as np
 
 from planning.contour import Contour
-from planning.kinematics import JointLimits, Kinematics
+from planning.kinematics import MIN_MANIPULABILITY, JointLimits, Kinematics
 from planning.trajectory.clearance import job_rule, move_violations
 from planning.trajectory.differences import uniform_differences
 from planning.trajectory.params import TrajectoryParams
 from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETURN, Trajectory
 from planning.workplane import WorkPlane
 
-DEFAULT_MANIPULABILITY_MIN = 1e-3
-"""Default singularity threshold on the kinematics' dimensionless manipulability (a comfortable
-pose of these arms is a few 1e-2; 0 is singular)."""
+DEFAULT_MANIPULABILITY_MIN = MIN_MANIPULABILITY
+"""Default singularity threshold on the kinematics' dimensionless manipulability: the one the
+trajectory stage refuses a job below (planning/trajectory/singularity.py)."""
 
 DEFAULT_COVERAGE_TOL_MM = 0.5
 """Largest distance of a contour vertex from the drawn tool path, mm (see ``coverage``)."""

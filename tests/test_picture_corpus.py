@@ -80,3 +80,15 @@ def test_quick_corpus_slice_on_the_jaka_preset() -> None:
         row = plan_picture(name, "jaka-zu7", NASTY[name])
         assert row["outcome"] == "planned", f"{name}: {row['outcome']}: {row['message']}"
         assert row["max_deviation_mm"] <= 0.1
+
+
+@pytest.mark.parametrize(("name", "robot", "code"), [
+    ("gradient_across", "jaka-zu7", "unreachable"),  # a corner only another configuration reaches
+    ("checker_3px", "paper-arm", "singularity"),  # a square's corner where the arm is stretched out
+])
+def test_pictures_near_a_singularity_at_300_mm_are_refused_saying_where(name: str, robot: str, code: str) -> None:
+    """The full corpus's only plans that failed validation (manipulability, at 300 mm wide): now
+    refused by the planner with the documented code and where, never a plan the validator rejects."""
+    row = plan_picture(name, robot, 300.0)
+    assert row["outcome"] == f"refused:{code}", f"{name}: {row['outcome']}: {row['message']}"
+    assert "move or shrink the picture" in row["message"] and "contour 0" in row["message"]

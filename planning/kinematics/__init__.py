@@ -13,13 +13,14 @@ D-H arms (ik_spherical.py, the paper arm) and UR-type D-H arms (ik_ur.py, the JA
 numeric (Pinocchio, warm-started) otherwise, e.g. for URDF arms; ``kin.closed_form`` tells which.
 """
 
-from planning.kinematics.ik import IKResult, Kinematics, ORIENTATION_TOL_RAD, POSITION_TOL_MM
+from planning.kinematics.ik import MIN_MANIPULABILITY, IKResult, Kinematics, ORIENTATION_TOL_RAD, POSITION_TOL_MM
 from planning.kinematics.model import JointLimits, RobotModel, available_robots, load_robot
 
 __all__ = [
     "IKResult",
     "JointLimits",
     "Kinematics",
+    "MIN_MANIPULABILITY",
     "ORIENTATION_TOL_RAD",
     "POSITION_TOL_MM",
     "RobotModel",

@@ -31,6 +31,13 @@ log = logging.getLogger(__name__)
 POSITION_TOL_MM = 1e-3
 ORIENTATION_TOL_RAD = 1e-6
 DEFAULT_MAX_STEP_RAD = np.pi / 4
+MIN_MANIPULABILITY = 1e-3
+"""The least manipulability (:meth:`Kinematics.manipulability`, dimensionless; a comfortable pose
+of these arms is a few 1e-2, 0 is singular) a plan may have at any sample: the validator's gate
+(planning/validation.py) and the trajectory stage's own check, which refuses the job instead."""
+BRANCH_MATCH_RAD = 1e-6
+"""How close (rad, every joint) one branch's solution at a joint state's own pose must be to that
+state for the state to be in that branch (:meth:`Kinematics.configuration_of`)."""
 TWO_PI = 2.0 * np.pi
 _RANK_STRIDE = 32
 """Closed form: the branch is chosen on every this-many-th pose of a path, then solved alone."""
@@ -153,6 +160,35 @@ class Kinematics:
     def reach_mm(self) -> float:
         """Characteristic length used to scale Jacobian position rows, mm."""
         return self._fk.reach_mm
+
+    def first_singular(self, q: np.ndarray, minimum: float = MIN_MANIPULABILITY) -> int | None:
+        """Index of the first joint state of ``q`` (N, 6) rad whose manipulability is below
+        ``minimum``, or None."""
+        bad = np.flatnonzero(self.manipulability(np.atleast_2d(q)) < minimum)
+        return int(bad[0]) if bad.size else None
+
+    def configuration_of(self, q: np.ndarray) -> int | None:
+        """The closed-form branch (0..7, see :func:`branch_label`) joint state ``q`` (6,) rad is in:
+        the one whose solution at ``q``'s own pose is ``q`` (within :data:`BRANCH_MATCH_RAD`, up to
+        whole turns); None for numeric IK, or where two branches meet there (a singular state)."""
+        if self._closed is None:
+            return None
+        q = np.asarray(q, dtype=np.float64)
+        solutions = self._shifted(self._closed(self.fk(q)[None], None, q), q)[0]  # (8, 6)
+        off = np.abs(np.remainder(solutions - q + np.pi, TWO_PI) - np.pi).max(axis=1)
+        matches = np.flatnonzero(np.nan_to_num(off, nan=np.inf) <= BRANCH_MATCH_RAD)
+        return int(matches[0]) if matches.size == 1 else None
+
+    def first_outside_configuration(self, poses: np.ndarray, branch: int, q_seed: np.ndarray) -> int | None:
+        """Index of the first pose (N, 4, 4) mm that closed-form branch ``branch`` cannot solve
+        inside the position limits (shifted by whole turns towards ``q_seed``, rad, as
+        :meth:`ik_path` does; joint steps not checked), or None."""
+        if self._closed is None:
+            raise ValueError("configurations are closed-form branches; this arm's IK is numeric")
+        poses = np.asarray(poses, dtype=np.float64)
+        seed = np.asarray(q_seed, dtype=np.float64)
+        q = self._shifted(self._closed(poses, branch, seed), seed)[:, 0]
+        return self._check(poses, q, branch_label(branch), None).first_failure()
 
     def ik(self, pose: np.ndarray, q_seed: np.ndarray | None = None) -> IKResult:
         """Single pose (4, 4) mm: the solution in the configuration nearest ``q_seed`` (home if None)."""

@@ -2,9 +2,12 @@
 
 1. Reachability gate first: every drawing pose (each contour point at the contact height) and
    every clearance pose (each entry / exit lifted to the clearance) is checked with
-   ``kinematics.first_unreachable`` in the configuration chosen from home; the first failure
-   raises :class:`~planning.errors.UnreachableError` naming the contour and point, before any
-   spline, IK path or ruckig work.
+   ``kinematics.first_unreachable`` in the configuration chosen from home, and (closed-form IK)
+   in home's own configuration (a change of configuration passes a singularity); the first
+   failure raises :class:`~planning.errors.UnreachableError` naming the contour and point,
+   before any spline, IK path or ruckig work (on the forked process while the contours are
+   drawn, :mod:`.contour_batch`). Every contour and move is then checked to keep away from
+   singularities (:mod:`.singularity`) as it is made.
 2. The start state: home, or the job's start point on the plane lifted to the clearance (IK in
    the configuration chosen from home), at rest.
 3. Each contour in tour order: spline, raw IK (configuration carried on from the previous
@@ -30,10 +33,12 @@ import numpy as np
 from planning.contour import Contour
 from planning.errors import TrajectoryError, UnreachableError
 from planning.kinematics import Kinematics
+from planning.kinematics.ik_spherical import branch_label
 from planning.trajectory.contour_batch import JobPlanners, draw_all
 from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.joint_smoothing import smoothness_table
 from planning.trajectory.params import TrajectoryParams
+from planning.trajectory.singularity import check_manipulability
 from planning.trajectory.samples import KIND_APPROACH, KIND_DRAW, KIND_RETRACT, KIND_RETURN, KIND_TRANSIT, SegmentInfo, Trajectory
 from planning.trajectory.transitions import Transit, TransitPlanner
 from planning.workplane import WorkPlane
@@ -50,7 +55,9 @@ def check_reachable(
     drawn: list[np.ndarray], order: Sequence[int], kinematics: Kinematics, work_plane: WorkPlane,
     params: TrajectoryParams, home_q: np.ndarray,
 ) -> None:
-    """Raise UnreachableError for the first drawing or clearance pose the arm cannot reach."""
+    """Raise UnreachableError for the first drawing or clearance pose the arm cannot reach, or
+    (closed-form IK) cannot reach in its configuration at ``home_q`` (rad): the arm changes
+    configuration only through a singularity, which no plan may come near."""
     pts = np.vstack(drawn)
     owner = np.concatenate([np.full(len(d), c) for d, c in zip(drawn, order)])
     point = np.concatenate([np.arange(len(d)) for d in drawn])
@@ -59,16 +66,28 @@ def check_reachable(
         work_plane.tool_poses(pts, params.draw_height_mm),
         work_plane.tool_poses(ends, params.clearance_mm),
     ])
-    bad = kinematics.first_unreachable(poses, home_q)
-    if bad is None:
-        return
-    if bad < len(pts):
-        what = f"contour {owner[bad]} point {point[bad]} at ({pts[bad, 0]:.2f}, {pts[bad, 1]:.2f}) mm on the plane"
-    else:
-        k = bad - len(pts)
-        what = (f"the clearance pose {params.clearance_mm} mm above the "
+
+    def pose_name(i: int) -> str:
+        if i < len(pts):
+            return f"contour {owner[i]} point {point[i]} at ({pts[i, 0]:.2f}, {pts[i, 1]:.2f}) mm on the plane"
+        k = i - len(pts)
+        return (f"the clearance pose {params.clearance_mm} mm above the "
                 f"{'entry' if k % 2 == 0 else 'exit'} of contour {order[k // 2]}")
-    raise UnreachableError(bad, poses[bad, :3, 3], f"{what} cannot be reached; move or shrink the picture")
+
+    solved = kinematics.ik_path(poses, home_q, max_step_rad=None)
+    bad = solved.first_failure()
+    if bad is not None:
+        raise UnreachableError(bad, poses[bad, :3, 3], f"{pose_name(bad)} cannot be reached; move or shrink the picture")
+    home = kinematics.configuration_of(home_q)
+    if home is None or solved.configuration == branch_label(home):
+        return  # numeric IK (it follows the seed), a home where two configurations meet, or solved in home's
+    bad = kinematics.first_outside_configuration(poses, home, home_q)
+    if bad is not None:
+        raise UnreachableError(
+            bad, poses[bad, :3, 3],
+            f"{pose_name(bad)} can only be reached in another arm configuration than the one at home "
+            f"({branch_label(home)}), and changing configuration passes a singularity; move or shrink the picture",
+        )
 
 
 def start_state(
@@ -126,6 +145,7 @@ def build_trajectory(
     order = [int(i) for i in tour.order]
     drawn = drawn_contours(contours, tour)
     q_start = start_state(kinematics, work_plane, params, home_q, start_mm)
+    check_manipulability(kinematics, work_plane, [("the start state", q_start)])
 
     planners = JobPlanners(ContourDrawer(kinematics, work_plane, limits, params),
                            TransitPlanner(kinematics, work_plane, limits, params))
@@ -155,10 +175,14 @@ def build_trajectory(
         n += len(q_draw)
     q_exit, xy_exit = drawings[-1].q_exit, drawn[-1][-1]
     if return_to_start:
-        add_move(KIND_RETURN, planners.mover.plan(q_exit, q_start, xy_exit, None))
+        end = planners.mover.plan(q_exit, q_start, xy_exit, None)
+        check_manipulability(kinematics, work_plane, [("the return to the start", end.q)])
+        add_move(KIND_RETURN, end)
     else:
         q_top = planners.mover.ik_above(xy_exit, np.array([params.clearance_mm]), q_exit)[0]
-        add_move(KIND_RETRACT, planners.mover.plan(q_exit, q_top, xy_exit, None))
+        end = planners.mover.plan(q_exit, q_top, xy_exit, None)
+        check_manipulability(kinematics, work_plane, [("the lift off the last contour", end.q)])
+        add_move(KIND_RETRACT, end)
 
     q = np.vstack(parts)
     labels = np.empty(len(q), dtype=object)

@@ -52,6 +52,7 @@ from planning.internal import where
 from planning.trajectory.differences import STENCIL_PAD
 from planning.trajectory.drawing import ContourDrawer
 from planning.trajectory.limits_fit import fit_contour
+from planning.trajectory.singularity import check_manipulability
 from planning.trajectory.transitions import Transit, TransitPlanner
 
 log = logging.getLogger(__name__)
@@ -111,6 +112,8 @@ def draw_one(planners: JobPlanners, points: np.ndarray, closed: bool, q_from: np
     Raises:
         UnreachableError, TrajectoryError: as :meth:`ContourDrawer.prepare`, :func:`fit_contour`
             and :meth:`TransitPlanner.plan`.
+        SingularityError: the move's or the drawing's samples come near a singularity
+            (:func:`.singularity.check_manipulability`).
     """
     drawer = planners.drawer
     prepared = drawer.prepare(points, closed, q_from)
@@ -119,6 +122,8 @@ def draw_one(planners: JobPlanners, points: np.ndarray, closed: bool, q_from: np
     # after it): the contour's start may then use the whole joint jerk
     lead_in = np.vstack([np.repeat(np.asarray(q_from, dtype=np.float64)[None], STENCIL_PAD, axis=0), move_in.q[:-1]])
     fitted = fit_contour(drawer, prepared, drawer.limits, drawer.params, label, lead_in=lead_in[-STENCIL_PAD:])
+    check_manipulability(drawer.kin, drawer.plane, [
+        (f"the move {'from home ' if xy_from is None else ''}into {label}", move_in.q), (label, fitted.sampled.q)])
     return DrawnContour(
         prepared.q_raw[0], exit_state(drawer, points, q_from, prepared.q_raw[-1], label), fitted.sampled.q,
         float(fitted.caps.max()), fitted.speed_factor,
