@@ -277,9 +277,10 @@ def daemons(tmp_path: Path) -> Iterator[DaemonFactory]:
         stop_all(started)
 
 
-def planned(doc: dict[str, Any]) -> PlanResult:
-    """The plan the daemon makes for ``doc`` (planning is deterministic)."""
-    return plan(plan_request(JobSpec.model_validate(doc), PlanningSection(), ROBOT))
+def planned(doc: dict[str, Any], defaults: PlanningSection | None = None) -> PlanResult:
+    """The plan the daemon makes for ``doc`` (planning is deterministic) under the cell's
+    ``[planning]`` settings ``defaults`` (None: the shipped defaults)."""
+    return plan(plan_request(JobSpec.model_validate(doc), defaults or PlanningSection(), ROBOT))
 
 
 def wait_state(client: CellClient, job_id: str, states: set[str], timeout_s: float = 30.0) -> dict[str, Any]:

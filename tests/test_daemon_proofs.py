@@ -3,7 +3,8 @@ ports) and a simulated arm over TCP in this process (its recorded setpoints are 
 
 - a plan that fails validation is never streamed: the job is ``failed`` / ``validation_failed``
   and the arm records nothing for it (shown by the job after it, whose plan the arm records
-  exactly: the later event that must follow anything the failed plan could have sent);
+  exactly: the later event that must follow anything the failed plan could have sent); nor is
+  a job the planner refuses (here ``singularity``);
 - a submission beyond ``jobs.max_queued`` is refused with ``queue_full`` and is not stored;
 - queued jobs survive a SIGTERM and a restart, and then run in priority order.
 
@@ -17,32 +18,44 @@ from pathlib import Path
 import numpy as np
 
 from cell.client import CellClient
+from cell.settings import PlanningSection
 from cell.store import JobStore
+from planning.trajectory import TrajectoryParams
 from support_daemon import SLOW_MM_S, Daemon, arm, job, planned, stop_all, wait_state  # noqa: F401  (arm: fixture)
 
 NEAR_SINGULAR = [[-1.0, -174.83], [1.0, -174.83], [1.0, -172.83]]
-"""A 2 mm triangle at the paper arm's reach (mm on its plane): reachable, planned, but the arm's
-manipulability there is below the validator's threshold."""
+"""A 2 mm triangle at the paper arm's reach (mm on its plane): reachable, but the arm's
+manipulability there is below the validator's threshold, so the planner refuses it."""
+LOOSE_SPLINE = "[planning.trajectory]\ndeviation_budget_mm = 0.3\n"
+"""A cell whose splines may keep 0.3 mm from the contours: its plan of the square's corners is
+0.14 mm off them, which the validator's 0.1 mm deviation check fails (the planner is not told
+of that tolerance: the gate is what stops it)."""
+ROUND = np.round(8.0 * np.c_[np.cos(np.arange(64) * np.pi / 32), np.sin(np.arange(64) * np.pi / 32)], 3).tolist()
+"""A 16 mm circle (64 points): no corner to cut, valid under that cell too."""
 
 
 def test_a_plan_that_fails_validation_is_never_streamed(tmp_path: Path, arm) -> None:
-    bad = job(NEAR_SINGULAR, id="near-singular")
-    expected = planned(bad)
-    assert not expected.validation.passed and expected.validation.failure_counts.get("manipulability", 0) > 0
-    good = job(id="after")
-    d = Daemon(tmp_path, arm)
+    loose = PlanningSection(trajectory=TrajectoryParams(deviation_budget_mm=0.3))
+    bad, near, good = job(id="corners"), job(NEAR_SINGULAR, id="near-singular"), job(ROUND, id="after")
+    expected = planned(bad, loose)
+    assert not expected.validation.passed and expected.validation.failure_counts.get("deviation", 0) > 0
+    assert planned(good, loose).validation.passed
+    d = Daemon(tmp_path, arm, extra=LOOSE_SPLINE)
     try:
         d.start()
         with d.client() as c:
-            c.submit(bad)
+            c.submit(near)
             final = c.follow("near-singular", timeout_s=60)
+            assert final["state"] == "failed" and final["error"]["error"] == "singularity", final
+            c.submit(bad)
+            final = c.follow("corners", timeout_s=60)
             assert final["state"] == "failed", final
             assert final["error"]["error"] == "validation_failed", final["error"]
-            assert final["error"]["details"]["failure_counts"]["manipulability"] > 0
+            assert final["error"]["details"]["failure_counts"]["deviation"] > 0
             assert c.submit(good) == {"id": "after", "state": "queued"}
             assert c.follow("after", timeout_s=60)["state"] == "done"
         # the arm received the next plan and nothing else (it starts at home: no move to its start)
-        np.testing.assert_allclose(arm.recorded_joints_rad(), planned(good).trajectory.q, atol=1e-7)
+        np.testing.assert_allclose(arm.recorded_joints_rad(), planned(good, loose).trajectory.q, atol=1e-7)
     finally:
         stop_all([d])
 

@@ -27,6 +27,7 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
+import pydantic
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -260,11 +261,11 @@ def test_whole_planner_on_small_random_polylines(polylines: list[list[list[float
         event(exc.code)
         assert exc.code and exc.code != "planning_error"
         return
-    except ValueError:  # pydantic: the document itself is invalid (e.g. a one-point contour)
+    except pydantic.ValidationError:  # the document itself is invalid (e.g. a one-point contour)
+        event("document refused")
         return
-    event(f"validation passed: {result.validation.passed}")
-    if not result.validation.passed:
-        return  # failed validation: never streamed (job error validation_failed)
+    # the planner refuses what it cannot draw safely (codes above): what it plans passes the gate
+    assert result.validation.passed, dict(result.validation.failure_counts)
     q = np.asarray(result.trajectory.q, dtype=float)
     guard = SetpointGuard(LIMITS, result.trajectory.period_s)
     for i in range(len(q)):
