@@ -359,3 +359,38 @@ def test_entry_candidates_and_the_entry_dp_against_brute_force() -> None:
         for combo in itertools.product(*[c.tolist() for c in cands])
     )
     assert best == pytest.approx(brute, abs=1e-9)
+
+
+def test_the_entry_memo_changes_no_tour(monkeypatch) -> None:
+    """Closed contours of many points (the memo's case) among small ones and strokes, both
+    returning and not: the colony with the memo of best entries gives exactly the tour it gives
+    with the memo off (every contour below ENTRY_MEMO_POINTS)."""
+    from planning.ordering import local_search
+
+    real_memo_points = local_search.ENTRY_MEMO_POINTS
+    rng = np.random.default_rng(5)
+    contours = [Contour(circle(*rng.uniform(-80, 80, 2), rng.uniform(3, 20), k=int(rng.integers(150, 600)),
+                               phase=rng.uniform(0, 6.3))) for _ in range(10)]
+    contours += [Contour(circle(*rng.uniform(-80, 80, 2), 2.0)) for _ in range(10)]
+    contours += [Contour(rng.uniform(-80, 80, (2, 2)), closed=False) for _ in range(5)]
+    assert sum(c.n_points >= local_search.ENTRY_MEMO_POINTS for c in contours) == 10
+    real_legs = local_search._legs
+    passes = []  # point passes of the entry moves and re-insertions
+
+    def counted(*args):
+        passes[-1] += 1
+        return real_legs(*args)
+
+    monkeypatch.setattr(local_search, "_legs", counted)
+    for ret in (True, False):
+        problem = OrderingProblem(contours, np.zeros(2), ret)
+        passes.append(0)
+        with_memo = solve(problem, "aco", seed=3)
+        monkeypatch.setattr(local_search, "ENTRY_MEMO_POINTS", 10**9)
+        passes.append(0)
+        without = solve(problem, "aco", seed=3)
+        monkeypatch.setattr(local_search, "ENTRY_MEMO_POINTS", real_memo_points)
+        for name in ("order", "entries", "reversed"):
+            np.testing.assert_array_equal(getattr(with_memo, name), getattr(without, name))
+        assert with_memo.free_travel_mm == without.free_travel_mm
+        assert passes[-2] < 0.8 * passes[-1]  # the memo answered many of them

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -36,6 +36,12 @@ EPS = 1e-9
 """Smallest accepted improvement, mm."""
 REINSERT_POINTS = 32
 """Most points of a contour scored per re-insertion (evenly spread)."""
+ENTRY_MEMO_POINTS = 128
+"""A closed contour with at least this many points has its best entry between two neighbour ends
+memoised for the whole solve (:func:`_entry_move`: the search asks the same again and again, and
+each answer is a pass over every point; the memo gives back the very same floats)."""
+ENTRY_MEMO_SIZE = 100_000
+"""Most entries the memo holds before it starts again (a bound on its memory, a few MB)."""
 
 
 @dataclass
@@ -48,6 +54,8 @@ class LocalTour:
     contour. ``points``: (2, k) x and y rows of the points of each closed contour (None for open
     ones and the start): the entry moves choose among them. ``circles``: (x, y, radius) of a
     circle around those points (same None pattern), mm: a cheap bound that prunes re-insertions.
+    ``entry_memo``: the best entries found by :func:`_entry_move`, shared by every copy (like
+    ``points``).
     """
 
     x: list[float]
@@ -59,6 +67,8 @@ class LocalTour:
     entry: list[int]
     points: list[np.ndarray | None]
     circles: list[tuple[float, float, float] | None]
+    entry_memo: dict[tuple[int, tuple[float, float] | None, tuple[float, float] | None], tuple[int, float]] = field(
+        default_factory=dict)
 
     @property
     def size(self) -> int:
@@ -68,7 +78,7 @@ class LocalTour:
     def copy(self) -> LocalTour:
         """Independent copy (the contour points are shared: they are never mutated)."""
         return LocalTour(self.x[:], self.y[:], self.phantom, self.t[:], self.pos[:], self.f[:],
-                         self.entry[:], self.points, self.circles)
+                         self.entry[:], self.points, self.circles, self.entry_memo)
 
     def set_entry(self, c: int, index: int) -> None:
         """Enter closed contour c at its point ``index`` (both ends move there)."""
@@ -414,13 +424,27 @@ def _entry_move(
     lt: LocalTour, a: int, pred_out: int, succ_in: int, current: float
 ) -> tuple[float, list[int]] | None:
     """Re-enter closed contour a at its best point between its tour neighbours, if shorter."""
-    cost = _legs(lt, lt.points[a], [pred_out, succ_in]).sum(axis=0)
-    best = int(cost.argmin())
-    if cost[best] >= current - EPS:
+    points = lt.points[a]
+    memo, key = None, None
+    if points.shape[1] >= ENTRY_MEMO_POINTS:
+        memo = lt.entry_memo
+        key = (a, None if pred_out == lt.phantom else (lt.x[pred_out], lt.y[pred_out]),
+               None if succ_in == lt.phantom else (lt.x[succ_in], lt.y[succ_in]))
+    found = None if memo is None else memo.get(key)
+    if found is None:
+        cost = _legs(lt, points, [pred_out, succ_in]).sum(axis=0)
+        best = int(cost.argmin())
+        found = (best, float(cost[best]))
+        if memo is not None:
+            if len(memo) >= ENTRY_MEMO_SIZE:
+                memo.clear()
+            memo[key] = found
+    best, best_cost = found
+    if best_cost >= current - EPS:
         return None
     lt.set_entry(a, best)
     n, pa = lt.size, lt.pos[a]
-    return current - float(cost[best]), [a, lt.t[(pa - 1) % n], lt.t[(pa + 1) % n]]
+    return current - best_cost, [a, lt.t[(pa - 1) % n], lt.t[(pa + 1) % n]]
 
 
 def _to(lt: LocalTour, end: int, x: float, y: float) -> float:
