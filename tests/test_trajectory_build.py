@@ -223,17 +223,25 @@ def test_an_error_in_the_forked_half_reaches_the_caller_as_itself(monkeypatch) -
     UnreachableError survives the trip between processes with its index and position."""
     import pickle
 
+    model = load_robot("paper-arm")
+    contours = [circle(-30 + 15 * k, 10 - 8 * (k % 3), 5 + k % 4, n=400) for k in range(7)]
+    errors = [(type(e), e.code, str(e)) for e in errors_when_contours_fail(monkeypatch, contours, model, {"contour 6"})]
+    assert errors[0] == errors[1]
+    lost = pickle.loads(pickle.dumps(UnreachableError(7, np.array([1.0, 2.0, 3.0]), "no IK")))
+    assert (type(lost), lost.index, lost.position_mm, str(lost)) == (
+        UnreachableError, 7, [1.0, 2.0, 3.0], str(UnreachableError(7, [1.0, 2.0, 3.0], "no IK")))
+
+
+def errors_when_contours_fail(monkeypatch, contours: list[Contour], model, labels: set[str]) -> list[Exception]:
+    """The errors of planning ``contours`` in order on ``model``'s default plane on one process
+    and on two, with the contours named ``labels`` made to fail their fit (in both processes)."""
     from planning.errors import TrajectoryError
     from planning.trajectory import contour_batch
 
-    model = load_robot("paper-arm")
-    kin = Kinematics(model)
-    plane = model.default_work_plane
-    contours = [circle(-30 + 15 * k, 10 - 8 * (k % 3), 5 + k % 4, n=400) for k in range(7)]
     real_draw_one = contour_batch.draw_one
 
     def failing_draw_one(planners, points, closed, q_from, xy_from, label):
-        if label == "contour 6":
+        if label in labels:
             raise TrajectoryError(f"{label} still exceeds the joint limits")
         return real_draw_one(planners, points, closed, q_from, xy_from, label)
 
@@ -241,16 +249,10 @@ def test_an_error_in_the_forked_half_reaches_the_caller_as_itself(monkeypatch) -
     errors = []
     for workers in (1, 2):
         with pytest.raises(TrajectoryError) as caught:
-            build_trajectory(contours, in_order(7), kin, plane, replace_workers(TrajectoryParams(), workers), model.home_q)
-        errors.append((type(caught.value), caught.value.code, str(caught.value)))
-    assert errors[0] == errors[1]
-    lost = pickle.loads(pickle.dumps(UnreachableError(7, np.array([1.0, 2.0, 3.0]), "no IK")))
-    assert (type(lost), lost.index, lost.position_mm, str(lost)) == (
-        UnreachableError, 7, [1.0, 2.0, 3.0], str(UnreachableError(7, [1.0, 2.0, 3.0], "no IK")))
-
-
-def replace_workers(params: TrajectoryParams, workers: int) -> TrajectoryParams:
-    return params.with_(workers=workers)
+            build_trajectory(contours, in_order(len(contours)), Kinematics(model), model.default_work_plane,
+                             TrajectoryParams(workers=workers), model.home_q)
+        errors.append(caught.value)
+    return errors
 
 
 def test_forked_worker_returns_raises_dies_and_is_reaped() -> None:
@@ -310,7 +312,6 @@ def test_a_process_that_runs_out_takes_over_the_others_contours(monkeypatch, cap
     import logging
     import re
 
-    from planning.errors import TrajectoryError
     from planning.trajectory import contour_batch
 
     model = load_robot("paper-arm")
@@ -331,19 +332,7 @@ def test_a_process_that_runs_out_takes_over_the_others_contours(monkeypatch, cap
     assert (my_takes if cut == "first" else their_takes) >= 1
     assert (theirs if cut == "first" else mine) < 7
 
-    real_draw_one = contour_batch.draw_one
-
-    def failing_draw_one(planners, points, closed, q_from, xy_from, label):
-        if label in ("contour 4", "contour 6"):
-            raise TrajectoryError(f"{label} still exceeds the joint limits")
-        return real_draw_one(planners, points, closed, q_from, xy_from, label)
-
-    monkeypatch.setattr(contour_batch, "draw_one", failing_draw_one)
-    errors = []
-    for workers in (1, 2):
-        with pytest.raises(TrajectoryError) as caught:
-            build_trajectory(contours, in_order(8), kin, plane, replace_workers(TrajectoryParams(), workers), model.home_q)
-        errors.append(str(caught.value))
+    errors = [str(e) for e in errors_when_contours_fail(monkeypatch, contours, model, {"contour 4", "contour 6"})]
     assert errors[0] == errors[1] and "contour 4" in errors[0]
 
 
