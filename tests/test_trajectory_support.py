@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planning.kinematics import MIN_MANIPULABILITY, IKResult, JointLimits
+from planning.kinematics import IKResult, JointLimits
 from planning.workplane import WorkPlane
 
 SCALE_MM = 100.0
@@ -64,10 +64,6 @@ class GantryKinematics:
     def manipulability(self, q: np.ndarray) -> np.ndarray:
         z = np.atleast_2d(q)[:, 2] * SCALE_MM
         return np.where(z < self.singular_below_mm, 0.0, 1.0)
-
-    def first_singular(self, q: np.ndarray, minimum: float = MIN_MANIPULABILITY) -> int | None:
-        bad = np.flatnonzero(self.manipulability(q) < minimum)
-        return int(bad[0]) if bad.size else None
 
     def configuration_of(self, q: np.ndarray) -> None:
         return None  # one configuration

@@ -34,7 +34,8 @@ DEFAULT_MAX_STEP_RAD = np.pi / 4
 MIN_MANIPULABILITY = 1e-3
 """The least manipulability (:meth:`Kinematics.manipulability`, dimensionless; a comfortable pose
 of these arms is a few 1e-2, 0 is singular) a plan may have at any sample: the validator's gate
-(planning/validation.py) and the trajectory stage's own check, which refuses the job instead."""
+(planning/validation.py) and the trajectory stage's own check (planning/trajectory/singularity.py),
+which refuses the job instead."""
 BRANCH_MATCH_RAD = 1e-6
 """How close (rad, every joint) one branch's solution at a joint state's own pose must be to that
 state for the state to be in that branch (:meth:`Kinematics.configuration_of`)."""
@@ -160,12 +161,6 @@ class Kinematics:
     def reach_mm(self) -> float:
         """Characteristic length used to scale Jacobian position rows, mm."""
         return self._fk.reach_mm
-
-    def first_singular(self, q: np.ndarray, minimum: float = MIN_MANIPULABILITY) -> int | None:
-        """Index of the first joint state of ``q`` (N, 6) rad whose manipulability is below
-        ``minimum``, or None."""
-        bad = np.flatnonzero(self.manipulability(np.atleast_2d(q)) < minimum)
-        return int(bad[0]) if bad.size else None
 
     def configuration_of(self, q: np.ndarray) -> int | None:
         """The closed-form branch (0..7, see :func:`branch_label`) joint state ``q`` (6,) rad is in:

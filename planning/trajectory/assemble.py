@@ -175,14 +175,13 @@ def build_trajectory(
         n += len(q_draw)
     q_exit, xy_exit = drawings[-1].q_exit, drawn[-1][-1]
     if return_to_start:
-        end = planners.mover.plan(q_exit, q_start, xy_exit, None)
-        check_manipulability(kinematics, work_plane, [("the return to the start", end.q)])
-        add_move(KIND_RETURN, end)
+        kind, what, q_end = KIND_RETURN, "the return to the start", q_start
     else:
-        q_top = planners.mover.ik_above(xy_exit, np.array([params.clearance_mm]), q_exit)[0]
-        end = planners.mover.plan(q_exit, q_top, xy_exit, None)
-        check_manipulability(kinematics, work_plane, [("the lift off the last contour", end.q)])
-        add_move(KIND_RETRACT, end)
+        kind, what = KIND_RETRACT, "the lift off the last contour"
+        q_end = planners.mover.ik_above(xy_exit, np.array([params.clearance_mm]), q_exit)[0]
+    end = planners.mover.plan(q_exit, q_end, xy_exit, None)
+    check_manipulability(kinematics, work_plane, [(what, end.q)])
+    add_move(kind, end)
 
     q = np.vstack(parts)
     labels = np.empty(len(q), dtype=object)

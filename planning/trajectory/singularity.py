@@ -26,9 +26,11 @@ def check_manipulability(kinematics: Kinematics, work_plane: WorkPlane, parts: S
     the message says so (a configuration change always passes a singularity). One
     manipulability call for all parts."""
     arrays = [np.atleast_2d(np.asarray(q, dtype=np.float64)) for _, q in parts]
-    bad = kinematics.first_singular(np.vstack(arrays))
-    if bad is None:
+    values = kinematics.manipulability(np.vstack(arrays))
+    low = np.flatnonzero(values < MIN_MANIPULABILITY)
+    if not low.size:
         return
+    bad, manipulability = int(low[0]), float(values[low[0]])
     ends = np.cumsum([len(q) for q in arrays])
     part = int(np.searchsorted(ends, bad, side="right"))
     what, q, bad = parts[part][0], arrays[part], bad - (ends[part - 1] if part else 0)
@@ -37,7 +39,6 @@ def check_manipulability(kinematics: Kinematics, work_plane: WorkPlane, parts: S
     place = f"at ({x:.1f}, {y:.1f}) mm on the plane"
     if abs(height) >= 0.05:
         place = f"{height:.1f} mm above ({x:.1f}, {y:.1f}) mm on the plane"
-    manipulability = float(kinematics.manipulability(q[bad][None])[0])
     configurations = [kinematics.configuration_of(q[0]), kinematics.configuration_of(q[-1])]
     change = ""
     if None not in configurations and configurations[0] != configurations[1]:
