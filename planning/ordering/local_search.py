@@ -40,8 +40,9 @@ ENTRY_MEMO_POINTS = 128
 """A closed contour with at least this many points has its best entry between two neighbour ends
 memoised for the whole solve (:func:`_entry_move`: the search asks the same again and again, and
 each answer is a pass over every point; the memo gives back the very same floats)."""
-ENTRY_MEMO_SIZE = 100_000
-"""Most entries the memo holds before it starts again (a bound on its memory, a few MB)."""
+ENTRY_MEMO_SIZE = 20_000
+"""Most entries the memo holds before it starts again (a bound on its memory: about 9 MB, 450
+bytes an entry)."""
 
 
 @dataclass
