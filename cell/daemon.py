@@ -313,7 +313,8 @@ class Daemon:
         Zenoh's access control drops unauthorised requests before they reach it)."""
         outcome = self.intake.submit(payload)
         if isinstance(outcome, Refusal):
-            log.warning("submission on %s refused: %s: %s", via, outcome.code.value, outcome.message)
+            log.warning("submission %s on %s refused: %s: %s", outcome.job_id or "without an id", via,
+                        outcome.code.value, outcome.message)
         else:
             self.scheduler.wake()
         return outcome

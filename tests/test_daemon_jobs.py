@@ -217,7 +217,20 @@ def test_200_jobs_submitted_fast_are_all_accounted_for(daemons):
             refused = {r["id"] for r in rejected} | {k for k, r in replies.items() if "state" not in r}
             return (counts, refused) if counts["done"] + counts["failed"] + len(refused) >= n else None
 
-        counts, refused = until(settled, 150, lambda: (c.list(1)["counts"], len(rejected)), poll_s=0.5)
+        def unsettled() -> str:
+            """The jobs neither final nor heard refused: what the daemon says of each, and whether
+            its log refused them (a refusal notice lost on the way, or a put never taken)."""
+            refused = {r["id"] for r in rejected} | {k for k, r in replies.items() if "state" not in r}
+            log_text = d.log.read_text()
+            open_jobs = {}
+            for i in range(n):
+                job_id = f"j{i:03d}"
+                info = c.info(job_id)
+                if info.get("state") not in {"done", "failed"} and job_id not in refused:
+                    open_jobs[job_id] = (info.get("state") or info["error"], f"{job_id}" in log_text)
+            return f"counts {c.list(1)['counts']}, {len(rejected)} refusals heard; open (state, in log): {open_jobs}"
+
+        counts, refused = until(settled, 150, unsettled, poll_s=0.5)
         accounted = {}
         for i in range(n):
             info = c.info(f"j{i:03d}")
@@ -244,7 +257,15 @@ def test_plain_zenoh_clients_can_use_the_api(daemons):
         reply = json.loads(replies[0].ok.payload.to_string())
         assert reply["error"] == "invalid_job" and reply["state"] == "failed"
         session.put(KEYS.enqueue, '{"id": "plain-put", "picture": {"format": "png", "data_base64": "AAAA"}}')
-        until(lambda: any(s["id"] == "plain-put" and s["state"] == "failed" for s in statuses), 20, "plain-put failed")
+
+        def not_failed() -> str:
+            """What the daemon holds of the put job, what was heard of it, and the daemon's log."""
+            info = [r.ok.payload.to_string() if r.ok else r.err.payload.to_string()
+                    for r in session.get(KEYS.job_info("plain-put"), timeout=10)]
+            heard = [s for s in statuses if s["id"] == "plain-put"]
+            return f"plain-put failed: info {str(info)[:1500]}, statuses heard {heard}\n{d.log.read_text()[-3000:]}"
+
+        until(lambda: any(s["id"] == "plain-put" and s["state"] == "failed" for s in statuses), 20, not_failed)
         until(lambda: len(beats) >= 3, 20, "three heartbeats")
         listed = json.loads(list(session.get(KEYS.list + "?limit=5", timeout=10))[0].ok.payload.to_string())
         alive = list(session.liveliness().get(KEYS.alive, timeout=5))

@@ -202,7 +202,7 @@ def test_refusals_are_logged_where_they_are_seen(cell: Cell, tmp_path: Path) -> 
     with cell.client("guest"), cell.client("operator") as op:
         assert op.submit(job(id="twice", dry_run=True))["state"] == "queued"
         assert op.submit(job(id="twice", dry_run=True))["error"] == "duplicate_id"
-    until(lambda: "submission on jobs/submit refused: duplicate_id" in cell.daemon.log.read_text(), 5,
+    until(lambda: "submission twice on jobs/submit refused: duplicate_id" in cell.daemon.log.read_text(), 5,
           lambda: f"the refusal in the daemon's log: {cell.daemon.log.read_text()}")
     refusals = cell.router.refusals()
     assert all(refusals.values()), refusals
