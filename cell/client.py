@@ -95,8 +95,9 @@ class CellClient:
         return self.query(self.keys.submit, text)
 
     def enqueue(self, job: dict[str, Any]) -> None:
-        """Fire-and-forget submission (the outcome appears on the job's status key)."""
-        self._session.put(self.keys.enqueue, json.dumps(job))
+        """Fire-and-forget submission (the outcome appears on the job's status key). A full
+        transmission queue delays the put rather than dropping it (Zenoh's default for a put)."""
+        self._session.put(self.keys.enqueue, json.dumps(job), congestion_control=zenoh.CongestionControl.BLOCK)
 
     def cancel(self, job_id: str) -> dict[str, Any]:
         """Cancel a job."""
