@@ -227,7 +227,7 @@ def test_200_jobs_submitted_fast_are_all_accounted_for(daemons):
                 job_id = f"j{i:03d}"
                 info = c.info(job_id)
                 if info.get("state") not in {"done", "failed"} and job_id not in refused:
-                    open_jobs[job_id] = (info.get("state") or info["error"], f"{job_id}" in log_text)
+                    open_jobs[job_id] = (info.get("state") or info["error"], job_id in log_text)
             return f"counts {c.list(1)['counts']}, {len(rejected)} refusals heard; open (state, in log): {open_jobs}"
 
         counts, refused = until(settled, 150, unsettled, poll_s=0.5)
