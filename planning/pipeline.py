@@ -39,6 +39,7 @@ from planning.contours import (
 )
 from planning.defaults import OFFLINE_ROBOT
 from planning.errors import InvalidContoursError, ValidationFailedError
+from planning.forked import Forked, ForkedWorkerError, second_core
 from planning.internal import where
 from planning.kinematics import Kinematics, RobotModel, load_robot
 from planning.ordering import OrderingProblem, Tour, random_baseline, solve
@@ -216,6 +217,34 @@ def cpu_time_s() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
+BASELINE_FORK_MIN = 600
+"""Contours x random shuffles from which the random baseline is computed on the second core while
+the tour is solved: about 10 ms of work (14 us per contour and shuffle, measured on the logo),
+what a fork and its result's way back cost."""
+
+
+def _tour_and_baseline(problem: OrderingProblem, request: PlanRequest) -> tuple[Tour, float]:
+    """The tour, and the mean free travel (mm) of the random baseline, computed on the second core
+    while the tour is solved where that pays (:data:`BASELINE_FORK_MIN`, :func:`second_core`); the
+    same values, and the same first error (the solve's), either way."""
+    def baseline() -> float:
+        return random_baseline(problem, seed=request.seed, shuffles=request.random_shuffles)[0]
+
+    beside = Forked(baseline) if problem.n * request.random_shuffles >= BASELINE_FORK_MIN and second_core() else None
+    try:
+        tour = solve(problem, method=request.method, seed=request.seed)
+    except BaseException:
+        if beside is not None:
+            beside.abandon()
+        raise
+    if beside is not None:
+        try:
+            return tour, beside.result()
+        except ForkedWorkerError as exc:
+            log.warning("forked random baseline lost (%s); computing it here", exc)
+    return tour, baseline()
+
+
 @contextmanager
 def _stage(name: str, wall: dict[str, float], cpu: dict[str, float]) -> Iterator[None]:
     """Run one stage under :func:`planning.internal.where` ``name``; record its wall and CPU
@@ -254,8 +283,7 @@ def plan(request: PlanRequest) -> PlanResult:
         else:
             start = np.asarray(request.start_mm, dtype=float)
         problem = OrderingProblem(contours=contours, start=start, return_to_start=request.return_to_start)
-        tour = solve(problem, method=request.method, seed=request.seed)
-        random_mean, _ = random_baseline(problem, seed=request.seed, shuffles=request.random_shuffles)
+        tour, random_mean = _tour_and_baseline(problem, request)
 
     with _stage("trajectory", timings, cpu):
         trajectory = build_trajectory(

@@ -59,14 +59,14 @@ def test_where_wraps_only_what_is_not_a_planning_error() -> None:
 
 def test_internal_error_crosses_the_forked_worker_whole() -> None:
     """The second half of a tour is drawn in a forked process: its bug comes back with every tag."""
-    from planning.trajectory.contour_batch import _Forked
+    from planning.forked import Forked
 
     def fails() -> None:
         with where(contour=4):
             raise ZeroDivisionError("float division by zero")
 
     with pytest.raises(InternalError) as caught:
-        _Forked(fails).result()
+        Forked(fails).result()
     err = caught.value
     assert (err.contour, err.exception, err.stage) == (4, "ZeroDivisionError", None)
     assert "ZeroDivisionError: float division by zero" in err.traceback_text

@@ -163,6 +163,7 @@ def test_two_workers_draw_the_same_plan_as_one() -> None:
     fork at all (and is still the same)."""
     import threading
 
+    from planning.forked import second_core
     from planning.trajectory import contour_batch
 
     model = load_robot("paper-arm")
@@ -172,7 +173,7 @@ def test_two_workers_draw_the_same_plan_as_one() -> None:
     tour = in_order(len(contours))
     one = build_trajectory(contours, tour, kin, plane, TrajectoryParams(workers=1), model.home_q)
     drawn = [c.drawn_from(0, False) for c in contours]
-    assert contour_batch.can_fork() and contour_batch.work_mm(drawn).sum() >= contour_batch.MIN_WORK_TO_SPLIT_MM
+    assert second_core() and contour_batch.work_mm(drawn).sum() >= contour_batch.MIN_WORK_TO_SPLIT_MM
     two = build_trajectory(contours, tour, kin, plane, TrajectoryParams(workers=2), model.home_q)
     np.testing.assert_array_equal(one.q, two.q)
     assert [s.speed_factor for s in one.segments] == [s.speed_factor for s in two.segments]
@@ -181,7 +182,7 @@ def test_two_workers_draw_the_same_plan_as_one() -> None:
     other = threading.Thread(target=stop.wait)
     other.start()
     try:
-        assert not contour_batch.can_fork()
+        assert not second_core()
         threaded = build_trajectory(contours, tour, kin, plane, TrajectoryParams(workers=2), model.home_q)
     finally:
         stop.set()
@@ -263,18 +264,18 @@ def test_forked_worker_returns_raises_dies_and_is_reaped() -> None:
     import time
 
     from planning.errors import TrajectoryError
-    from planning.trajectory.contour_batch import ForkedWorkerError, _Forked
+    from planning.forked import Forked, ForkedWorkerError
 
-    assert _Forked(sum, [1, 2, 3]).result() == 6
+    assert Forked(sum, [1, 2, 3]).result() == 6
 
     def fails() -> None:
         raise TrajectoryError("contour 3 still exceeds the joint limits")
 
     with pytest.raises(TrajectoryError, match="contour 3 still exceeds"):
-        _Forked(fails).result()
+        Forked(fails).result()
     with pytest.raises(ForkedWorkerError):
-        _Forked(os._exit, 3).result()
-    sleeper = _Forked(time.sleep, 60)  # the victim, not a wait: a worker that would run for a minute
+        Forked(os._exit, 3).result()
+    sleeper = Forked(time.sleep, 60)  # the victim, not a wait: a worker that would run for a minute
     t0 = time.monotonic()
     sleeper.abandon()
     assert time.monotonic() - t0 < 5

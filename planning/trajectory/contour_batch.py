@@ -27,27 +27,21 @@ pipe (a worker lost without a result, e.g. killed by the kernel, only means that
 run here and its contours are drawn here). Every contour's starting state is then checked
 against the state the contour before it really ends in; from the first that differs the rest
 is drawn again here, so the plan (or the first error, in tour order) is always the one a single
-process makes. Forking is only done where it is safe: ``os.fork`` exists and
-this process runs a single thread (a fork copies locks held by other threads); otherwise, and
-for small jobs, the contours are drawn here, one after the other.
+process makes. Forking is only done where it is safe and useful (:func:`planning.forked.second_core`);
+otherwise, and for small jobs, the contours are drawn here, one after the other.
 """
 
 from __future__ import annotations
 
-import ctypes
 import logging
 import mmap
-import os
-import pickle
-import signal
-import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Generic, TypeVar
 
 import numpy as np
 
 from planning.errors import UnreachableError
+from planning.forked import Forked, ForkedWorkerError, second_core
 from planning.internal import where
 from planning.trajectory.differences import STENCIL_PAD
 from planning.trajectory.drawing import ContourDrawer
@@ -287,12 +281,6 @@ def _forked_share(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Se
     return draw_claimed(planners, drawn, closed, contour_ids, claims, 1, cut, known)
 
 
-def can_fork() -> bool:
-    """Whether a forked worker is safe here: ``os.fork`` exists and this process runs a single
-    thread (a fork copies locks other threads may hold)."""
-    return hasattr(os, "fork") and threading.active_count() == 1
-
-
 def work_mm(drawn: Sequence[np.ndarray]) -> np.ndarray:
     """(n,) estimated work of drawing each contour (points (m, 2) mm) and the move into it, mm:
     :data:`CONTOUR_WORK_MM` plus its polyline length."""
@@ -308,70 +296,6 @@ def split_index(work: Sequence[float], chain_mm: float = 0.0) -> int:
     return int(np.argmin(np.abs(2.0 * before - np.sum(work) - chain_mm * k))) + 1
 
 
-class ForkedWorkerError(RuntimeError):
-    """The forked worker failed in a way that is not a planning error (it died, or raised
-    something that cannot cross the process boundary)."""
-
-
-T = TypeVar("T")
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:
-    """Ask Linux to kill this (forked) process when its parent dies, e.g. when the daemon
-    terminates a planner whose job was cancelled; elsewhere the child simply finishes first."""
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):
-        log.debug("no prctl here: a forked contour worker outlives a killed parent until it finishes")
-
-
-class _Forked(Generic[T]):
-    """One forked child computing ``fn(*args)``; the pickled result (or exception) comes back
-    through a pipe. ``os.fork`` itself, not ``multiprocessing``: the daemon's planner runs in a
-    daemonic process, which multiprocessing does not let have children."""
-
-    def __init__(self, fn: Callable[..., T], *args: Any) -> None:
-        self._read, write = os.pipe()
-        self.pid = os.fork()
-        if self.pid == 0:  # the child: compute, send, leave without running the parent's exit code
-            os.close(self._read)
-            try:
-                _die_with_parent()
-                try:
-                    payload = pickle.dumps((True, fn(*args)))
-                except BaseException as exc:  # noqa: BLE001 (everything goes back to the parent)
-                    try:
-                        payload = pickle.dumps((False, exc))
-                    except Exception:  # noqa: BLE001
-                        payload = pickle.dumps((False, ForkedWorkerError(f"{type(exc).__name__}: {exc}")))
-                with os.fdopen(write, "wb") as pipe:
-                    pipe.write(payload)
-            finally:
-                os._exit(0)
-        os.close(write)
-
-    def result(self) -> T:
-        """Wait for the child; its return value, or its exception raised here."""
-        try:
-            with os.fdopen(self._read, "rb") as pipe:
-                payload = pipe.read()
-        finally:
-            os.waitpid(self.pid, 0)
-        if not payload:
-            raise ForkedWorkerError("the forked contour worker died without a result")
-        ok, value = pickle.loads(payload)
-        if not ok:
-            raise value
-        return value
-
-    def abandon(self) -> None:
-        """Kill the child and reap it (the caller failed first)."""
-        os.kill(self.pid, signal.SIGKILL)
-        os.close(self._read)
-        os.waitpid(self.pid, 0)
-
-
 def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequence[bool], contour_ids: Sequence[int],
              q_home: np.ndarray, workers: int, precheck: Callable[[], None] = lambda: None) -> list[DrawnContour]:
     """Every contour of the tour (``drawn`` in drawing order, the job's contours ``contour_ids``)
@@ -384,12 +308,12 @@ def draw_all(planners: JobPlanners, drawn: Sequence[np.ndarray], closed: Sequenc
             fails, in tour order.
     """
     work = work_mm(drawn)
-    if workers < 2 or len(drawn) < 2 or work.sum() < MIN_WORK_TO_SPLIT_MM or not can_fork() or len(os.sched_getaffinity(0)) < 2:
+    if workers < 2 or len(drawn) < 2 or work.sum() < MIN_WORK_TO_SPLIT_MM or not second_core():
         precheck()
         return draw_run(planners, drawn, closed, contour_ids, q_home, None)
     cut = split_index(work, CHAIN_WORK_MM)
     claims = _Claims(work, cut)
-    forked = _Forked(_forked_share, planners, list(drawn), list(closed), list(contour_ids), claims, cut, q_home, precheck)
+    forked = Forked(_forked_share, planners, list(drawn), list(closed), list(contour_ids), claims, cut, q_home, precheck)
     try:
         mine, my_failure, my_takes = draw_claimed(planners, drawn, closed, contour_ids, claims, 0, 0,
                                                   {0: np.asarray(q_home, dtype=np.float64)})
