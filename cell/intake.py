@@ -57,6 +57,14 @@ def reply_for(record: JobRecord) -> dict[str, Any]:
     return out
 
 
+def _claimed_id(payload: bytes) -> str | None:
+    """The job id a payload names (a JSON object's ``id`` of the valid form), else None."""
+    try:
+        return _candidate_id(json.loads(payload))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        return None
+
+
 def _candidate_id(doc: Any) -> str | None:
     value = doc.get("id") if isinstance(doc, dict) else None
     return value if isinstance(value, str) and _ID.match(value) else None
@@ -85,17 +93,23 @@ class Intake:
     def submit(self, payload: bytes) -> JobRecord | Refusal:
         """Store the job (queued or failed) and announce it, or refuse it.
 
-        A store that cannot be written (disk full, read-only) refuses with ``storage_error``.
+        A store that cannot be written (disk full, read-only) refuses with ``storage_error``; any
+        other exception is a bug, refused with ``internal_error`` (its traceback in the log), so
+        that a sender always hears of its submission (a put's refusal is published).
         """
         try:
             return self._submit(payload)
         except StorageError as exc:
             log.error("submission refused: %s", exc)
-            try:
-                job_id = _candidate_id(json.loads(payload))
-            except (UnicodeDecodeError, json.JSONDecodeError):
-                job_id = None
-            return Refusal(ErrorCode.STORAGE_ERROR, f"the job database cannot be written: {exc}", job_id)
+            return Refusal(ErrorCode.STORAGE_ERROR, f"the job database cannot be written: {exc}", _claimed_id(payload))
+        except Exception:
+            log.exception("a submission failed inside the daemon")
+            return Refusal(
+                ErrorCode.INTERNAL_ERROR,
+                "the daemon failed on this submission (a bug; its log has the traceback); "
+                "jobs/<id>/info tells whether it was stored",
+                _claimed_id(payload),
+            )
 
     def _submit(self, payload: bytes) -> JobRecord | Refusal:
         if not self.accepting:

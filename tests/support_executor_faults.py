@@ -1,4 +1,4 @@
-"""Provoking exceptions inside the daemon's executor, through third-party calls only.
+"""Provoking exceptions inside the daemon (its executor, its intake), through third-party calls only.
 
 Nothing of tracecell is replaced and nothing in the package reads a switch: a ``sitecustomize.py``
 written by :func:`site_dir` into a test folder, put first on the daemon's ``PYTHONPATH``, wraps
@@ -14,6 +14,9 @@ reach the hook.
   leg (:mod:`planning.trajectory.transitions`, used there only for the move to a plan's start)
   raises :class:`InjectedAbort`, a ``BaseException``: the stand-in for whatever escapes the
   executor's per-job handler and ends its thread.
+- ``"intake_json"``: in the daemon process, ``json.loads`` raises a ``RuntimeError`` when the
+  intake's submission handler (:meth:`cell.intake.Intake._submit`) parses a payload naming the
+  job :data:`FAILING_JOB`: a bug in the intake, on that job alone.
 """
 
 from __future__ import annotations
@@ -72,12 +75,31 @@ def aborting_leg_spline(real: Callable[..., Any], nth: int) -> Callable[..., Any
     return make_interp_spline
 
 
+FAILING_JOB = "intake-bug"
+"""The job id whose submissions the ``intake_json`` fault makes the intake fail on."""
+
+
+def failing_intake_parse(real: Callable[..., Any]) -> Callable[..., Any]:
+    """``json.loads``, except that it raises ``RuntimeError`` when the intake's submission
+    handler parses a payload naming :data:`FAILING_JOB`."""
+
+    def loads(text: Any, *args: Any, **kwargs: Any) -> Any:
+        caller = sys._getframe(1)
+        if (caller.f_globals.get("__name__") == "cell.intake" and caller.f_code.co_name == "_submit"
+                and FAILING_JOB.encode() in (text if isinstance(text, bytes) else str(text).encode())):
+            raise RuntimeError(f"intake parse {INJECTED}")
+        return real(text, *args, **kwargs)
+
+    return loads
+
+
 _INSTALL = {
     "stop_profile": "import ruckig\nruckig.Ruckig = faults.failing_stop_profile(ruckig.Ruckig, {nth})\n",
     "reposition_abort": (
         "import scipy.interpolate\n"
         "scipy.interpolate.make_interp_spline = faults.aborting_leg_spline(scipy.interpolate.make_interp_spline, {nth})\n"
     ),
+    "intake_json": "import json\njson.loads = faults.failing_intake_parse(json.loads)\n",
 }
 
 

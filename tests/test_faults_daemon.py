@@ -1,5 +1,6 @@
 """Fault matrix against the daemon itself: kill -9 at every job state, a state directory on a
-read-only or full file system, a corrupted database file. The table is in docs/reliability.md.
+read-only or full file system, a corrupted database file, a bug in the intake. The table is in
+docs/reliability.md.
 
 Read-only and full disks are real: a small tmpfs mounted for the test (needs root, as in CI's
 container); where mounting is not allowed those tests are skipped with the reason.
@@ -19,6 +20,7 @@ import pytest
 from cell.store import DB_FILE, JobStore
 from drivers.sim import SimFaults
 from support_daemon import (  # noqa: F401  (daemons: fixture)
+    KEYS,
     ROOT,
     SLOW_MM_S,
     Daemon,
@@ -26,9 +28,12 @@ from support_daemon import (  # noqa: F401  (daemons: fixture)
     daemons,
     job,
     make_arm,
+    stop_all,
     wait_accepted,
     wait_state,
 )
+from support_executor_faults import FAILING_JOB, INJECTED, site_dir
+from support_wait import until
 
 LOGO = base64.b64encode((ROOT / "config" / "samples" / "logo.png").read_bytes()).decode()
 START_S = 30.0
@@ -168,3 +173,30 @@ def test_corrupted_database_refuses_to_start_and_keeps_the_file(tmp_path: Path, 
     log = _refused_to_start(Daemon(tmp_path, state_dir=state))
     assert "is unusable" in log and "move it aside" in log, log
     assert db.read_bytes() == bytes(data)  # left as it was, for a person to look at
+
+
+def test_a_submission_the_intake_fails_on_is_refused_in_public_and_the_daemon_goes_on(tmp_path: Path) -> None:
+    """A bug in the intake on one submission (injected: its JSON parse raises, through
+    tests/support_executor_faults.py): by get the reply is ``internal_error`` with the job's id;
+    by put the same refusal is published on ``jobs/rejected`` (it used to be only logged: the job
+    was lost without a word); nothing is stored for it, and the next job runs."""
+    d = Daemon(tmp_path, site_dir=site_dir(tmp_path / "site", "intake_json"))
+    try:
+        d.start()
+        with d.client() as c:
+            rejected: list[dict] = []
+            c.subscribe(KEYS.rejected, lambda _k, doc: rejected.append(doc))
+            bad = job(id=FAILING_JOB, dry_run=True)
+            reply = c.submit(bad)
+            assert reply["error"] == "internal_error" and reply["id"] == FAILING_JOB, reply
+            c.enqueue(bad)
+            heard = until(lambda: [r for r in rejected if r.get("id") == FAILING_JOB], 20,
+                          lambda: f"refusals heard {rejected}\n{d.log.read_text()[-3000:]}")
+            assert heard[0]["error"] == "internal_error", heard
+            assert c.info(FAILING_JOB)["error"] == "unknown_job"
+            assert c.submit(job(id="after", dry_run=True)) == {"id": "after", "state": "queued"}
+            assert c.follow("after", timeout_s=60)["state"] == "done"
+        log_text = d.log.read_text()
+        assert log_text.count("a submission failed inside the daemon") == 2 and INJECTED in log_text
+    finally:
+        stop_all([d])
