@@ -232,6 +232,7 @@ FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCh
 
 
 @FUZZ
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # an overflowing coordinate is refused, not warned about
 @given(
     body=st.lists(svg_elements(), max_size=6).map("".join),
     width=st.sampled_from(["100mm", "0", "-5mm", "1e40in", "abc", "100", "50%"]),

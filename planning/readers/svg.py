@@ -168,7 +168,9 @@ def _read_checked(data: bytes, placement: Placement, options: DrawingOptions, ma
         affine = _matrix(path.transform)
         if not np.all(np.isfinite(affine)):
             raise UnreadableDrawingError("an SVG transform is not finite")
-        for points_px, ends_with_z in _subpaths(path, affine, tol_px, budget):
+        with np.errstate(over="ignore", invalid="ignore"):  # a coordinate that overflows is refused below
+            subpaths = _subpaths(path, affine, tol_px, budget)
+        for points_px, ends_with_z in subpaths:
             if not np.all(np.isfinite(points_px)):
                 raise UnreadableDrawingError("an SVG path has a coordinate that is not a finite number")
             returns = len(points_px) > 2 and bool(np.allclose(points_px[0], points_px[-1], atol=1e-9, rtol=0.0))
