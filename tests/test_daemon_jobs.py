@@ -212,15 +212,19 @@ def test_200_jobs_submitted_fast_are_all_accounted_for(daemons):
             else:
                 c.enqueue(doc)
 
+        def refused_ids() -> set[str]:
+            """The jobs heard refused: on jobs/rejected (puts) or in a submit's reply."""
+            return {r["id"] for r in rejected} | {k for k, r in replies.items() if "state" not in r}
+
         def settled() -> tuple[dict[str, int], set[str]] | None:
             counts = c.list(1)["counts"]
-            refused = {r["id"] for r in rejected} | {k for k, r in replies.items() if "state" not in r}
+            refused = refused_ids()
             return (counts, refused) if counts["done"] + counts["failed"] + len(refused) >= n else None
 
         def unsettled() -> str:
             """The jobs neither final nor heard refused: what the daemon says of each, and whether
             its log refused them (a refusal notice lost on the way, or a put never taken)."""
-            refused = {r["id"] for r in rejected} | {k for k, r in replies.items() if "state" not in r}
+            refused = refused_ids()
             log_text = d.log.read_text()
             open_jobs = {}
             for i in range(n):

@@ -26,7 +26,8 @@ from support_daemon import SLOW_MM_S, Daemon, arm, job, planned, stop_all, wait_
 NEAR_SINGULAR = [[-1.0, -174.83], [1.0, -174.83], [1.0, -172.83]]
 """A 2 mm triangle at the paper arm's reach (mm on its plane): reachable, but the arm's
 manipulability there is below the validator's threshold, so the planner refuses it."""
-LOOSE_SPLINE = "[planning.trajectory]\ndeviation_budget_mm = 0.3\n"
+LOOSE_BUDGET_MM = 0.3
+LOOSE_SPLINE = f"[planning.trajectory]\ndeviation_budget_mm = {LOOSE_BUDGET_MM}\n"
 """A cell whose splines may keep 0.3 mm from the contours: its plan of the square's corners is
 0.14 mm off them, which the validator's 0.1 mm deviation check fails (the planner is not told
 of that tolerance: the gate is what stops it)."""
@@ -35,7 +36,7 @@ ROUND = np.round(8.0 * np.c_[np.cos(np.arange(64) * np.pi / 32), np.sin(np.arang
 
 
 def test_a_plan_that_fails_validation_is_never_streamed(tmp_path: Path, arm) -> None:
-    loose = PlanningSection(trajectory=TrajectoryParams(deviation_budget_mm=0.3))
+    loose = PlanningSection(trajectory=TrajectoryParams(deviation_budget_mm=LOOSE_BUDGET_MM))
     bad, near, good = job(id="corners"), job(NEAR_SINGULAR, id="near-singular"), job(ROUND, id="after")
     expected = planned(bad, loose)
     assert not expected.validation.passed and expected.validation.failure_counts.get("deviation", 0) > 0

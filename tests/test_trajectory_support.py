@@ -58,9 +58,6 @@ class GantryKinematics:
     def ik(self, pose: np.ndarray, q_seed=None) -> IKResult:
         return self.ik_path(np.asarray(pose)[None], q_seed)
 
-    def first_unreachable(self, poses: np.ndarray, q_seed=None) -> int | None:
-        return self.ik_path(poses).first_failure()
-
     def manipulability(self, q: np.ndarray) -> np.ndarray:
         z = np.atleast_2d(q)[:, 2] * SCALE_MM
         return np.where(z < self.singular_below_mm, 0.0, 1.0)

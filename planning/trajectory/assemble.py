@@ -1,9 +1,10 @@
 """The trajectory stage's algorithm: ordered contours -> one timed joint trajectory.
 
 1. Reachability gate first: every drawing pose (each contour point at the contact height) and
-   every clearance pose (each entry / exit lifted to the clearance) is checked with
-   ``kinematics.first_unreachable`` in the configuration chosen from home, and (closed-form IK)
-   in home's own configuration (a change of configuration passes a singularity); the first
+   every clearance pose (each entry / exit lifted to the clearance) is checked with the path IK
+   (``kinematics.ik_path``, joint steps unchecked) in the configuration chosen from home, and
+   (closed-form IK) in home's own configuration (a change of configuration passes a
+   singularity); the first
    failure raises :class:`~planning.errors.UnreachableError` naming the contour and point,
    before any spline, IK path or ruckig work (on the forked process while the contours are
    drawn, :mod:`.contour_batch`). Every contour and move is then checked to keep away from
